@@ -1,0 +1,1 @@
+"""The paper's own optimiser, kept as the baseline to beat."""

@@ -1,0 +1,117 @@
+"""The jobs behind each subcommand: thin glue between files and the library."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gipgraph.cli.tables import table
+from gipgraph.constants import WORKING_FPS
+
+
+def simulate(motions: list[str], scene_people: int, duration: float, noise: str, seed: int,
+             out: str, room: float) -> str:
+    from gipgraph.io.session import write_session
+    from gipgraph.motion import generate_scene, load_amass
+    from gipgraph.synth import load_noise, simulate_session
+
+    model = load_noise(noise)
+    if motions:
+        source = [load_amass(m) for m in motions]
+    else:
+        source = generate_scene(scene_people, duration, seed, room_m=room)
+    session, rows = simulate_session(source, model, seed)
+    write_session(session, out)
+    same = (rows.a // 6) == (rows.b // 6)
+    err = rows.d - rows.d_true
+    rms = lambda m: float(np.sqrt(np.mean(err[m] ** 2)) * 100) if m.any() else None
+    return table(["session", "people", "frames", "ranges", "same RMSE cm", "between RMSE cm", "NLOS %"],
+                 [[out, len(session.people), len(session.people[0].t), len(rows.t), rms(same), rms(~same),
+                   float(rows.nlos.mean() * 100) if len(rows.t) else None]])
+
+
+def truth_tracks(session) -> dict:
+    from gipgraph.metrics import Track
+
+    tracks = {}
+    for p in session.people:
+        if p.truth is None:
+            continue
+        tracks[p.id] = Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas)
+    return tracks
+
+
+def evaluate_files(result_path: str, truth_path: str, json_path: str | None) -> str:
+    from gipgraph.body import load_body_model
+    from gipgraph.io.errors import FileFormatError
+    from gipgraph.io.result import read_result
+    from gipgraph.io.session import read_session
+    from gipgraph.metrics import Track, evaluate
+
+    result = read_result(result_path)
+    truth = truth_tracks(read_session(truth_path))
+    pred = {p.id: Track(p.t, p.pose, p.trans) for p in result.people}
+    missing = [pid for pid in pred if pid not in truth]
+    if missing:
+        raise FileFormatError(truth_path, f"/people/{missing[0]}/truth", "missing: cannot evaluate this person")
+    fps = 1.0 / float(np.median(np.diff(result.people[0].t))) if len(result.people[0].t) > 1 else WORKING_FPS
+    metrics = evaluate(pred, truth, load_body_model(), fps)
+    if json_path:
+        from gipgraph.io.atomic import atomic_path
+
+        with atomic_path(json_path) as tmp:
+            Path(tmp).write_text(json.dumps(metrics, indent=2))
+    return metrics_table(metrics, f"{result_path} ({result.method}, prior {result.prior})")
+
+
+METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_err_cm", "joint"),
+                  ("vertex_err_cm", "vert"), ("jitter_km_s3", "jitter"), ("trans_err_3m_cm", "T@3m"),
+                  ("trans_err_6m_cm", "T@6m"), ("rel_rmse_cm", "rel_rmse"), ("rmse_cm", "rmse"),
+                  ("mae_cm", "mae")]
+
+
+def metrics_table(metrics: dict, title: str) -> str:
+    rows = [[pid] + [m.get(k) for k, _ in METRIC_COLUMNS] for pid, m in metrics["people"].items()]
+    rows.append(["mean"] + [metrics["mean"].get(k) for k, _ in METRIC_COLUMNS])
+    dist = metrics["mean"]["dist_err_cm"]
+    dist_line = "Dist Err (cm): " + "  ".join(f"{s}s {dist[s]:.1f}" if dist[s] is not None else f"{s}s -" for s in dist)
+    return f"{title}\n" + table(["person"] + [h for _, h in METRIC_COLUMNS], rows) + "\n" + dist_line
+
+
+def solve_file(session_path: str, out: str, people: int | None, prior: str, method: str,
+               config: str | None, seed: int, covariance: bool = True) -> str:
+    """`gipgraph solve`: read, build priors, fuse, write the result atomically, summarise."""
+    import time
+
+    from tqdm import tqdm
+
+    from gipgraph.body import load_body_model
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.io.result import file_sha256, write_result
+    from gipgraph.io.session import read_session
+    from gipgraph.pipeline import Method, make_priors, select_people, solve
+
+    t0 = time.perf_counter()
+    cfg = load_solver_config(config)
+    session = select_people(read_session(session_path), people, session_path)
+    duration = float(session.people[0].t[-1] - session.people[0].t[0])
+    steps = tqdm(total=3, desc="solve", unit="step", disable=duration < 60.0, leave=False)
+    t1 = time.perf_counter()
+    priors = make_priors(session, prior, seed, load_body_model(), session_path)
+    t2 = time.perf_counter()
+    steps.update(1)
+    report = solve(session, priors, Method(method), cfg, session_path, covariance=covariance)
+    steps.update(1)
+    result = report.result
+    result.prior, result.session_sha256 = prior, file_sha256(session_path)
+    result.timings = {"total_s": time.perf_counter() - t0, "network_s": t2 - t1,
+                      "graph_s": report.stats.get("graph_s", 0.0), **report.stats}
+    write_result(result, out)
+    steps.update(1)
+    steps.close()
+    st = report.stats
+    return table(["result", "people", "frames", "ranges used", "outliers", "graph s", "total s"],
+                 [[out, len(priors), len(priors[0].t), st.get("ranges_used"), st.get("outliers"),
+                   st.get("graph_s"), result.timings["total_s"]]], digits=3)

@@ -1,0 +1,92 @@
+"""`gipgraph` command line: one subcommand per job, each a thin wrapper over the library.
+
+Known errors (a bad file, option or config) print one line naming the file and field and exit 2.
+torch, smplx and gtsam are imported only inside the jobs, so `--help` is instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gipgraph", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("simulate", help="synthesise a session file from motion")
+    s.add_argument("--motion", action="append", default=[], help="AMASS-style .npz, once per person")
+    s.add_argument("--scene", type=int, default=2, help="people in a procedural scene (when no --motion)")
+    s.add_argument("--duration", type=float, default=30.0, help="seconds of procedural motion")
+    s.add_argument("--room", type=float, default=10.0, help="side of the procedural room, metres")
+    s.add_argument("--noise", default="gipdb", help="clean | gipdb | FILE.toml")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("-o", "--output", required=True)
+
+    v = sub.add_parser("solve", help="fuse priors and ranges into shared-frame trajectories")
+    v.add_argument("session")
+    v.add_argument("--people", type=int, default=None, help="track the first N people")
+    v.add_argument("--prior", default="oracle", choices=["network", "oracle"])
+    v.add_argument("--method", default="graph", choices=["graph", "lbfgs", "none"])
+    v.add_argument("--config", default=None, help="solver TOML (default configs/solver.toml)")
+    v.add_argument("--seed", type=int, default=0, help="seed of the oracle prior's noise")
+    v.add_argument("--no-cov", action="store_true", help="skip the marginal covariances")
+    v.add_argument("-o", "--output", required=True)
+
+    b = sub.add_parser("bench", help="solve time and memory against length and people")
+    b.add_argument("--lengths", default="10,30,120")
+    b.add_argument("--people", default="2,4,8")
+    b.add_argument("--methods", default="graph,lbfgs")
+    b.add_argument("--seed", type=int, default=0)
+
+    e = sub.add_parser("eval", help="metrics of a result against a session's truth")
+    e.add_argument("result")
+    e.add_argument("--truth", required=True)
+    e.add_argument("--json", default=None)
+
+    d = sub.add_parser("demo", help="simulate a built-in scene, evaluate, plot")
+    d.add_argument("--out", default="demo_out")
+    return p
+
+
+def _run(args: argparse.Namespace) -> str:
+    from gipgraph.cli import commands
+    from gipgraph.runtime import configure_torch
+
+    configure_torch()
+    if args.command == "simulate":
+        return commands.simulate(args.motion, args.scene, args.duration, args.noise, args.seed,
+                                 args.output, args.room)
+    if args.command == "solve":
+        return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
+                                   args.config, args.seed, covariance=not args.no_cov)
+    if args.command == "bench":
+        from gipgraph.cli.bench import run_bench
+
+        return run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
+                         args.methods.split(","), args.seed)
+    if args.command == "eval":
+        return commands.evaluate_files(args.result, args.truth, args.json)
+    if args.command == "demo":
+        from gipgraph.cli.demo import run_demo
+
+        return run_demo(args.out)
+    raise AssertionError(args.command)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from gipgraph.config import ConfigError
+    from gipgraph.io.errors import FileFormatError
+    from gipgraph.motion.amass import MotionFileError
+
+    try:
+        print(_run(args))
+    except (FileFormatError, ConfigError, MotionFileError, FileNotFoundError) as exc:
+        print(f"gipgraph {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

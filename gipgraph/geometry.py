@@ -1,0 +1,42 @@
+"""Small vectorised geometry: distances between segments, body capsules."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Capsules that stand for a body when deciding whether a UWB path is blocked:
+# (joint a, joint b, radius in metres). The radii are a little inside the skin, where the
+# sensors sit, so that a path leaving a sensor outwards is not blocked by its own limb.
+BODY_CAPSULES: tuple[tuple[int, int, float], ...] = (
+    (0, 9, 0.10), (9, 12, 0.10), (12, 15, 0.08), (1, 4, 0.065), (2, 5, 0.065), (4, 7, 0.045),
+    (5, 8, 0.045), (16, 18, 0.035), (17, 19, 0.035), (18, 20, 0.03), (19, 21, 0.03),
+)
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p to segments [a, b]; all (..., 3), broadcast."""
+    ab = b - a
+    u = np.einsum("...i,...i->...", p - a, ab) / np.maximum(np.einsum("...i,...i->...", ab, ab), 1e-12)
+    closest = a + np.clip(u, 0.0, 1.0)[..., None] * ab
+    return np.linalg.norm(p - closest, axis=-1)
+
+
+def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """Closest distance between segments [p1, q1] and [p2, q2]; all (..., 3), broadcast.
+
+    Minimises |p1 + s d1 - p2 - t d2| over s, t in [0, 1] (Ericson, Real-Time Collision
+    Detection, 5.1.9), with the degenerate (parallel or point) cases clamped.
+    """
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    denom = a * e - b * b
+    s = np.where(denom > 1e-12, np.clip((b * f - c * e) / np.where(denom > 1e-12, denom, 1.0), 0, 1), 0.0)
+    t = (b * s + f) / np.maximum(e, 1e-12)
+    t_c = np.clip(t, 0.0, 1.0)
+    s = np.where(t < 0, np.clip(-c / np.maximum(a, 1e-12), 0, 1), np.where(t > 1, np.clip((b - c) / np.maximum(a, 1e-12), 0, 1), s))
+    diff = p1 + s[..., None] * d1 - p2 - t_c[..., None] * d2
+    return np.linalg.norm(diff, axis=-1)

@@ -1,0 +1,60 @@
+"""Solver settings (configs/solver.toml): keyframes, factor noise, offset search, optimiser."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gipgraph.config import load_toml
+
+DEFAULT_PATH = Path(__file__).resolve().parents[2] / "configs" / "solver.toml"
+KERNELS = ("none", "huber", "cauchy", "geman_mcclure", "tukey")
+
+
+@dataclass(frozen=True)
+class RangeNoiseConfig:
+    sigma: float = 0.1  # m
+    kernel: str = "huber"
+    k: float = 1.345  # kernel parameter, in sigmas
+
+    def __post_init__(self) -> None:
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel {self.kernel!r} not one of {', '.join(KERNELS)}")
+        if self.sigma <= 0 or self.k <= 0:
+            raise ValueError("sigma and k must be > 0")
+
+
+@dataclass(frozen=True)
+class OffsetSearchConfig:
+    window_s: float = 10.0  # seconds of the start used to score candidate offsets
+    extent_m: float = 20.0  # half side of the horizontal search square
+    coarse_step_m: float = 0.5
+    bin_s: float = 0.25  # ranges are reduced to one median per pair and bin before scoring
+    refine_top: int = 8  # best coarse candidates refined by local Gauss-Newton
+    huber_m: float = 0.3  # robust scale of the score
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    keyframe_hz: float = 5.0
+    range_reduce: str = "median"  # "median": one factor per pair and keyframe; "none": every row
+    within_ranges: bool = True
+    same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", 1.345))
+    between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
+    anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
+    accel_sigma: float = 0.05  # m, second difference of roots between keyframes
+    contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
+    drift_fraction: float = 0.05  # displacement-prior sigma grows by this fraction of the distance
+    max_iterations: int = 30
+    relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
+    offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
+
+    def __post_init__(self) -> None:
+        if self.keyframe_hz <= 0:
+            raise ValueError("keyframe_hz must be > 0")
+        if self.range_reduce not in ("median", "none"):
+            raise ValueError("range_reduce must be 'median' or 'none'")
+
+
+def load_solver_config(path: str | Path | None = None) -> SolverConfig:
+    return load_toml(SolverConfig, path or DEFAULT_PATH)

@@ -1,0 +1,42 @@
+"""The one owner of (person, keyframe, variable kind) -> gtsam Key.
+
+Roots are r[p, k], sensor points s[p, k, j] (j in the sensor column order), fixed anchors a[i].
+Nothing else in the project builds raw integer keys.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+_PERSON_SHIFT = 36  # keyframes < 2^33 (with 3 bits of sensor index below them)
+
+
+def root(person: int, keyframe: int) -> int:
+    return gtsam.symbol("r", (person << _PERSON_SHIFT) | keyframe)
+
+
+def sensor(person: int, keyframe: int, j: int) -> int:
+    return gtsam.symbol("s", (person << _PERSON_SHIFT) | (keyframe << 3) | j)
+
+
+def sensor_array(person: np.ndarray, keyframe: np.ndarray, j: np.ndarray) -> list[int]:
+    """Vectorised `sensor`: gtsam's Symbol packs (chr << 56) | index into one 64-bit key."""
+    idx = (person.astype(np.uint64) << np.uint64(_PERSON_SHIFT)) | (keyframe.astype(np.uint64) << np.uint64(3)) | j.astype(np.uint64)
+    return ((np.uint64(ord("s")) << np.uint64(56)) | idx).tolist()
+
+
+def anchor(index: int) -> int:
+    return gtsam.symbol("a", index)
+
+
+def describe(key: int) -> str:
+    """Human-readable name of a key, for error messages."""
+    s = gtsam.Symbol(key)
+    idx, ch = s.index(), chr(s.chr())
+    p, rest = idx >> _PERSON_SHIFT, idx & ((1 << _PERSON_SHIFT) - 1)
+    if ch == "r":
+        return f"root[person {p}, keyframe {rest}]"
+    if ch == "s":
+        return f"sensor[person {p}, keyframe {rest >> 3}, {rest & 7}]"
+    return f"anchor[{idx}]"

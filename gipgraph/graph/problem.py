@@ -1,0 +1,169 @@
+"""Build one factor graph for N people from their priors and every UWB range.
+
+Variables per person p and keyframe k: the root r[p, k] (SMPL translation, shared frame) and,
+where ranges touch them, the sensor points s[p, k, j]. Keyframes run at `keyframe_hz` on one
+clock for everybody; the priors carry the motion between keyframes.
+
+Each range row is moved to its nearest keyframe with the prior's motion over the gap
+(d' = d - u . (dP_a - dP_b), u the unit vector between the two sensors at the initial
+estimate), then rows of one pair and keyframe are reduced to their median (config
+`range_reduce = "median"`, sigma scaled by 1.25/sqrt(n)) or kept one factor each ("none").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from factors import noise as fnoise
+from factors.priors import contact_prior, displacement_prior, gauge, offset_prior
+from factors.range import anchor_prior, sensor_range
+from factors.smoothness import second_difference
+from gipgraph.graph import keys
+from gipgraph.graph.config import RangeNoiseConfig, SolverConfig
+from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points
+
+
+@dataclass
+class Keyframes:
+    t: np.ndarray  # (K,) shared keyframe times
+    frames: list[np.ndarray]  # per person: (K,) index of the prior frame nearest each keyframe
+
+
+@dataclass
+class Problem:
+    graph: gtsam.NonlinearFactorGraph
+    initial: gtsam.Values
+    keyframes: Keyframes
+    offsets: np.ndarray  # (P, 3) initial offsets from the global search
+    range_factors: list[tuple[int, float, float]]  # (graph index, sigma, kernel k) of robust range factors
+    n_rows: int  # range rows used
+
+
+def make_keyframes(priors, hz: float) -> Keyframes:
+    t0 = max(p.t[0] for p in priors)
+    t1 = min(p.t[-1] for p in priors)
+    if t1 <= t0:
+        raise ValueError("the people's IMU streams do not overlap in time")
+    n = max(2, int(np.floor((t1 - t0) * hz)) + 1)
+    t = t0 + np.arange(n) / hz
+    t = t[t <= t1 + 1e-9]
+    frames = [np.clip(np.rint(np.interp(t, p.t, np.arange(len(p.t)))).astype(np.int64), 0, len(p.t) - 1) for p in priors]
+    return Keyframes(t, frames)
+
+
+def _initial_points(priors, offsets: np.ndarray, kf: Keyframes) -> tuple[np.ndarray, np.ndarray]:
+    """Initial roots (P, K, 3) and sensors (P, K, 6, 3) in the shared frame."""
+    roots = np.stack([p.trans[f] + o for p, o, f in zip(priors, offsets, kf.frames)])
+    sensors = np.stack([p.sensors[f] + o for p, o, f in zip(priors, offsets, kf.frames)])
+    return roots, sensors
+
+
+def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, anchors: np.ndarray):
+    """Each row at its nearest keyframe, its distance corrected for the motion over the gap."""
+    k = np.clip(np.rint(np.interp(ranges.t, kf.t, np.arange(len(kf.t)))).astype(np.int64), 0, len(kf.t) - 1)
+    da, db = np.zeros((len(ranges), 3)), np.zeros((len(ranges), 3))
+    end_a = np.zeros((len(ranges), 3))
+    end_b = np.zeros((len(ranges), 3))
+    for p, prior in enumerate(priors):
+        for side, (pp, jj, delta, end) in enumerate(((ranges.pa, ranges.ja, da, end_a), (ranges.pb, ranges.jb, db, end_b))):
+            m = pp == p
+            if m.any():
+                delta[m] = prior_points(prior, ranges.t[m], jj[m]) - prior_points(prior, kf.t[k[m]], jj[m])
+                end[m] = sensors0[p, k[m], jj[m]]
+    anc = ranges.pb == ANCHOR
+    end_b[anc] = anchors[ranges.jb[anc]] if anc.any() else end_b[anc]
+    u = end_a - end_b
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
+    return k, ranges.d - np.einsum("ki,ki->k", u, da - db)
+
+
+def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str):
+    """(rows (M, 5): pa, ja, pb, jb, keyframe; distances (M,); counts (M,))."""
+    rows = np.stack([ranges.pa, ranges.ja, ranges.pb, ranges.jb, k], axis=1)
+    if how == "none":
+        return rows, d, np.ones(len(d), dtype=np.int64)
+    return bin_medians(rows, d)
+
+
+def _range_noise(cfg: RangeNoiseConfig, count: int):
+    sigma = cfg.sigma * (1.25 / np.sqrt(count) if count > 1 else 1.0)
+    return fnoise.robust(1, sigma, cfg.kernel, cfg.k), sigma
+
+
+def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, cfg: SolverConfig) -> list:
+    """One robust RangeFactor3 per reduced row; returns (graph index, sigma, kernel k) of each."""
+    pa, ja, pb, jb, k = rows.T
+    anchor_end = pb == ANCHOR
+    key_a = keys.sensor_array(pa, k, ja)
+    key_b = keys.sensor_array(np.where(anchor_end, 0, pb), k, jb)
+    for i in np.flatnonzero(anchor_end):
+        key_b[i] = keys.anchor(int(jb[i]))
+    kind = np.where(anchor_end, 2, np.where(pa == pb, 0, 1))
+    configs = (cfg.same, cfg.between, cfg.anchor)
+    cache = {}
+    robust = []
+    start = graph.size()
+    for i, (ka, kb, d, n, c) in enumerate(zip(key_a, key_b, dists.tolist(), counts.tolist(), kind.tolist())):
+        if (c, n) not in cache:
+            cache[(c, n)] = _range_noise(configs[c], n)
+        model, sigma = cache[(c, n)]
+        graph.add(sensor_range(ka, kb, d, model))
+        robust.append((start + i, sigma, configs[c].k if configs[c].kernel != "none" else np.inf))
+    return robust
+
+
+def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig) -> None:
+    for p, prior in enumerate(priors):
+        f = kf.frames[p]
+        disp = np.diff(prior.trans[f], axis=0)  # (K-1, 3)
+        var = np.add.reduceat(prior.disp_sigma**2, f[:-1])[: len(f) - 1] if len(f) > 1 else np.zeros(0)
+        for k in range(len(f) - 1):
+            sigma = np.sqrt(var[k]) + cfg.drift_fraction * np.linalg.norm(disp[k]) + 1e-3
+            graph.add(displacement_prior(keys.root(p, k), keys.root(p, k + 1), disp[k], fnoise.isotropic(3, sigma)))
+        accel = prior.trans[f[2:]] - 2 * prior.trans[f[1:-1]] + prior.trans[f[:-2]]
+        for k in range(1, len(f) - 1):
+            graph.add(second_difference((keys.root(p, k - 1), keys.root(p, k), keys.root(p, k + 1)), accel[k - 1],
+                                        cfg.accel_sigma, (roots0[p, k - 1], roots0[p, k], roots0[p, k + 1])))
+        contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
+        for k in range(len(f) - 1):
+            for foot in range(2):
+                if prior.contacts[f[k]:f[k + 1] + 1, foot].all():
+                    graph.add(contact_prior(keys.root(p, k), keys.root(p, k + 1), prior.foot_offsets[f[k], foot],
+                                            prior.foot_offsets[f[k + 1], foot], contact_noise))
+
+
+def build_problem(priors, ranges: Ranges, offsets: np.ndarray, anchors: np.ndarray, cfg: SolverConfig) -> Problem:
+    """The whole graph and its initial values, from priors placed at `offsets`."""
+    kf = make_keyframes(priors, cfg.keyframe_hz)
+    roots0, sensors0 = _initial_points(priors, offsets, kf)
+    use = ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
+    use &= (ranges.t >= kf.t[0] - 0.5 / cfg.keyframe_hz) & (ranges.t <= kf.t[-1] + 0.5 / cfg.keyframe_hz)
+    rng_used = ranges.select(use)
+    k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
+    rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce)
+    graph = gtsam.NonlinearFactorGraph()
+    robust = _add_ranges(graph, rows, dists, counts, cfg)
+    ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])
+    needed = np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
+    for p, kk, j in needed.tolist():
+        frame = kf.frames[p][kk]
+        graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), priors[p].sensor_offsets[frame, j],
+                               fnoise.isotropic(3, float(priors[p].offset_sigma[frame, j]))))
+    _add_motion(graph, priors, kf, roots0, cfg)
+    if len(anchors):
+        for a, pos in enumerate(anchors):
+            graph.add(anchor_prior(keys.anchor(a), pos))
+    else:
+        graph.add(gauge(keys.root(0, 0), roots0[0, 0]))
+    initial = gtsam.Values()
+    for p in range(len(priors)):
+        for kk in range(len(kf.t)):
+            initial.insert(keys.root(p, kk), roots0[p, kk])
+    for p, kk, j in needed.tolist():
+        initial.insert(keys.sensor(p, kk, j), sensors0[p, kk, j])
+    for a, pos in enumerate(anchors):
+        initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
+    return Problem(graph, initial, kf, offsets, robust, int(use.sum()))

@@ -1,0 +1,100 @@
+"""The session's range table, split into person/sensor columns and moved onto prior clocks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gipgraph.constants import SENSOR_NAMES
+from gipgraph.io.errors import FileFormatError
+
+ANCHOR = -1  # person index of an anchor end
+
+
+@dataclass
+class Ranges:
+    """Range rows with both ends resolved: person index (ANCHOR for anchors) and sensor/anchor index."""
+
+    t: np.ndarray  # (K,)
+    pa: np.ndarray  # (K,) person of end a
+    ja: np.ndarray  # (K,) sensor column of end a (anchor index if pa == ANCHOR)
+    pb: np.ndarray
+    jb: np.ndarray
+    d: np.ndarray  # (K,) metres
+
+    def select(self, mask: np.ndarray) -> "Ranges":
+        return Ranges(*(getattr(self, f)[mask] for f in ("t", "pa", "ja", "pb", "jb", "d")))
+
+    @property
+    def between(self) -> np.ndarray:
+        return (self.pa != self.pb) & (self.pa != ANCHOR) & (self.pb != ANCHOR)
+
+    @property
+    def within(self) -> np.ndarray:
+        return (self.pa == self.pb) & (self.pa != ANCHOR)
+
+    @property
+    def to_anchor(self) -> np.ndarray:
+        return (self.pa == ANCHOR) | (self.pb == ANCHOR)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def resolve_ranges(session, ids: list[str], anchor_names: list[str], source: object = "<session>") -> Ranges:
+    """Rows touching only the tracked people (and anchors); anchor ends are put in column b."""
+    column = {}
+    for i, name in enumerate(session.uwb.sensors):
+        owner, _, s = name.partition("/")
+        if owner == "anchor":
+            column[i] = (ANCHOR, anchor_names.index(s))
+        elif owner in ids:
+            column[i] = (ids.index(owner), SENSOR_NAMES.index(s))
+    u = session.uwb
+    keep = np.array([int(a) in column and int(b) in column for a, b in zip(u.a, u.b)], dtype=bool) if len(u.t) else np.zeros(0, bool)
+    a, b = u.a[keep], u.b[keep]
+    ends_a = np.array([column[int(x)] for x in a]).reshape(-1, 2)
+    ends_b = np.array([column[int(x)] for x in b]).reshape(-1, 2)
+    swap = ends_a[:, 0] == ANCHOR
+    ends_a[swap], ends_b[swap] = ends_b[swap].copy(), ends_a[swap].copy()
+    r = Ranges(u.t[keep].astype(np.float64), ends_a[:, 0], ends_a[:, 1], ends_b[:, 0], ends_b[:, 1], u.d[keep].astype(np.float64))
+    _check_connected(r, ids, source)
+    return r
+
+
+def _check_connected(r: Ranges, ids: list[str], source: object) -> None:
+    """Every tracked person needs ranges to another person (or an anchor) to be placed."""
+    for p, pid in enumerate(ids):
+        linked = ((r.pa == p) | (r.pb == p)) & (r.between | r.to_anchor)
+        if len(ids) > 1 and not linked.any():
+            raise FileFormatError(source, "/uwb", f"person {pid!r} has no ranges to another person or anchor; cannot place them")
+
+
+def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:
+    """Prior sensor positions (own frame) at arbitrary times: (K, 3), linear in time."""
+    pts = prior.sensors  # (N, 6, 3)
+    f = np.interp(times, prior.t, np.arange(len(prior.t)))
+    i0 = np.clip(np.floor(f).astype(np.int64), 0, max(len(prior.t) - 2, 0))
+    w = np.clip(f - i0, 0.0, 1.0)[:, None]
+    i1 = np.minimum(i0 + 1, len(prior.t) - 1)
+    return pts[i0, sensors] * (1 - w) + pts[i1, sensors] * w
+
+
+def bin_medians(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Median of values per distinct key row: (unique keys, medians, counts)."""
+    if len(values) == 0:
+        return keys[:0], values[:0], np.zeros(0, dtype=np.int64)
+    order = np.lexsort(keys.T[::-1])
+    k, v = keys[order], values[order]
+    new = np.ones(len(k), dtype=bool)
+    new[1:] = np.any(k[1:] != k[:-1], axis=1)
+    starts = np.flatnonzero(new)
+    counts = np.diff(np.append(starts, len(k)))
+    # Medians per group: sort values within groups (groups are contiguous after lexsort).
+    group = np.cumsum(new) - 1
+    o2 = np.lexsort((v, group))
+    v_sorted = v[o2]
+    lo = starts + (counts - 1) // 2
+    hi = starts + counts // 2
+    return k[starts], 0.5 * (v_sorted[lo] + v_sorted[hi]), counts

@@ -1,0 +1,82 @@
+"""Batch solve: global offset search, then Levenberg-Marquardt on the whole graph."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from gipgraph.graph import keys
+from gipgraph.graph.config import SolverConfig
+from gipgraph.graph.offsets import initial_offsets
+from gipgraph.graph.problem import Problem, build_problem
+from gipgraph.graph.ranges import Ranges
+
+
+@dataclass
+class Solution:
+    """Per person, on the prior's own frames: trans (N, 3) and its covariance (N, 3, 3) or None."""
+
+    trans: list[np.ndarray]
+    trans_cov: list[np.ndarray | None]
+    offsets: np.ndarray  # (P, 3) from the global search
+    stats: dict = field(default_factory=dict)
+
+
+def _to_frames(prior, frames: np.ndarray, kf_t: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """Prior motion between keyframes plus the solved correction, interpolated in time."""
+    corr = roots - prior.trans[frames]  # (K, 3)
+    return prior.trans + np.stack([np.interp(prior.t, kf_t, corr[:, i]) for i in range(3)], axis=1)
+
+
+def _covariances(problem: Problem, result: gtsam.Values, n_people: int) -> list[np.ndarray] | None:
+    try:
+        marginals = gtsam.Marginals(problem.graph, result)
+    except RuntimeError:
+        return None
+    kcount = len(problem.keyframes.t)
+    return [np.stack([marginals.marginalCovariance(keys.root(p, k)) for k in range(kcount)]) for p in range(n_people)]
+
+
+def _count_outliers(problem: Problem, result: gtsam.Values) -> int:
+    """Range factors whose whitened residual lies beyond their kernel's threshold."""
+    n = 0
+    for idx, sigma, k in problem.range_factors:
+        f = problem.graph.at(idx)
+        r = abs(float(f.unwhitenedError(result)[0]))
+        n += int(r / sigma > k)
+    return n
+
+
+def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
+                covariance: bool = True) -> Solution:
+    """Offsets by global search, then LM over all people; trans mapped back to every frame."""
+    t0 = time.perf_counter()
+    offsets = initial_offsets(priors, ranges, anchors, cfg.offsets)
+    t1 = time.perf_counter()
+    problem = build_problem(priors, ranges, offsets, anchors, cfg)
+    t2 = time.perf_counter()
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(cfg.max_iterations)
+    params.setRelativeErrorTol(cfg.relative_error_tol)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, problem.initial, params)
+    result = optimizer.optimize()
+    t3 = time.perf_counter()
+    kf = problem.keyframes
+    roots = [np.stack([result.atPoint3(keys.root(p, k)) for k in range(len(kf.t))]) for p in range(len(priors))]
+    trans = [_to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
+    covs_kf = _covariances(problem, result, len(priors)) if covariance else None
+    covs = [None] * len(priors)
+    if covs_kf is not None:
+        for p, pr in enumerate(priors):
+            nearest = np.clip(np.rint(np.interp(pr.t, kf.t, np.arange(len(kf.t)))).astype(int), 0, len(kf.t) - 1)
+            covs[p] = covs_kf[p][nearest]
+    t4 = time.perf_counter()
+    stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
+             "graph_s": t3 - t0, "iterations": optimizer.iterations(), "factors": problem.graph.size(),
+             "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
+             "range_factors": len(problem.range_factors), "outliers": int(_count_outliers(problem, result)),
+             "error_initial": problem.graph.error(problem.initial), "error_final": problem.graph.error(result)}
+    return Solution(trans, covs, offsets, stats)

@@ -1,0 +1,101 @@
+"""Per-person priors: what the individual estimator hands to the graph.
+
+One interface, two sources: `oracle` (the session's ground truth passed through a prior-noise
+model, for studying the graph alone) and `network` (the S4 estimator, added by the network work).
+A prior lives in its own frame: translation starts at 0; orientations share the world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gipgraph.constants import FOOT_JOINTS
+
+
+@dataclass
+class PersonPrior:
+    id: str
+    t: np.ndarray  # (N,) seconds, the person's IMU clock
+    pose: np.ndarray  # (N, 24, 3) axis-angle, world root orientation
+    trans: np.ndarray  # (N, 3) integrated root translation, trans[0] = 0
+    sensor_offsets: np.ndarray  # (N, 6, 3) sensor minus root, world frame
+    offset_sigma: np.ndarray  # (N, 6) metres
+    disp_sigma: np.ndarray  # (N,) metres, per-frame sigma of the root displacement into frame n
+    contacts: np.ndarray  # (N, 2) bool, left/right foot on the ground
+    foot_offsets: np.ndarray  # (N, 2, 3) foot minus root, world frame
+
+    @property
+    def sensors(self) -> np.ndarray:
+        """(N, 6, 3) prior sensor positions in the person's own frame."""
+        return self.trans[:, None] + self.sensor_offsets
+
+
+@dataclass(frozen=True)
+class PriorNoise:
+    """How bad the oracle is made, to be as bad as a real inertial estimator."""
+
+    offset_sigma: float = 0.03  # m, temporally correlated noise on sensor and foot offsets
+    offset_tau_s: float = 1.0  # correlation time of that noise
+    vel_white: float = 0.05  # m/s per axis, white noise on the root velocity
+    scale_drift: float = 0.02  # per horizontal axis: constant velocity error as a fraction of speed
+    drift_walk: float = 0.005  # per sqrt(s): random walk of that fraction
+    contact_flip: float = 0.05  # fraction of frames whose contact label is flipped
+    contact_speed: float = 0.1  # m/s: a foot slower than this is in contact (truth labels)
+
+
+def _ar1(shape: tuple, sigma: float, tau_s: float, fps: float, rng: np.random.Generator) -> np.ndarray:
+    """Stationary AR(1) noise along axis 0 with std sigma and correlation time tau_s."""
+    a = np.exp(-1.0 / (tau_s * fps))
+    e = rng.normal(0.0, sigma * np.sqrt(1 - a * a), size=shape)
+    out = np.empty(shape)
+    out[0] = rng.normal(0.0, sigma, size=shape[1:])
+    for i in range(1, shape[0]):
+        out[i] = a * out[i - 1] + e[i]
+    return out
+
+
+def oracle_prior(pid: str, t: np.ndarray, pose: np.ndarray, trans: np.ndarray, betas: np.ndarray,
+                 noise: PriorNoise, rng: np.random.Generator, body) -> PersonPrior:
+    """Truth -> prior: noisy offsets, drifting velocity, flipped contacts."""
+    n = len(t)
+    fps = 1.0 / float(np.median(np.diff(t)))
+    st = body.forward_np(pose, trans, betas, mesh=False)
+    root = st.joints[:, 0]
+    offsets = st.sensors - root[:, None] + _ar1((n, 6, 3), noise.offset_sigma, noise.offset_tau_s, fps, rng)
+    feet = st.joints[:, list(FOOT_JOINTS)]
+    foot_offsets = feet - root[:, None] + _ar1((n, 2, 3), noise.offset_sigma, noise.offset_tau_s, fps, rng)
+    vel = np.gradient(root, t, axis=0)
+    speed = np.linalg.norm(vel[:, :2], axis=1, keepdims=True)
+    drift = noise.scale_drift * rng.normal(size=(1, 3)) + np.cumsum(
+        rng.normal(0.0, noise.drift_walk / np.sqrt(fps), size=(n, 3)), axis=0)
+    drift[:, 2] = 0.0  # height is held by the ground; the drift is horizontal
+    vel_prior = vel + speed * drift + rng.normal(0.0, noise.vel_white, size=(n, 3))
+    disp = np.zeros((n, 3))
+    disp[1:] = 0.5 * (vel_prior[1:] + vel_prior[:-1]) * np.diff(t)[:, None]
+    foot_speed = np.linalg.norm(np.gradient(feet, t, axis=0), axis=2)
+    contacts = (foot_speed < noise.contact_speed) ^ (rng.uniform(size=(n, 2)) < noise.contact_flip)
+    root_to_trans = trans - root  # constant for a given shape; keeps SMPL's trans convention
+    prior_trans = np.cumsum(disp, axis=0)
+    return PersonPrior(
+        id=pid, t=t, pose=pose, trans=prior_trans + (root_to_trans - root_to_trans[0]),
+        sensor_offsets=offsets - root_to_trans[:, None], offset_sigma=np.full((n, 6), noise.offset_sigma),
+        disp_sigma=np.full(n, noise.vel_white / fps), contacts=contacts,
+        foot_offsets=foot_offsets - root_to_trans[:, None],
+    )
+
+
+def oracle_priors(session, noise: PriorNoise, seed: int, body) -> list[PersonPrior]:
+    """Oracle priors of every person in the session (each must carry truth)."""
+    from gipgraph.io.errors import FileFormatError
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for p in session.people:
+        if p.truth is None:
+            raise FileFormatError("<session>", f"/people/{p.id}/truth", "missing: --prior oracle needs ground truth")
+        idx = np.clip(np.searchsorted(p.truth.t, p.t), 0, len(p.truth.t) - 1)
+        out.append(oracle_prior(p.id, p.t, p.truth.pose[idx].astype(np.float64), p.truth.trans[idx].astype(np.float64),
+                                p.truth.betas.astype(np.float64), noise, rng, body))
+    return out

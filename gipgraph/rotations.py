@@ -1,0 +1,68 @@
+"""Rotation conversions in numpy (quaternions are (w, x, y, z), as in the files).
+
+Thin wrappers over scipy's Rotation so that the scalar-first convention is written once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+
+def aa_to_matrix(aa: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle -> (..., 3, 3) rotation matrices."""
+    aa = np.asarray(aa, dtype=np.float64)
+    return Rotation.from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(*aa.shape[:-1], 3, 3)
+
+
+def matrix_to_aa(mat: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 3) axis-angle."""
+    mat = np.asarray(mat, dtype=np.float64)
+    return Rotation.from_matrix(mat.reshape(-1, 3, 3)).as_rotvec().reshape(*mat.shape[:-2], 3)
+
+
+def matrix_to_quat(mat: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 4) quaternions (w, x, y, z) with w >= 0."""
+    mat = np.asarray(mat, dtype=np.float64)
+    q = Rotation.from_matrix(mat.reshape(-1, 3, 3)).as_quat(scalar_first=True)
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q.reshape(*mat.shape[:-2], 4)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 4) (w, x, y, z) -> (..., 3, 3)."""
+    q = np.asarray(q, dtype=np.float64)
+    return Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(*q.shape[:-1], 3, 3)
+
+
+def rot_z(yaw: np.ndarray) -> np.ndarray:
+    """(...,) yaw angles -> (..., 3, 3) rotations about world z."""
+    yaw = np.asarray(yaw, dtype=np.float64)
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.zeros(yaw.shape + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def geodesic_deg(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
+    """Angle of r1^T r2 in degrees for (..., 3, 3) stacks."""
+    rel = np.einsum("...ji,...jk->...ik", r1, r2)
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def global_rotations(local: np.ndarray, parents: tuple[int, ...]) -> np.ndarray:
+    """(N, J, 3, 3) local joint rotations -> global, walking the kinematic tree."""
+    out = np.empty_like(local)
+    for j, p in enumerate(parents):
+        out[:, j] = local[:, j] if p < 0 else out[:, p] @ local[:, j]
+    return out
+
+
+def resample_rotvecs(t_src: np.ndarray, aa: np.ndarray, t_dst: np.ndarray) -> np.ndarray:
+    """Slerp (T, J, 3) axis-angle rotations from times t_src to t_dst (inside t_src's span)."""
+    out = np.empty((len(t_dst),) + aa.shape[1:])
+    for j in range(aa.shape[1]):
+        out[:, j] = Slerp(t_src, Rotation.from_rotvec(aa[:, j]))(t_dst).as_rotvec()
+    return out

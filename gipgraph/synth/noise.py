@@ -1,0 +1,69 @@
+"""Sensor noise models (IMU and UWB), loaded from TOML presets in configs/noise/."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gipgraph.config import ConfigError, load_toml
+
+PRESET_DIR = Path(__file__).resolve().parents[2] / "configs" / "noise"
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    acc_white: float = 0.0  # m/s^2, per axis, per sample
+    acc_bias: float = 0.0  # m/s^2, std of a constant per-sensor bias
+    ori_jitter_deg: float = 0.0  # std of a per-sample random rotation angle
+    heading_drift_deg_per_min: float = 0.0  # std of the yaw random walk after one minute
+
+    def __post_init__(self) -> None:
+        for name in ("acc_white", "acc_bias", "ori_jitter_deg", "heading_drift_deg_per_min"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+
+
+@dataclass(frozen=True)
+class RangeNoise:
+    """Noise of one pair type (same-person or between-person)."""
+
+    sigma: float = 0.0  # m, Gaussian noise in line of sight
+    nlos_bias_mean: float = 0.0  # m, mean of the exponential positive bias when the path is blocked
+    nlos_sigma: float = 0.0  # m, extra Gaussian noise when blocked
+    dropout: float = 0.0  # probability that a scheduled ranging event is missing
+
+    def __post_init__(self) -> None:
+        if min(self.sigma, self.nlos_bias_mean, self.nlos_sigma) < 0 or not 0 <= self.dropout < 1:
+            raise ValueError("sigmas and biases must be >= 0 and dropout in [0, 1)")
+
+
+@dataclass(frozen=True)
+class UwbNoise:
+    rate_hz: float = 40.0  # ranging events per second and pair
+    timing_jitter_s: float = 0.0  # std of each event's time around its slot
+    max_range_m: float = 30.0  # rows beyond this distance are not reported
+    body_radius_scale: float = 1.0  # capsule radii used to decide NLOS, relative to the body's
+    same: RangeNoise = field(default_factory=RangeNoise)
+    between: RangeNoise = field(default_factory=RangeNoise)
+
+    def __post_init__(self) -> None:
+        if self.rate_hz <= 0 or self.max_range_m <= 0:
+            raise ValueError("rate_hz and max_range_m must be > 0")
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    name: str = "clean"
+    imu: ImuNoise = field(default_factory=ImuNoise)
+    uwb: UwbNoise = field(default_factory=UwbNoise)
+
+
+def load_noise(spec: str) -> NoiseModel:
+    """A preset name (`clean`, `gipdb`) or a path to a TOML file."""
+    path = Path(spec)
+    if not spec.endswith(".toml"):
+        path = PRESET_DIR / f"{spec}.toml"
+        if not path.is_file():
+            known = ", ".join(sorted(p.stem for p in PRESET_DIR.glob("*.toml")))
+            raise ConfigError(f"--noise {spec}: unknown preset (known: {known}, or a .toml file)")
+    return load_toml(NoiseModel, path)

@@ -1,0 +1,46 @@
+"""From motion to a session: body FK, IMU and UWB synthesis for every person on one clock."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gipgraph.constants import SENSOR_NAMES
+from gipgraph.io.session import PersonData, Session, Truth, UwbTable
+from gipgraph.motion.types import Motion
+from gipgraph.synth.imu import synthesize_imu
+from gipgraph.synth.noise import NoiseModel
+from gipgraph.synth.uwb import RangeRows, synthesize_ranges
+
+
+def common_length(motions: list[Motion]) -> int:
+    """Frames that all motions share (they must have one frame rate)."""
+    rates = {m.fps for m in motions}
+    if len(rates) != 1:
+        raise ValueError(f"motions have different frame rates {sorted(rates)}; resample them first")
+    return min(m.n_frames for m in motions)
+
+
+def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=None,
+                     ids: list[str] | None = None) -> tuple[Session, RangeRows]:
+    """Session of all motions (cut to their common length), plus the range rows with truth/NLOS flags."""
+    from gipgraph.body import load_body_model
+
+    if not motions:
+        raise ValueError("simulate needs at least one motion")
+    body = body or load_body_model()
+    rng = np.random.default_rng(seed)
+    n = common_length(motions)
+    fps = motions[0].fps
+    ids = ids or [f"p{k + 1}" for k in range(len(motions))]
+    t = np.arange(n) / fps
+    people, points, joints = [], [], []
+    for pid, m in zip(ids, motions):
+        st = body.forward_np(m.pose[:n], m.trans[:n], m.betas, mesh=False)
+        ori, acc = synthesize_imu(st.sensor_rots, st.sensors, fps, noise.imu, rng)
+        truth = Truth(t.copy(), m.pose[:n], m.trans[:n], m.betas)
+        people.append(PersonData(pid, t.copy(), ori, acc, truth))
+        points.append(st.sensors)
+        joints.append(st.joints)
+    rows = synthesize_ranges(np.concatenate(points, axis=1), np.stack(joints, axis=1), fps, noise.uwb, rng)
+    sensors = [f"{pid}/{s}" for pid in ids for s in SENSOR_NAMES]
+    return Session(people, UwbTable(rows.t, rows.a, rows.b, rows.d, sensors)), rows

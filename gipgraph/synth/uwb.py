@@ -1,0 +1,114 @@
+"""UWB range synthesis: every sensor pair, scheduled at its own slots, with NLOS through bodies."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+
+from gipgraph.geometry import BODY_CAPSULES, point_segment_distance, segment_segment_distance
+from gipgraph.synth.noise import RangeNoise, UwbNoise
+
+TRIM_M = 0.06  # the first and last 6 cm of a path: the sensors sit on (or just inside) the capsules
+
+
+@dataclass
+class RangeRows:
+    """One row per ranging event: time, sensor indices (global columns), distance, flags."""
+
+    t: np.ndarray  # (K,) float64
+    a: np.ndarray  # (K,) int32
+    b: np.ndarray  # (K,) int32
+    d: np.ndarray  # (K,) float32, measured
+    d_true: np.ndarray  # (K,) float64
+    nlos: np.ndarray  # (K,) bool
+
+
+def sensor_pairs(n_people: int, n_sensors: int = 6) -> np.ndarray:
+    """(M, 2) global sensor indices: all within-person pairs, then all between-person pairs."""
+    within = [(p * n_sensors + i, p * n_sensors + j) for p in range(n_people)
+              for i, j in combinations(range(n_sensors), 2)]
+    between = [(p * n_sensors + i, q * n_sensors + j) for p, q in combinations(range(n_people), 2)
+               for i in range(n_sensors) for j in range(n_sensors)]
+    return np.array(within + between, dtype=np.int32).reshape(-1, 2)
+
+
+def _interp(points: np.ndarray, times: np.ndarray, fps: float, idx: np.ndarray) -> np.ndarray:
+    """Linear interpolation of points (T, G, 3) at times (K,) for columns idx (K,)."""
+    f = np.clip(times * fps, 0.0, len(points) - 1.0)
+    i0 = np.minimum(np.floor(f).astype(np.int64), len(points) - 2)
+    w = (f - i0)[:, None]
+    return points[i0, idx] * (1 - w) + points[i0 + 1, idx] * w
+
+
+def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(K,) whether the path pa->pb (trimmed at both ends) passes through any capsule.
+
+    capsules: (K, P, C, 2, 3) capsule end points of P people at the events' times; radii (C,).
+    People far from the path are skipped before the exact segment-capsule test.
+    """
+    direction = pb - pa
+    length = np.linalg.norm(direction, axis=1, keepdims=True)
+    trim = np.minimum(TRIM_M, 0.45 * length) / np.maximum(length, 1e-9)
+    s0, s1 = pa + trim * direction, pb - trim * direction
+    out = np.zeros(len(pa), dtype=bool)
+    for q in range(capsules.shape[1]):
+        centre = capsules[:, q, 0, 0]  # pelvis end of the first capsule
+        near = point_segment_distance(centre, s0, s1) < 1.2
+        if not near.any():
+            continue
+        caps = capsules[near, q]  # (k, C, 2, 3)
+        d = segment_segment_distance(s0[near, None], s1[near, None], caps[:, :, 0], caps[:, :, 1])
+        out[near] |= (d < radii[None]).any(axis=1)
+    return out
+
+
+def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise, rng: np.random.Generator) -> np.ndarray:
+    d = d_true + rng.normal(0.0, noise.sigma, size=d_true.shape)
+    k = int(nlos.sum())
+    if k:
+        bias = rng.exponential(noise.nlos_bias_mean, size=k) if noise.nlos_bias_mean > 0 else 0.0
+        d[nlos] += bias + rng.normal(0.0, noise.nlos_sigma, size=k)
+    return np.maximum(d, 0.01)
+
+
+def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise: UwbNoise,
+                      rng: np.random.Generator, n_sensors: int = 6) -> RangeRows:
+    """Ranges between all sensors of all people.
+
+    points: (T, P*6, 3) sensor positions; joints: (T, P, 24, 3), on one clock at `fps`.
+    Each pair ranges at rate_hz from its own random phase; events are dropped at random and
+    beyond max_range_m. Rows come out sorted by time.
+    """
+    n_frames, n_people = joints.shape[0], joints.shape[1]
+    duration = (n_frames - 1) / fps
+    pairs = sensor_pairs(n_people, n_sensors)
+    slots = np.arange(0.0, duration * noise.rate_hz) / noise.rate_hz  # (S,)
+    phase = rng.uniform(0.0, 1.0 / noise.rate_hz, size=len(pairs))
+    t = (slots[None, :] + phase[:, None]).ravel()
+    t = t + rng.normal(0.0, noise.timing_jitter_s, size=t.shape) if noise.timing_jitter_s > 0 else t
+    pair_id = np.repeat(np.arange(len(pairs)), len(slots))
+    keep = (t >= 0) & (t <= duration)
+    t, pair_id = t[keep], pair_id[keep]
+    a, b = pairs[pair_id, 0], pairs[pair_id, 1]
+    same = (a // n_sensors) == (b // n_sensors)
+    drop = rng.uniform(size=len(t)) < np.where(same, noise.same.dropout, noise.between.dropout)
+    t, a, b, same = t[~drop], a[~drop], b[~drop], same[~drop]
+    pa, pb = _interp(points, t, fps, a), _interp(points, t, fps, b)
+    d_true = np.linalg.norm(pa - pb, axis=1)
+    ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
+    radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
+    frame = np.clip(np.rint(t * fps).astype(np.int64), 0, n_frames - 1)
+    nlos = np.zeros(len(t), dtype=bool)
+    for s in range(0, len(t), 200_000):  # chunks bound the memory of the capsule test
+        sl = slice(s, s + 200_000)
+        nlos[sl] = blocked(pa[sl], pb[sl], joints[frame[sl]][:, :, ends], radii)
+    d = np.empty(len(t))
+    d[same] = _measure(d_true[same], nlos[same], noise.same, rng)
+    d[~same] = _measure(d_true[~same], nlos[~same], noise.between, rng)
+    keep = d_true <= noise.max_range_m
+    order = np.argsort(t[keep], kind="stable")
+    sel = lambda x: x[keep][order]
+    return RangeRows(sel(t), sel(a).astype(np.int32), sel(b).astype(np.int32), sel(d).astype(np.float32),
+                     sel(d_true), sel(nlos))
