@@ -149,9 +149,13 @@ def _load_cached(path: str | None) -> BodyModel:
     if p.suffix == ".npz":
         from smplx.utils import Struct
 
-        struct = Struct(**dict(np.load(p, allow_pickle=True)))
-        return BodyModel(_smplx_model(struct), np.array(SMPL_SENSOR_VERTICES), str(p))
-    return BodyModel(_smplx_model(path=str(p)), np.array(SMPL_SENSOR_VERTICES), str(p))
+        smpl = _smplx_model(Struct(**dict(np.load(p, allow_pickle=True))))
+    else:
+        smpl = _smplx_model(path=str(p))  # SMPL's .pkl (the original files need chumpy installed)
+    n_verts = smpl.v_template.shape[0]
+    if n_verts <= max(SMPL_SENSOR_VERTICES):
+        raise ValueError(f"{path}: {n_verts} vertices; an SMPL model has 6890 (sensor vertex ids up to {max(SMPL_SENSOR_VERTICES)})")
+    return BodyModel(smpl, np.array(SMPL_SENSOR_VERTICES), str(p))
 
 
 def load_body_model(path: str | os.PathLike | None = None) -> BodyModel:

@@ -40,11 +40,11 @@ class SolverConfig:
     range_reduce: str = "median"  # "median": one factor per pair and keyframe; "none": every row
     within_ranges: bool = True
     same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", 1.345))
-    between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
+    between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "geman_mcclure", 1.0))
     anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
     accel_sigma: float = 0.05  # m, second difference of roots between keyframes
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
-    drift_fraction: float = 0.05  # displacement-prior sigma grows by this fraction of the distance
+    drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
     max_iterations: int = 30
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)

@@ -1,0 +1,68 @@
+"""`gipgraph bench`: solve time and peak memory against sequence length and people.
+
+Each cell simulates one procedural session (gipdb noise, oracle prior), then solves it with
+every method in a fresh child process, so peak memory (ru_maxrss) is the method's own.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import resource
+import tempfile
+from pathlib import Path
+
+from gipgraph.cli.tables import table
+
+
+def _solve_child(session_path: str, method: str, queue) -> None:
+    import time
+
+    from gipgraph.body import load_body_model
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.io.session import read_session
+    from gipgraph.pipeline import Method, make_priors, solve
+    from gipgraph.runtime import configure_torch
+
+    configure_torch()
+    session = read_session(session_path)
+    priors = make_priors(session, "oracle", 0, load_body_model(), session_path)
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t = time.perf_counter()
+    report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
+    wall = time.perf_counter() - t
+    queue.put({"graph_s": report.stats.get("graph_s", wall), "wall_s": wall,
+               "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+               "delta_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024.0,
+               "ranges": report.stats.get("ranges_used")})
+
+
+def _run_child(session_path: str, method: str) -> dict:
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_solve_child, args=(session_path, method, queue))
+    proc.start()
+    out = queue.get()
+    proc.join()
+    return out
+
+
+def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int) -> str:
+    from gipgraph.io.session import write_session
+    from gipgraph.motion import generate_scene
+    from gipgraph.synth import load_noise, simulate_session
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in people:
+            for length in lengths:
+                path = str(Path(tmp) / f"s{n}_{length}.h5")
+                session, _ = simulate_session(generate_scene(n, length, seed, room_m=10.0 + n), load_noise("gipdb"), seed)
+                write_session(session, path)
+                cells = {m: _run_child(path, m) for m in methods}
+                row = [n, length, cells[methods[0]]["ranges"]]
+                for m in methods:
+                    row += [cells[m]["graph_s"], cells[m]["peak_mb"]]
+                rows.append(row)
+    headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB")]
+    return "Solve time (graph part) and peak resident memory, oracle prior, gipdb noise\n" + table(headers, rows, digits=3)

@@ -1,0 +1,55 @@
+"""`gipgraph demo`: a built-in two-person scene, simulated, solved, evaluated and plotted.
+
+Runs on the generated stand-in body model (not SMPL) and the oracle prior: the network prior
+is not shipped yet.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gipgraph.cli import commands
+
+
+def run_demo(out_dir: str) -> str:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    session, lines = str(out / "session.h5"), []
+    lines.append(commands.simulate([], 2, 30.0, "gipdb", 7, session, 10.0))
+    for method in ("graph", "lbfgs", "none"):
+        result = str(out / f"result_{method}.h5")
+        lines.append(commands.solve_file(session, result, None, "oracle", method, None, 0))
+        lines.append(commands.evaluate_files(result, session, str(out / f"metrics_{method}.json")))
+    plot = out / "trajectories.png"
+    plot_results(session, [str(out / f"result_{m}.h5") for m in ("graph", "lbfgs", "none")], plot)
+    lines.append(f"plot: {plot}\n(body model: generated stand-in, not SMPL; prior: oracle = truth + prior noise)")
+    return "\n\n".join(lines)
+
+
+def plot_results(session_path: str, result_paths: list[str], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gipgraph.io.result import read_result
+    from gipgraph.io.session import read_session
+
+    session = read_session(session_path)
+    fig, axes = plt.subplots(1, len(result_paths), figsize=(5 * len(result_paths), 5), squeeze=False)
+    for ax, path in zip(axes[0], result_paths):
+        res = read_result(path)
+        first = res.people[0]
+        shift = session.people[0].truth.trans[0] - first.trans[0]
+        for k, (p, s) in enumerate(zip(res.people, session.people)):
+            c = f"C{k}"
+            ax.plot(s.truth.trans[:, 0], s.truth.trans[:, 1], color=c, lw=1, ls="--", label=f"{p.id} truth")
+            ax.plot(p.trans[:, 0] + shift[0], p.trans[:, 1] + shift[1], color=c, lw=1.5, label=f"{p.id} {res.method}")
+        ax.set_title(f"--method {res.method}")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=80)
+    plt.close(fig)

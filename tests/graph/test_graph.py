@@ -1,0 +1,71 @@
+import numpy as np
+import pytest
+
+from gipgraph.graph.config import OffsetSearchConfig, load_solver_config
+from gipgraph.graph.offsets import search_offset
+from gipgraph.graph.ranges import bin_medians, resolve_ranges
+from gipgraph.io.errors import FileFormatError
+from gipgraph.pipeline import Method, make_priors, solve
+from gipgraph.priors import PriorNoise
+
+
+def _rel_rmse(trans, session):
+    tt = [p.truth.trans for p in session.people]
+    rel = (trans[1] - trans[0]) - (tt[1] - tt[0])
+    return float(np.sqrt(np.mean(np.sum(rel**2, axis=1))))
+
+
+def test_bin_medians():
+    keys = np.array([[1, 0], [0, 1], [1, 0], [1, 0], [0, 1]])
+    k, med, n = bin_medians(keys, np.array([3.0, 10.0, 1.0, 2.0, 20.0]))
+    assert k.tolist() == [[0, 1], [1, 0]] and med.tolist() == [15.0, 2.0] and n.tolist() == [2, 3]
+
+
+@pytest.mark.parametrize("sep", [0.5, 3.0, 15.0])
+def test_offset_search_finds_the_true_offset(sep, rng):
+    # a person walking a curve, the other standing still `sep` metres away: 36 sensor pairs
+    t = np.linspace(0, 10, 41)
+    own = np.stack([np.cos(t / 3), np.sin(t / 3), np.zeros_like(t)], 1)[:, None] + rng.normal(0, 0.2, (1, 6, 3))
+    true = np.array([sep, 0.7 * sep, 0.05])
+    other = rng.normal(0, 0.2, (1, 6, 3)) + 0 * own
+    own_pts = np.repeat(own, 6, axis=1).reshape(-1, 3)
+    other_pts = np.tile(other, (1, 6, 1)).reshape(len(t), 36, 3).reshape(-1, 3)
+    d = np.linalg.norm(own_pts + true - other_pts, axis=1) + rng.normal(0, 0.05, len(own_pts))
+    found = search_offset(own_pts, other_pts, d, OffsetSearchConfig())
+    np.testing.assert_allclose(found, true, atol=0.1)
+
+
+def test_graph_beats_the_prior_and_lbfgs(gipdb_session, body):
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    cfg = load_solver_config()
+    graph = solve(session, priors, Method.GRAPH, cfg)
+    drift = solve(session, priors, Method.NONE, cfg)
+    lbfgs = solve(session, priors, Method.LBFGS, cfg)
+    rel = {name: _rel_rmse([p.trans for p in r.result.people], session)
+           for name, r in (("graph", graph), ("none", drift), ("lbfgs", lbfgs))}
+    assert rel["graph"] < 0.12
+    assert rel["graph"] < rel["lbfgs"] and rel["graph"] < rel["none"]
+    cov = graph.result.people[1].trans_cov
+    assert cov is not None and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_a_person_without_ranges_is_named(gipdb_session):
+    import copy
+
+    session = copy.deepcopy(gipdb_session[0])
+    keep = np.array([(session.uwb.a[i] // 6) == (session.uwb.b[i] // 6) for i in range(len(session.uwb.t))])
+    for f in ("t", "a", "b", "d"):
+        setattr(session.uwb, f, getattr(session.uwb, f)[keep])
+    with pytest.raises(FileFormatError, match="person 'p1' has no ranges to another person"):
+        resolve_ranges(session, session.ids, [], "s.h5")
+
+
+def test_oracle_prior_drifts_like_an_inertial_estimator(gipdb_session, body):
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    p, truth = priors[0], session.people[0].truth
+    travelled = np.sum(np.linalg.norm(np.diff(truth.trans[:, :2], axis=0), axis=1))
+    end_err = np.linalg.norm((p.trans[-1] - p.trans[0]) - (truth.trans[-1] - truth.trans[0]))
+    assert 0.002 * travelled < end_err < 0.15 * travelled + 0.1
+    assert 0.0 < PriorNoise().contact_flip < 0.1

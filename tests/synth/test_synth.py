@@ -1,0 +1,98 @@
+import numpy as np
+import pytest
+
+from gipgraph.geometry import point_segment_distance, segment_segment_distance
+from gipgraph.io.session import read_session, write_session
+from gipgraph.synth import load_noise, simulate_session
+from gipgraph.synth.imu import second_difference_acc, synthesize_imu
+from gipgraph.synth.noise import ImuNoise, UwbNoise
+from gipgraph.synth.uwb import blocked, sensor_pairs, synthesize_ranges
+
+
+def test_acceleration_of_rest_is_zero_and_constant_acceleration_is_exact():
+    t = np.arange(100) / 60.0
+    rest = np.ones((100, 6, 3))
+    np.testing.assert_allclose(second_difference_acc(rest, 60.0), 0.0, atol=1e-9)
+    a = np.array([0.3, -1.2, 2.0])
+    moving = rest + 0.5 * a * t[:, None, None] ** 2
+    np.testing.assert_allclose(second_difference_acc(moving, 60.0), np.broadcast_to(a, moving.shape), atol=1e-6)
+
+
+def test_orientations_round_trip_through_the_file(tmp_path, scene, body):
+    session, _ = simulate_session(scene, load_noise("clean"), 0, body=body)
+    write_session(session, tmp_path / "s.h5")
+    back = read_session(tmp_path / "s.h5")
+    st = body.forward_np(scene[0].pose, scene[0].trans, scene[0].betas, mesh=False)
+    from gipgraph.rotations import quat_to_matrix
+
+    np.testing.assert_allclose(quat_to_matrix(back.people[0].ori), st.sensor_rots[: len(back.people[0].t)], atol=1e-6)
+
+
+def test_imu_noise_changes_the_streams(rng, scene, body):
+    st = body.forward_np(scene[0].pose, scene[0].trans, scene[0].betas, mesh=False)
+    q0, a0 = synthesize_imu(st.sensor_rots, st.sensors, 60.0, ImuNoise(), rng)
+    q1, a1 = synthesize_imu(st.sensor_rots, st.sensors, 60.0, ImuNoise(0.1, 0.05, 0.5, 1.0), rng)
+    assert 0.05 < np.std(a1 - a0) < 0.2
+
+
+def test_clean_ranges_reproduce_sensor_distances(scene, body):
+    session, rows = simulate_session(scene, load_noise("clean"), 0, body=body)
+    np.testing.assert_allclose(rows.d, rows.d_true, atol=1e-5)
+    # and d_true is the geometry at the row's time (rows at frame instants compared directly)
+    pts = np.concatenate([body.forward_np(m.pose, m.trans, m.betas, mesh=False).sensors for m in scene], axis=1)
+    f = rows.t * 60.0
+    on_frame = np.abs(f - np.rint(f)) < 1e-9
+    i = np.rint(f[on_frame]).astype(int)
+    geo = np.linalg.norm(pts[i, rows.a[on_frame]] - pts[i, rows.b[on_frame]], axis=1)
+    np.testing.assert_allclose(rows.d[on_frame], geo, atol=1e-5)
+
+
+def test_every_pair_is_scheduled_at_the_rate(scene, body):
+    _, rows = simulate_session(scene, load_noise("clean"), 0, body=body)
+    pairs = sensor_pairs(2)
+    assert len(pairs) == 2 * 15 + 36
+    counts = np.bincount(rows.a * 12 + rows.b, minlength=144)[pairs[:, 0] * 12 + pairs[:, 1]]
+    duration = (scene[0].n_frames - 1) / 60.0
+    assert np.all(np.abs(counts - 40 * duration) <= 2)
+
+
+def test_gipdb_range_errors_match_the_paper(gipdb_session):
+    _, rows = gipdb_session
+    same = rows.a // 6 == rows.b // 6
+    err = rows.d.astype(float) - rows.d_true
+    assert np.sqrt(np.mean(err[same] ** 2)) == pytest.approx(0.05, abs=0.01)
+    assert np.sqrt(np.mean(err[~same] ** 2)) == pytest.approx(0.15, abs=0.03)
+    assert err[rows.nlos].mean() > err[~rows.nlos].mean() + 0.03  # NLOS rows are biased long
+
+
+def test_a_body_in_between_blocks_the_path():
+    # person standing at the origin (capsule ends from joints): a path through it is blocked
+    joints = np.zeros((24, 3))
+    joints[:, 2] = np.linspace(0.0, 1.5, 24)  # crude: every joint on the vertical axis
+    from gipgraph.geometry import BODY_CAPSULES
+
+    ends = np.array([[a, b] for a, b, _ in BODY_CAPSULES])
+    radii = np.array([r for *_, r in BODY_CAPSULES])
+    caps = joints[ends][None, None]  # (1 event, 1 person, C, 2, 3)
+    through = blocked(np.array([[-2.0, 0.0, 1.0]]), np.array([[2.0, 0.0, 1.0]]), caps, radii)
+    beside = blocked(np.array([[-2.0, 1.0, 1.0]]), np.array([[2.0, 1.0, 1.0]]), caps, radii)
+    assert through[0] and not beside[0]
+
+
+def test_segment_distance_matches_brute_force(rng):
+    p1, q1, p2, q2 = (rng.normal(size=(50, 3)) for _ in range(4))
+    s = np.linspace(0, 1, 201)
+    a = p1[:, None] + s[None, :, None] * (q1 - p1)[:, None]
+    b = p2[:, None] + s[None, :, None] * (q2 - p2)[:, None]
+    brute = np.linalg.norm(a[:, :, None] - b[:, None], axis=-1).min(axis=(1, 2))
+    np.testing.assert_allclose(segment_segment_distance(p1, q1, p2, q2), brute, atol=2e-3)
+    np.testing.assert_allclose(point_segment_distance(p2, p1, q1),
+                               np.linalg.norm(a - p2[:, None], axis=-1).min(axis=1), atol=2e-3)
+
+
+def test_max_range_and_dropouts(scene, body, rng):
+    pts = np.concatenate([body.forward_np(m.pose, m.trans, m.betas, mesh=False).sensors for m in scene], axis=1)
+    joints = np.stack([body.forward_np(m.pose, m.trans, m.betas, mesh=False).joints for m in scene], axis=1)
+    full = synthesize_ranges(pts, joints, 60.0, UwbNoise(), rng)
+    short = synthesize_ranges(pts, joints, 60.0, UwbNoise(max_range_m=1.0), rng)
+    assert short.d_true.max() <= 1.0 < full.d_true.max()

@@ -1,0 +1,66 @@
+import json
+
+import numpy as np
+import pytest
+
+from gipgraph.cli.main import main
+
+
+@pytest.fixture(scope="module")
+def session_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli") / "s.h5"
+    assert main(["simulate", "--scene", "2", "--duration", "8", "--seed", "2", "-o", str(path)]) == 0
+    return path
+
+
+def test_simulate_solve_eval(tmp_path, session_file, capsys):
+    res, js = tmp_path / "r.h5", tmp_path / "m.json"
+    assert main(["solve", str(session_file), "--people", "2", "-o", str(res)]) == 0
+    assert main(["eval", str(res), "--truth", str(session_file), "--json", str(js)]) == 0
+    metrics = json.loads(js.read_text())
+    assert set(metrics["mean"]["dist_err_cm"]) == {"4", "8", "12", "16", "20"}
+    assert metrics["mean"]["dist_err_cm"]["12"] is None and metrics["mean"]["rel_rmse_cm"] is not None
+    from gipgraph.io.result import read_result
+
+    r = read_result(res)
+    assert r.method == "graph" and {"total_s", "network_s", "graph_s"} <= set(r.timings)
+    assert "keyframe_hz" in r.config and len(r.session_sha256) == 64
+
+
+def test_simulate_from_amass_files(tmp_path, scene):
+    from gipgraph.motion import save_amass
+
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    save_amass(scene[0], a)
+    save_amass(scene[1], b)
+    out = tmp_path / "s.h5"
+    assert main(["simulate", "--motion", str(a), "--motion", str(b), "--noise", "gipdb", "-o", str(out)]) == 0
+    from gipgraph.io.session import read_session
+
+    s = read_session(out)
+    assert s.ids == ["p1", "p2"]
+    np.testing.assert_allclose(s.people[1].truth.trans, scene[1].trans, atol=1e-5)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["solve", "missing.h5", "-o", "r.h5"], "missing.h5: /: cannot open"),
+    (["simulate", "--noise", "loud", "-o", "x.h5"], "unknown preset"),
+    (["eval", "nothing.h5", "--truth", "nothing.h5"], "nothing.h5: /: cannot open"),
+])
+def test_known_errors_are_one_line_and_exit_2(tmp_path, monkeypatch, capsys, args, needle):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and "\n" not in err
+
+
+def test_too_many_people(tmp_path, session_file, capsys):
+    assert main(["solve", str(session_file), "--people", "3", "-o", str(tmp_path / "r.h5")]) == 2
+    assert "--people 3" in capsys.readouterr().err
+
+
+def test_failed_solve_keeps_an_existing_result(tmp_path, session_file):
+    res = tmp_path / "r.h5"
+    res.write_bytes(b"precious")
+    assert main(["solve", str(session_file), "--people", "5", "-o", str(res)]) == 2
+    assert res.read_bytes() == b"precious"
