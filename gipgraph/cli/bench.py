@@ -27,14 +27,31 @@ def _solve_child(session_path: str, method: str, queue) -> None:
     configure_torch()
     session = read_session(session_path)
     priors = make_priors(session, "oracle", 0, load_body_model(), session_path)
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    _reset_peak()
     t = time.perf_counter()
     report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
     wall = time.perf_counter() - t
-    queue.put({"graph_s": report.stats.get("graph_s", wall), "wall_s": wall,
-               "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-               "delta_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024.0,
-               "ranges": report.stats.get("ranges_used")})
+    queue.put({"graph_s": report.stats.get("graph_s", wall), "wall_s": wall, "peak_mb": _peak_mb(),
+               "iterations": report.stats.get("iterations"), "ranges": report.stats.get("ranges_used")})
+
+
+def _reset_peak() -> None:
+    """Reset the kernel's resident high-water mark (Linux), so the peak is the solve's own."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+
+
+def _peak_mb() -> float:
+    """VmHWM of this process in MB (Linux), else ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _run_child(session_path: str, method: str) -> dict:
