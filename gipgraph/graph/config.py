@@ -28,9 +28,9 @@ class RangeNoiseConfig:
 class OffsetSearchConfig:
     window_s: float = 10.0  # seconds of the start used to score candidate offsets
     extent_m: float = 20.0  # half side of the horizontal search square
-    coarse_step_m: float = 0.5
+    coarse_step_m: float = 1.0
     bin_s: float = 0.25  # ranges are reduced to one median per pair and bin before scoring
-    refine_top: int = 8  # best coarse candidates refined by local Gauss-Newton
+    refine_top: int = 12  # best coarse candidates refined by local Gauss-Newton
     huber_m: float = 0.3  # robust scale of the score
 
 

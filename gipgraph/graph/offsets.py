@@ -17,8 +17,12 @@ from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points
 
 
 def _huber(r: np.ndarray, k: float) -> np.ndarray:
+    """Huber cost; with m = min(|r|, k) it is m (|r| - m / 2), cheaper than two branches."""
     a = np.abs(r)
-    return np.where(a <= k, 0.5 * r * r, k * (a - 0.5 * k))
+    m = np.minimum(a, k)
+    a -= 0.5 * m
+    a *= m
+    return a
 
 
 def _pairs_for(p: int, placed: dict[int, np.ndarray], ranges: Ranges, priors, anchors: np.ndarray,
@@ -88,6 +92,8 @@ def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSear
     """(P, 3) offsets of every person's prior frame in the shared frame; person 0 at the origin
     unless anchors fix the frame, in which case everyone is placed against the anchors too."""
     n = len(priors)
+    t0 = min(pr.t[0] for pr in priors)
+    ranges = ranges.select((ranges.t <= t0 + cfg.window_s) & (ranges.between | ranges.to_anchor))  # once, not per try
     placed: dict[int, np.ndarray] = {} if len(anchors) else {0: np.zeros(3)}
     offsets = np.zeros((n, 3))
     while len(placed) < n:
