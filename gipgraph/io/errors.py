@@ -5,3 +5,22 @@ class FileFormatError(ValueError):
     def __init__(self, path: object, field: str, problem: str) -> None:
         super().__init__(f"{path}: {field}: {problem}")
         self.path, self.field, self.problem = str(path), field, problem
+
+
+def open_h5(path, fmt: str, version: int):
+    """Open an HDF5 file for reading and check its format/version attributes."""
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except (OSError, ValueError) as exc:
+        raise FileFormatError(path, "/", f"cannot open as HDF5 ({exc})") from None
+    if f.attrs.get("format") != fmt:
+        found = f.attrs.get("format")
+        f.close()
+        raise FileFormatError(path, "/ attrs format", f"is {found!r}, expected {fmt!r}")
+    if int(f.attrs.get("version", -1)) != version:
+        found = f.attrs.get("version")
+        f.close()
+        raise FileFormatError(path, "/ attrs version", f"is {found!r}, expected {version}")
+    return f

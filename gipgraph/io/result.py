@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from gipgraph.io.atomic import atomic_path
-from gipgraph.io.errors import FileFormatError
+from gipgraph.io.errors import FileFormatError, open_h5
 
 FORMAT, VERSION = "gipgraph.result", 1
 
@@ -83,15 +83,7 @@ def write_result(result: Result, path: str | Path) -> None:
 
 
 def read_result(path: str | Path) -> Result:
-    import h5py
-
-    try:
-        f = h5py.File(path, "r")
-    except (OSError, ValueError) as exc:
-        raise FileFormatError(path, "/", f"cannot open as HDF5 ({exc})") from None
-    with f:
-        if f.attrs.get("format") != FORMAT:
-            raise FileFormatError(path, "/ attrs format", f"is {f.attrs.get('format')!r}, expected {FORMAT!r}")
+    with open_h5(path, FORMAT, VERSION) as f:
         if "people" not in f or not len(f["people"]):
             raise FileFormatError(path, "/people", "missing or empty")
         people = []

@@ -13,7 +13,7 @@ import numpy as np
 
 from gipgraph.constants import SENSOR_NAMES
 from gipgraph.io.atomic import atomic_path
-from gipgraph.io.errors import FileFormatError
+from gipgraph.io.errors import FileFormatError, open_h5
 
 FORMAT, VERSION = "gipgraph.session", 1
 
@@ -182,17 +182,7 @@ def _strings(x) -> list[str]:
 
 def read_session(path: str | Path) -> Session:
     """Read and validate a session file."""
-    import h5py
-
-    try:
-        f = h5py.File(path, "r")
-    except (OSError, ValueError) as exc:
-        raise FileFormatError(path, "/", f"cannot open as HDF5 ({exc})") from None
-    with f:
-        if f.attrs.get("format") != FORMAT:
-            raise FileFormatError(path, "/ attrs format", f"is {f.attrs.get('format')!r}, expected {FORMAT!r}")
-        if int(f.attrs.get("version", -1)) != VERSION:
-            raise FileFormatError(path, "/ attrs version", f"is {f.attrs.get('version')!r}, expected {VERSION}")
+    with open_h5(path, FORMAT, VERSION) as f:
         if "people" not in f:
             raise FileFormatError(path, "/people", "missing")
         people = [_read_person(path, f["people"][pid], pid) for pid in _ordered(f["people"])]
