@@ -13,6 +13,15 @@ BODY_CAPSULES: tuple[tuple[int, int, float], ...] = (
 )
 
 
+def interp_rows(points: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """Linear interpolation of points (T, G, 3) at fractional frame indices (K,), one column each (K,)."""
+    f = np.clip(frame, 0.0, len(points) - 1.0)
+    i0 = np.clip(np.floor(f).astype(np.int64), 0, max(len(points) - 2, 0))
+    i1 = np.minimum(i0 + 1, len(points) - 1)
+    w = (f - i0)[:, None]
+    return points[i0, columns] * (1 - w) + points[i1, columns] * w
+
+
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from points p to segments [a, b]; all (..., 3), broadcast."""
     ab = b - a

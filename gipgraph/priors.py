@@ -79,7 +79,7 @@ def oracle_prior(pid: str, t: np.ndarray, pose: np.ndarray, trans: np.ndarray, b
     root_to_trans = trans - root  # constant for a given shape; keeps SMPL's trans convention
     prior_trans = np.cumsum(disp, axis=0)
     return PersonPrior(
-        id=pid, t=t, pose=pose, trans=prior_trans + (root_to_trans - root_to_trans[0]),
+        id=pid, t=t, pose=pose, trans=prior_trans,
         sensor_offsets=offsets - root_to_trans[:, None], offset_sigma=np.full((n, 6), noise.offset_sigma),
         disp_sigma=np.full(n, noise.vel_white / fps), contacts=contacts,
         foot_offsets=foot_offsets - root_to_trans[:, None],

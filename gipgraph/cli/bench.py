@@ -1,12 +1,12 @@
 """`gipgraph bench`: solve time and peak memory against sequence length and people.
 
 Each cell simulates one procedural session (gipdb noise, oracle prior), then solves it with
-every method in a fresh child process, so peak memory (ru_maxrss) is the method's own.
+every method in a fresh child process whose resident high-water mark is reset just before the
+solve, so the peak memory is the method's own (Linux /proc; elsewhere ru_maxrss of the child).
 """
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import resource
 import tempfile

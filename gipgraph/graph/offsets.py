@@ -26,13 +26,15 @@ def _huber(r: np.ndarray, k: float) -> np.ndarray:
 
 
 def _pairs_for(p: int, placed: dict[int, np.ndarray], ranges: Ranges, priors, anchors: np.ndarray,
-               cfg: OffsetSearchConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Binned ranges between p and placed people/anchors: (own points (M,3), partner points (M,3), d (M,))."""
-    t0 = min(pr.t[0] for pr in priors)
+               cfg: OffsetSearchConfig, t0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Binned ranges between p and placed people/anchors: (own points (M,3), partner points (M,3), d (M,)).
+
+    `ranges` is already cut to the search window starting at t0.
+    """
     own_pts, other_pts, dists = [], [], []
     for flip in (False, True):
         pa, ja, pb, jb = (ranges.pb, ranges.jb, ranges.pa, ranges.ja) if flip else (ranges.pa, ranges.ja, ranges.pb, ranges.jb)
-        m = (pa == p) & (ranges.t <= t0 + cfg.window_s) & ((pb == ANCHOR) | np.isin(pb, list(placed)))
+        m = (pa == p) & ((pb == ANCHOR) | np.isin(pb, list(placed)))
         if not m.any():
             continue
         keys = np.stack([pb[m], ja[m], jb[m], np.floor((ranges.t[m] - t0) / cfg.bin_s).astype(np.int64)], axis=1)
@@ -101,7 +103,7 @@ def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSear
         for p in range(n):
             if p in placed:
                 continue
-            data = _pairs_for(p, placed, ranges, priors, anchors, cfg)
+            data = _pairs_for(p, placed, ranges, priors, anchors, cfg, t0)
             if best_data is None or len(data[2]) > len(best_data[2]):
                 best_p, best_data = p, data
         if len(best_data[2]) == 0:

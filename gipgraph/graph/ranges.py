@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gipgraph.constants import SENSOR_NAMES
+from gipgraph.geometry import interp_rows
 from gipgraph.io.errors import FileFormatError
 
 ANCHOR = -1  # person index of an anchor end
@@ -73,12 +74,7 @@ def _check_connected(r: Ranges, ids: list[str], source: object) -> None:
 
 def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     """Prior sensor positions (own frame) at arbitrary times: (K, 3), linear in time."""
-    pts = prior.sensors  # (N, 6, 3)
-    f = np.interp(times, prior.t, np.arange(len(prior.t)))
-    i0 = np.clip(np.floor(f).astype(np.int64), 0, max(len(prior.t) - 2, 0))
-    w = np.clip(f - i0, 0.0, 1.0)[:, None]
-    i1 = np.minimum(i0 + 1, len(prior.t) - 1)
-    return pts[i0, sensors] * (1 - w) + pts[i1, sensors] * w
+    return interp_rows(prior.sensors, np.interp(times, prior.t, np.arange(len(prior.t))), sensors)
 
 
 def bin_medians(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -15,12 +15,10 @@ def open_h5(path, fmt: str, version: int):
         f = h5py.File(path, "r")
     except (OSError, ValueError) as exc:
         raise FileFormatError(path, "/", f"cannot open as HDF5 ({exc})") from None
-    if f.attrs.get("format") != fmt:
-        found = f.attrs.get("format")
-        f.close()
-        raise FileFormatError(path, "/ attrs format", f"is {found!r}, expected {fmt!r}")
-    if int(f.attrs.get("version", -1)) != version:
-        found = f.attrs.get("version")
-        f.close()
-        raise FileFormatError(path, "/ attrs version", f"is {found!r}, expected {version}")
-    return f
+    fmt_found, version_found = f.attrs.get("format"), f.attrs.get("version")
+    if fmt_found == fmt and version_found is not None and int(version_found) == version:
+        return f
+    f.close()
+    if fmt_found != fmt:
+        raise FileFormatError(path, "/ attrs format", f"is {fmt_found!r}, expected {fmt!r}")
+    raise FileFormatError(path, "/ attrs version", f"is {version_found!r}, expected {version}")

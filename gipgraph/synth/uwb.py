@@ -7,7 +7,7 @@ from itertools import combinations
 
 import numpy as np
 
-from gipgraph.geometry import BODY_CAPSULES, point_segment_distance, segment_segment_distance
+from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance, segment_segment_distance
 from gipgraph.synth.noise import RangeNoise, UwbNoise
 
 TRIM_M = 0.06  # the first and last 6 cm of a path: the sensors sit on (or just inside) the capsules
@@ -32,14 +32,6 @@ def sensor_pairs(n_people: int, n_sensors: int = 6) -> np.ndarray:
     between = [(p * n_sensors + i, q * n_sensors + j) for p, q in combinations(range(n_people), 2)
                for i in range(n_sensors) for j in range(n_sensors)]
     return np.array(within + between, dtype=np.int32).reshape(-1, 2)
-
-
-def _interp(points: np.ndarray, times: np.ndarray, fps: float, idx: np.ndarray) -> np.ndarray:
-    """Linear interpolation of points (T, G, 3) at times (K,) for columns idx (K,)."""
-    f = np.clip(times * fps, 0.0, len(points) - 1.0)
-    i0 = np.minimum(np.floor(f).astype(np.int64), len(points) - 2)
-    w = (f - i0)[:, None]
-    return points[i0, idx] * (1 - w) + points[i0 + 1, idx] * w
 
 
 def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -95,7 +87,7 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     same = (a // n_sensors) == (b // n_sensors)
     drop = rng.uniform(size=len(t)) < np.where(same, noise.same.dropout, noise.between.dropout)
     t, a, b, same = t[~drop], a[~drop], b[~drop], same[~drop]
-    pa, pb = _interp(points, t, fps, a), _interp(points, t, fps, b)
+    pa, pb = interp_rows(points, t * fps, a), interp_rows(points, t * fps, b)
     d_true = np.linalg.norm(pa - pb, axis=1)
     ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
     radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
