@@ -37,7 +37,6 @@ class Problem:
     graph: gtsam.NonlinearFactorGraph
     initial: gtsam.Values
     keyframes: Keyframes
-    offsets: np.ndarray  # (P, 3) initial offsets from the global search
     range_factors: list[tuple[int, float, float]]  # (graph index, sigma, kernel k) of robust range factors
     n_rows: int  # range rows used
 
@@ -54,10 +53,10 @@ def make_keyframes(priors, hz: float) -> Keyframes:
     return Keyframes(t, frames)
 
 
-def _initial_points(priors, offsets: np.ndarray, kf: Keyframes) -> tuple[np.ndarray, np.ndarray]:
+def _initial_points(priors, start: list[np.ndarray], kf: Keyframes) -> tuple[np.ndarray, np.ndarray]:
     """Initial roots (P, K, 3) and sensors (P, K, 6, 3) in the shared frame."""
-    roots = np.stack([p.trans[f] + o for p, o, f in zip(priors, offsets, kf.frames)])
-    sensors = np.stack([p.sensors[f] + o for p, o, f in zip(priors, offsets, kf.frames)])
+    roots = np.stack([s[f] for s, f in zip(start, kf.frames)])
+    sensors = np.stack([r[:, None] + p.sensor_offsets[f] for p, r, f in zip(priors, roots, kf.frames)])
     return roots, sensors
 
 
@@ -135,12 +134,15 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
                                             prior.foot_offsets[f[k + 1], foot], contact_noise))
 
 
-def build_problem(priors, ranges: Ranges, offsets: np.ndarray, anchors: np.ndarray, cfg: SolverConfig) -> Problem:
-    """The whole graph and its initial values, from priors placed at `offsets`."""
-    kf = make_keyframes(priors, cfg.keyframe_hz)
-    roots0, sensors0 = _initial_points(priors, offsets, kf)
+def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
+                  keyframe_hz: float | None = None) -> Problem:
+    """The whole graph, keyframes at keyframe_hz (default cfg's), initial values from `start`:
+    per person, the trans (N, 3) in the shared frame on the prior's frames."""
+    kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
+    roots0, sensors0 = _initial_points(priors, start, kf)
     use = ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
-    use &= (ranges.t >= kf.t[0] - 0.5 / cfg.keyframe_hz) & (ranges.t <= kf.t[-1] + 0.5 / cfg.keyframe_hz)
+    half = 0.5 * (kf.t[1] - kf.t[0]) if len(kf.t) > 1 else 0.0
+    use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
     rng_used = ranges.select(use)
     k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
     rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce)
@@ -166,4 +168,4 @@ def build_problem(priors, ranges: Ranges, offsets: np.ndarray, anchors: np.ndarr
         initial.insert(keys.sensor(p, kk, j), sensors0[p, kk, j])
     for a, pos in enumerate(anchors):
         initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
-    return Problem(graph, initial, kf, offsets, robust, int(use.sum()))
+    return Problem(graph, initial, kf, robust, int(use.sum()))

@@ -50,23 +50,34 @@ def _count_outliers(problem: Problem, result: gtsam.Values) -> int:
     return n
 
 
+def _optimise(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(cfg.max_iterations)
+    params.setRelativeErrorTol(cfg.relative_error_tol)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, problem.initial, params)
+    return optimizer.optimize(), optimizer.iterations()
+
+
+def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
+    """Solved roots at keyframes -> trans (N, 3) on every prior frame."""
+    kf = problem.keyframes
+    roots = [np.stack([result.atPoint3(keys.root(p, k)) for k in range(len(kf.t))]) for p in range(len(priors))]
+    return [_to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
+
+
 def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
                 covariance: bool = True) -> Solution:
     """Offsets by global search, then LM over all people; trans mapped back to every frame."""
     t0 = time.perf_counter()
     offsets = initial_offsets(priors, ranges, anchors, cfg.offsets)
+    start = [pr.trans + o for pr, o in zip(priors, offsets)]
     t1 = time.perf_counter()
-    problem = build_problem(priors, ranges, offsets, anchors, cfg)
+    problem = build_problem(priors, ranges, start, anchors, cfg)
     t2 = time.perf_counter()
-    params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(cfg.max_iterations)
-    params.setRelativeErrorTol(cfg.relative_error_tol)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, problem.initial, params)
-    result = optimizer.optimize()
+    result, iterations = _optimise(problem, cfg)
     t3 = time.perf_counter()
+    trans = _trans(priors, problem, result)
     kf = problem.keyframes
-    roots = [np.stack([result.atPoint3(keys.root(p, k)) for k in range(len(kf.t))]) for p in range(len(priors))]
-    trans = [_to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
     covs_kf = _covariances(problem, result, len(priors)) if covariance else None
     covs = [None] * len(priors)
     if covs_kf is not None:
@@ -75,7 +86,7 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
             covs[p] = covs_kf[p][nearest]
     t4 = time.perf_counter()
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
-             "graph_s": t3 - t0, "iterations": optimizer.iterations(), "factors": problem.graph.size(),
+             "graph_s": t3 - t0, "iterations": iterations, "factors": problem.graph.size(),
              "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
              "range_factors": len(problem.range_factors), "outliers": int(_count_outliers(problem, result)),
              "error_initial": problem.graph.error(problem.initial), "error_final": problem.graph.error(result)}
