@@ -7,7 +7,7 @@ clock for everybody; the priors carry the motion between keyframes.
 Each range row is moved to its nearest keyframe with the prior's motion over the gap
 (d' = d - u . (dP_a - dP_b), u the unit vector between the two sensors at the initial
 estimate), then rows of one pair and keyframe are reduced to their median (config
-`range_reduce = "median"`, sigma scaled by 1.25/sqrt(n)) or kept one factor each ("none").
+`range_reduce = "median"`, taking the `range_quantile` of each bin, sigma scaled by 1.25/sqrt(n)) or kept one factor each ("none").
 """
 
 from __future__ import annotations
@@ -79,12 +79,12 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     return k, ranges.d - np.einsum("ki,ki->k", u, da - db)
 
 
-def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str):
+def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float):
     """(rows (M, 5): pa, ja, pb, jb, keyframe; distances (M,); counts (M,))."""
     rows = np.stack([ranges.pa, ranges.ja, ranges.pb, ranges.jb, k], axis=1)
     if how == "none":
         return rows, d, np.ones(len(d), dtype=np.int64)
-    return bin_medians(rows, d)
+    return bin_medians(rows, d, q)
 
 
 def _range_noise(cfg: RangeNoiseConfig, count: int):
@@ -145,7 +145,7 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
     rng_used = ranges.select(use)
     k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
-    rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce)
+    rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
     graph = gtsam.NonlinearFactorGraph()
     robust = _add_ranges(graph, rows, dists, counts, cfg)
     ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])

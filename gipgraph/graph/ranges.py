@@ -77,8 +77,11 @@ def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     return interp_rows(prior.sensors, np.interp(times, prior.t, np.arange(len(prior.t))), sensors)
 
 
-def bin_medians(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Median of values per distinct key row: (unique keys, medians, counts)."""
+def bin_medians(keys: np.ndarray, values: np.ndarray, q: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Quantile q (0.5: the median) of values per distinct key row: (unique keys, quantiles, counts).
+
+    Linear interpolation between order statistics, as numpy.quantile's default.
+    """
     if len(values) == 0:
         return keys[:0], values[:0], np.zeros(0, dtype=np.int64)
     order = np.lexsort(keys.T[::-1])
@@ -91,6 +94,8 @@ def bin_medians(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.nd
     group = np.cumsum(new) - 1
     o2 = np.lexsort((v, group))
     v_sorted = v[o2]
-    lo = starts + (counts - 1) // 2
-    hi = starts + counts // 2
-    return k[starts], 0.5 * (v_sorted[lo] + v_sorted[hi]), counts
+    pos = q * (counts - 1)
+    lo = np.floor(pos).astype(np.int64)
+    frac = pos - lo
+    hi = np.minimum(lo + 1, counts - 1)
+    return k[starts], (1 - frac) * v_sorted[starts + lo] + frac * v_sorted[starts + hi], counts

@@ -19,6 +19,9 @@ def test_bin_medians():
     keys = np.array([[1, 0], [0, 1], [1, 0], [1, 0], [0, 1]])
     k, med, n = bin_medians(keys, np.array([3.0, 10.0, 1.0, 2.0, 20.0]))
     assert k.tolist() == [[0, 1], [1, 0]] and med.tolist() == [15.0, 2.0] and n.tolist() == [2, 3]
+    values = np.array([3.0, 10.0, 1.0, 2.0, 20.0])
+    _, q, _ = bin_medians(keys, values, 0.25)
+    np.testing.assert_allclose(q, [np.quantile([10.0, 20.0], 0.25), np.quantile([3.0, 1.0, 2.0], 0.25)])
 
 
 @pytest.mark.parametrize("sep", [0.5, 3.0, 15.0])
