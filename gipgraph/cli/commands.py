@@ -115,3 +115,17 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     return table(["result", "people", "frames", "ranges used", "outliers", "graph s", "total s"],
                  [[out, len(priors), len(priors[0].t), st.get("ranges_used"), st.get("outliers"),
                    st.get("graph_s"), result.timings["total_s"]]], digits=3)
+
+
+def study(which: str, seeds: list[int], duration: float, counts: list[int]) -> str:
+    from gipgraph import studies
+
+    if which == "outliers":
+        rows = studies.outlier_study(seeds, duration)
+        head = ["method", "rel_rmse gipdb", "rel_rmse +20% outliers", "growth %", "Dist Err gipdb", "Dist Err +outliers"]
+        title = f"2 people x {duration:g} s, seeds {seeds}, oracle prior; cm, Dist Err = mean over 4-20 s"
+    else:
+        rows = studies.people_study(counts, seeds, duration)
+        head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]
+        title = f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm"
+    return title + "\n" + table(head, rows)

@@ -39,6 +39,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--methods", default="graph,lbfgs")
     b.add_argument("--seed", type=int, default=0)
 
+    y = sub.add_parser("study", help="tables behind the solver's claims: outliers, people")
+    y.add_argument("which", choices=["outliers", "people"])
+    y.add_argument("--seeds", default="0,1,2")
+    y.add_argument("--duration", type=float, default=30.0)
+    y.add_argument("--counts", default="2,3,4,6", help="people per scene (study people)")
+
     e = sub.add_parser("eval", help="metrics of a result against a session's truth")
     e.add_argument("result")
     e.add_argument("--truth", required=True)
@@ -65,6 +71,9 @@ def _run(args: argparse.Namespace) -> str:
 
         return run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
                          args.methods.split(","), args.seed)
+    if args.command == "study":
+        return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
+                              [int(x) for x in args.counts.split(",")])
     if args.command == "eval":
         return commands.evaluate_files(args.result, args.truth, args.json)
     if args.command == "demo":

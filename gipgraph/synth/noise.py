@@ -31,10 +31,15 @@ class RangeNoise:
     nlos_bias_mean: float = 0.0  # m, mean of the exponential positive bias when the path is blocked
     nlos_sigma: float = 0.0  # m, extra Gaussian noise when blocked
     dropout: float = 0.0  # probability that a scheduled ranging event is missing
+    outlier_rate: float = 0.0  # fraction of rows lengthened by a gross NLOS error (multipath)
+    outlier_min_m: float = 0.3  # that error is uniform in [outlier_min_m, outlier_max_m]
+    outlier_max_m: float = 2.0
 
     def __post_init__(self) -> None:
         if min(self.sigma, self.nlos_bias_mean, self.nlos_sigma) < 0 or not 0 <= self.dropout < 1:
             raise ValueError("sigmas and biases must be >= 0 and dropout in [0, 1)")
+        if not 0 <= self.outlier_rate <= 1 or not 0 <= self.outlier_min_m <= self.outlier_max_m:
+            raise ValueError("outlier_rate must be in [0, 1] and 0 <= outlier_min_m <= outlier_max_m")
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,8 @@ class RangeRows:
     b: np.ndarray  # (K,) int32
     d: np.ndarray  # (K,) float32, measured
     d_true: np.ndarray  # (K,) float64
-    nlos: np.ndarray  # (K,) bool
+    nlos: np.ndarray  # (K,) bool: the path passes through a body
+    outlier: np.ndarray  # (K,) bool: a gross error was added (noise outlier_rate)
 
 
 def sensor_pairs(n_people: int, n_sensors: int = 6) -> np.ndarray:
@@ -56,13 +57,19 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndar
     return out
 
 
-def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise, rng: np.random.Generator) -> np.ndarray:
+def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Measured distances and the rows given a gross outlier."""
     d = d_true + rng.normal(0.0, noise.sigma, size=d_true.shape)
     k = int(nlos.sum())
     if k:
         bias = rng.exponential(noise.nlos_bias_mean, size=k) if noise.nlos_bias_mean > 0 else 0.0
         d[nlos] += bias + rng.normal(0.0, noise.nlos_sigma, size=k)
-    return np.maximum(d, 0.01)
+    outlier = np.zeros(len(d), dtype=bool)
+    if noise.outlier_rate > 0:  # no draws otherwise, so sessions without outliers stay as they were
+        outlier = rng.uniform(size=len(d)) < noise.outlier_rate
+        d[outlier] += rng.uniform(noise.outlier_min_m, noise.outlier_max_m, size=int(outlier.sum()))
+    return np.maximum(d, 0.01), outlier
 
 
 def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise: UwbNoise,
@@ -96,11 +103,11 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     for s in range(0, len(t), 200_000):  # chunks bound the memory of the capsule test
         sl = slice(s, s + 200_000)
         nlos[sl] = blocked(pa[sl], pb[sl], joints[frame[sl]][:, :, ends], radii)
-    d = np.empty(len(t))
-    d[same] = _measure(d_true[same], nlos[same], noise.same, rng)
-    d[~same] = _measure(d_true[~same], nlos[~same], noise.between, rng)
+    d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
+    d[same], outlier[same] = _measure(d_true[same], nlos[same], noise.same, rng)
+    d[~same], outlier[~same] = _measure(d_true[~same], nlos[~same], noise.between, rng)
     keep = d_true <= noise.max_range_m
     order = np.argsort(t[keep], kind="stable")
     sel = lambda x: x[keep][order]
     return RangeRows(sel(t), sel(a).astype(np.int32), sel(b).astype(np.int32), sel(d).astype(np.float32),
-                     sel(d_true), sel(nlos))
+                     sel(d_true), sel(nlos), sel(outlier))

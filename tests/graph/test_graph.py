@@ -72,3 +72,15 @@ def test_oracle_prior_drifts_like_an_inertial_estimator(gipdb_session, body):
     end_err = np.linalg.norm((p.trans[-1] - p.trans[0]) - (truth.trans[-1] - truth.trans[0]))
     assert 0.002 * travelled < end_err < 0.15 * travelled + 0.1
     assert 0.0 < PriorNoise().contact_flip < 0.1
+
+
+def test_graph_shrugs_off_gross_outliers(scene, body):
+    from gipgraph.synth import load_noise, simulate_session
+
+    cfg = load_solver_config()
+    rel = {}
+    for noise in ("gipdb", "gipdb_outliers"):
+        session, _ = simulate_session(scene, load_noise(noise), 1, body=body)
+        priors = make_priors(session, "oracle", 0, body, "s")
+        rel[noise] = _rel_rmse([p.trans for p in solve(session, priors, Method.GRAPH, cfg).result.people], session)
+    assert rel["gipdb_outliers"] < 1.5 * rel["gipdb"] + 0.01

@@ -96,3 +96,16 @@ def test_max_range_and_dropouts(scene, body, rng):
     full = synthesize_ranges(pts, joints, 60.0, UwbNoise(), rng)
     short = synthesize_ranges(pts, joints, 60.0, UwbNoise(max_range_m=1.0), rng)
     assert short.d_true.max() <= 1.0 < full.d_true.max()
+
+
+def test_outlier_rows_are_lengthened_within_bounds(scene, body):
+    _, plain = simulate_session(scene, load_noise("gipdb"), 3, body=body)
+    _, dirty = simulate_session(scene, load_noise("gipdb_outliers"), 3, body=body)
+    between = dirty.a // 6 != dirty.b // 6
+    assert dirty.outlier[between].mean() == pytest.approx(0.2, abs=0.01)
+    assert not dirty.outlier[~between].any() and not plain.outlier.any()
+    # same seed, same rows: only the outliers differ, by 0.3-2 m
+    np.testing.assert_array_equal(plain.t, dirty.t)
+    extra = dirty.d.astype(float) - plain.d.astype(float)
+    assert np.all(np.abs(extra[~dirty.outlier]) < 1e-6)
+    assert extra[dirty.outlier].min() >= 0.3 - 1e-5 and extra[dirty.outlier].max() <= 2.0 + 1e-5
