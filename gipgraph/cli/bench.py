@@ -1,7 +1,7 @@
 """`gipgraph bench`: solve time and peak memory against sequence length and people.
 
 Each cell simulates one procedural session (gipdb noise, oracle prior), then solves it with
-every method in a fresh child process whose resident high-water mark is reset just before the
+every method in a fresh child process (timing the fastest of a few runs) whose resident high-water mark is reset just before the
 solve, so the peak memory is the method's own (Linux /proc; elsewhere ru_maxrss of the child).
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 from gipgraph.cli.tables import table
 
 
-def _solve_child(session_path: str, method: str, queue) -> None:
+def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
     import time
 
     from gipgraph.body import load_body_model
@@ -28,11 +28,12 @@ def _solve_child(session_path: str, method: str, queue) -> None:
     session = read_session(session_path)
     priors = make_priors(session, "oracle", 0, load_body_model(), session_path)
     _reset_peak()
-    t = time.perf_counter()
-    report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
-    wall = time.perf_counter() - t
-    queue.put({"graph_s": report.stats.get("graph_s", wall), "wall_s": wall, "peak_mb": _peak_mb(),
-               "iterations": report.stats.get("iterations"), "ranges": report.stats.get("ranges_used")})
+    times = []
+    for _ in range(repeat):  # the fastest of `repeat` runs: this machine's timings wander by ~30 %
+        t = time.perf_counter()
+        report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
+        times.append(report.stats.get("graph_s", time.perf_counter() - t))
+    queue.put({"graph_s": min(times), "peak_mb": _peak_mb(), "ranges": report.stats.get("ranges_used")})
 
 
 def _reset_peak() -> None:
@@ -54,17 +55,17 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _run_child(session_path: str, method: str) -> dict:
+def _run_child(session_path: str, method: str, repeat: int) -> dict:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_solve_child, args=(session_path, method, queue))
+    proc = ctx.Process(target=_solve_child, args=(session_path, method, repeat, queue))
     proc.start()
     out = queue.get()
     proc.join()
     return out
 
 
-def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int) -> str:
+def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3) -> str:
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene
     from gipgraph.synth import load_noise, simulate_session
@@ -76,10 +77,11 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
                 path = str(Path(tmp) / f"s{n}_{length}.h5")
                 session, _ = simulate_session(generate_scene(n, length, seed, room_m=10.0 + n), load_noise("gipdb"), seed)
                 write_session(session, path)
-                cells = {m: _run_child(path, m) for m in methods}
+                cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
                 row = [n, length, cells[methods[0]]["ranges"]]
                 for m in methods:
                     row += [cells[m]["graph_s"], cells[m]["peak_mb"]]
                 rows.append(row)
     headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB")]
-    return "Solve time (graph part) and peak resident memory, oracle prior, gipdb noise\n" + table(headers, rows, digits=3)
+    return (f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, else one) and "
+            "peak resident memory, oracle prior, gipdb noise\n" + table(headers, rows, digits=3))

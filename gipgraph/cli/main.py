@@ -38,6 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--people", default="2,4,8")
     b.add_argument("--methods", default="graph,lbfgs")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--repeat", type=int, default=3, help="runs per cell (the fastest is reported)")
 
     y = sub.add_parser("study", help="tables behind the solver's claims: outliers, people")
     y.add_argument("which", choices=["outliers", "people"])
@@ -70,7 +71,7 @@ def _run(args: argparse.Namespace) -> str:
         from gipgraph.cli.bench import run_bench
 
         return run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
-                         args.methods.split(","), args.seed)
+                         args.methods.split(","), args.seed, args.repeat)
     if args.command == "study":
         return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
                               [int(x) for x in args.counts.split(",")])

@@ -31,6 +31,7 @@ class OffsetSearchConfig:
     coarse_step_m: float = 1.0
     bin_s: float = 0.25  # ranges are reduced to one median per pair and bin before scoring
     refine_top: int = 12  # best coarse candidates refined by local Gauss-Newton
+    coarse_max_ranges: int = 1024  # binned ranges (evenly strided) that score the coarse grid
     huber_m: float = 0.3  # robust scale of the score
 
 

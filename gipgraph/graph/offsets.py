@@ -84,7 +84,10 @@ def search_offset(own: np.ndarray, other: np.ndarray, d: np.ndarray, cfg: Offset
     gx, gy = np.meshgrid(g, g, indexing="ij")
     cand = np.stack([gx.ravel() + centre[0], gy.ravel() + centre[1], np.zeros(gx.size)], axis=1)
     cand[:, 2] = np.median(other[:, 2] - own[:, 2])  # start level with the partners
-    scores = np.concatenate([_score(cand[s:s + 2048], own, other, d, cfg.huber_m) for s in range(0, len(cand), 2048)])
+    # The coarse grid needs no more than ~1000 ranges to rank its basins; the refinement uses all.
+    step = max(1, len(d) // cfg.coarse_max_ranges)
+    o, q, dd = own[::step], other[::step], d[::step]
+    scores = np.concatenate([_score(cand[s:s + 2048], o, q, dd, cfg.huber_m) for s in range(0, len(cand), 2048)])
     best = cand[np.argsort(scores)[: cfg.refine_top]]
     refined = _refine(best, own, other, d, cfg.huber_m)
     return refined[int(np.argmin(_score(refined, own, other, d, cfg.huber_m)))]

@@ -77,25 +77,35 @@ def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     return interp_rows(prior.sensors, np.interp(times, prior.t, np.arange(len(prior.t))), sensors)
 
 
+def _group_ids(keys: np.ndarray) -> np.ndarray:
+    """One int64 per key row, ordered like the rows (mixed radix over the columns' ranges)."""
+    shifted = keys - keys.min(axis=0)
+    radix = shifted.max(axis=0) + 1
+    if np.prod(radix.astype(float)) >= 2.0**62:  # too wide to pack: fall back to a sort of the rows
+        return np.unique(keys, axis=0, return_inverse=True)[1].ravel()
+    gid = np.zeros(len(keys), dtype=np.int64)
+    for col, r in zip(shifted.T, radix):
+        gid = gid * int(r) + col
+    return gid
+
+
 def bin_medians(keys: np.ndarray, values: np.ndarray, q: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quantile q (0.5: the median) of values per distinct key row: (unique keys, quantiles, counts).
 
-    Linear interpolation between order statistics, as numpy.quantile's default.
+    Unique keys come in lexicographic order; quantiles interpolate linearly between order
+    statistics, as numpy.quantile's default.
     """
     if len(values) == 0:
         return keys[:0], values[:0], np.zeros(0, dtype=np.int64)
-    order = np.lexsort(keys.T[::-1])
-    k, v = keys[order], values[order]
-    new = np.ones(len(k), dtype=bool)
-    new[1:] = np.any(k[1:] != k[:-1], axis=1)
+    gid = _group_ids(keys)
+    order = np.lexsort((values, gid))  # groups contiguous, values sorted inside each
+    g, v = gid[order], values[order]
+    new = np.ones(len(g), dtype=bool)
+    new[1:] = g[1:] != g[:-1]
     starts = np.flatnonzero(new)
-    counts = np.diff(np.append(starts, len(k)))
-    # Medians per group: sort values within groups (groups are contiguous after lexsort).
-    group = np.cumsum(new) - 1
-    o2 = np.lexsort((v, group))
-    v_sorted = v[o2]
+    counts = np.diff(np.append(starts, len(g)))
     pos = q * (counts - 1)
     lo = np.floor(pos).astype(np.int64)
     frac = pos - lo
     hi = np.minimum(lo + 1, counts - 1)
-    return k[starts], (1 - frac) * v_sorted[starts + lo] + frac * v_sorted[starts + hi], counts
+    return keys[order[starts]], (1 - frac) * v[starts + lo] + frac * v[starts + hi], counts
