@@ -37,13 +37,19 @@ def select_people(session, n: int | None, source: object):
     return session
 
 
-def make_priors(session, kind: str, seed: int, body, source: object) -> list[PersonPrior]:
-    if kind == "oracle":
-        try:
+def make_priors(session, kind: str, seed: int, body, source: object, weights: str | None = None) -> list[PersonPrior]:
+    """Per-person priors: `oracle` (truth + prior noise), `network` (the S4 estimator) or `mean`
+    (the mean-pose baseline, for pose comparisons)."""
+    try:
+        if kind == "oracle":
             return oracle_priors(session, PriorNoise(), seed, body)
-        except FileFormatError as exc:
-            raise FileFormatError(source, exc.field, exc.problem) from None
-    raise FileFormatError(source, "--prior", f"{kind!r}: only 'oracle' is available until the network prior lands")
+        if kind in ("network", "mean"):
+            from gipgraph.net.infer import mean_pose_priors, network_priors
+
+            return (network_priors if kind == "network" else mean_pose_priors)(session, body, weights)
+    except FileFormatError as exc:
+        raise FileFormatError(source, exc.field, exc.problem) from None
+    raise FileFormatError(source, "--prior", f"{kind!r}: expected oracle, network or mean")
 
 
 def _none(priors, session, source) -> list[np.ndarray]:

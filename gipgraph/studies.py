@@ -79,3 +79,55 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
             runs.append(_metrics(session, Method.GRAPH, body, cfg))
         rows.append([n] + [float(np.mean([r[k] for r in runs])) for k in ("pair12_cm", "rel_rmse_cm", "dist_err_cm", "graph_s")])
     return rows
+
+
+def _calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
+    """Fractions of |error| inside 1 and 2 predicted sigmas (Gaussian: 0.683, 0.954)."""
+    z = np.abs(err) / sigma
+    return float(np.mean(z <= 1.0)), float(np.mean(z <= 2.0))
+
+
+def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0) -> dict:
+    """Held-out procedural sessions (2 people, gipdb): pose metrics of the network and of the
+    mean-pose baseline, calibration of the predicted sigmas, inference time, and the solver's
+    rel_rmse with network / oracle priors (graph and lbfgs on identical network outputs)."""
+    import time
+
+    from gipgraph.body import load_body_model
+    from gipgraph.net.data import person_features, same_person_rows
+    from gipgraph.net.features import targets
+    from gipgraph.net.infer import load_estimator, mean_pose_priors, network_priors, predict
+    from gipgraph.rotations import aa_to_matrix
+
+    body, cfg = load_body_model(), load_solver_config()
+    model, ck = load_estimator(weights)
+    scale = ck.get("sigma_scale") or {"off": 1.0, "vel": 1.0}
+    acc: dict[str, list] = {}
+
+    def add(key, value):
+        acc.setdefault(key, []).append(value)
+
+    for seed in seeds:
+        session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
+        truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
+        t = time.perf_counter()
+        net = network_priors(session, body, weights)
+        add("network_s", time.perf_counter() - t)
+        for name, priors in (("network", net), ("mean", mean_pose_priors(session, body, weights))):
+            pred = {p.id: Track(p.t, p.pose, p.trans) for p in priors}
+            m = evaluate(pred, truth, body, 60.0)["mean"]
+            for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
+                add(f"{name}.{k}", m[k])
+        for k, person in enumerate(session.people):
+            x, ori = person_features(person, same_person_rows(session, k))
+            out = {key: v[0] for key, v in predict(model, x[None]).items()}
+            st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
+            y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)
+            add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))
+            add("vel_cal", _calibration(out["vel"] - y["vel"], scale["vel"] * np.exp(0.5 * out["vel_logvar"])))
+        for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body, "<study>"))):
+            for method in (Method.GRAPH, Method.LBFGS):
+                report = solve(session, priors, method, cfg, covariance=False)
+                pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
+                add(f"{prior_name}.{method.value}.rel_rmse_cm", evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+    return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else float(np.mean(v))) for k, v in acc.items()}

@@ -94,6 +94,10 @@ class BodyModel:
 
     def rest_joints(self, betas: np.ndarray | None = None) -> np.ndarray:
         """(24, 3) joints of the zero pose at zero translation (SMPL's y-up canonical frame)."""
+        if betas is None:  # asked for on every prior: computed once
+            if not hasattr(self, "_rest_mean"):
+                self._rest_mean = self.forward_np(np.zeros((1, 24, 3)), mesh=False).joints[0]
+            return self._rest_mean.copy()
         return self.forward_np(np.zeros((1, 24, 3)), betas=betas, mesh=False).joints[0]
 
 

@@ -81,7 +81,7 @@ def metrics_table(metrics: dict, title: str) -> str:
 
 
 def solve_file(session_path: str, out: str, people: int | None, prior: str, method: str,
-               config: str | None, seed: int, covariance: bool = True) -> str:
+               config: str | None, seed: int, covariance: bool = True, weights: str | None = None) -> str:
     """`gipgraph solve`: read, build priors, fuse, write the result atomically, summarise."""
     import time
 
@@ -99,7 +99,7 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     duration = float(session.people[0].t[-1] - session.people[0].t[0])
     steps = tqdm(total=3, desc="solve", unit="step", disable=duration < 60.0, leave=False)
     t1 = time.perf_counter()
-    priors = make_priors(session, prior, seed, load_body_model(), session_path)
+    priors = make_priors(session, prior, seed, load_body_model(), session_path, weights)
     t2 = time.perf_counter()
     steps.update(1)
     report = solve(session, priors, Method(method), cfg, session_path, covariance=covariance)
@@ -117,9 +117,19 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
                    st.get("graph_s"), result.timings["total_s"]]], digits=3)
 
 
-def study(which: str, seeds: list[int], duration: float, counts: list[int]) -> str:
+def study(which: str, seeds: list[int], duration: float, counts: list[int], weights: str | None = None) -> str:
     from gipgraph import studies
 
+    if which == "network":
+        r = studies.network_study(seeds, weights, duration)
+        keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")
+        pose = table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "mean")])
+        solver = table(["prior", "graph rel_rmse cm", "lbfgs rel_rmse cm"],
+                       [[n, r[f"{n}.graph.rel_rmse_cm"], r[f"{n}.lbfgs.rel_rmse_cm"]] for n in ("network", "oracle")])
+        cal = table(["quantity", "inside 1 sigma", "inside 2 sigma"],
+                    [["sensor offsets", *r["off_cal"]], ["root velocity", *r["vel_cal"]], ["Gaussian", 0.683, 0.954]], digits=3)
+        return (f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise\n{pose}\n\n{cal}\n\n"
+                f"{solver}\nnetwork inference, 2 people: {r['network_s']:.3f} s")
     if which == "outliers":
         rows = studies.outlier_study(seeds, duration)
         head = ["method", "rel_rmse gipdb", "rel_rmse +20% outliers", "growth %", "Dist Err gipdb", "Dist Err +outliers"]
@@ -129,3 +139,19 @@ def study(which: str, seeds: list[int], duration: float, counts: list[int]) -> s
         head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]
         title = f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm"
     return title + "\n" + table(head, rows)
+
+
+def train_network(args) -> str:
+    from gipgraph.net.model import NetConfig
+    from gipgraph.net.train import TrainConfig, train
+
+    cfg = TrainConfig(steps=args.steps, batch=args.batch, train_scenes=args.scenes, scene_s=args.scene_seconds,
+                      seed=args.seed, checkpoint_every=args.every)
+    hist = train(args.output, cfg, NetConfig(backbone=args.backbone, hidden=args.hidden), args.amass, args.resume)
+    if args.export:
+        from gipgraph.net.train import export_weights
+
+        export_weights(args.output, args.export)
+    rows = [[s, tr, va] for s, tr, va in zip(hist["step"], hist["train"], hist["val"])]
+    return (f"{args.output}: data {hist['data_s']:.0f} s, training {hist['train_s']:.0f} s\n"
+            + table(["step", "train loss", "val loss"], rows, digits=3))

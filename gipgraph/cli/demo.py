@@ -1,7 +1,7 @@
 """`gipgraph demo`: a built-in two-person scene, simulated, solved, evaluated and plotted.
 
-Runs on the generated stand-in body model (not SMPL) and the oracle prior: the network prior
-is not shipped yet.
+Runs on the generated stand-in body model (not SMPL): the shipped network prior with the graph
+and with the paper's L-BFGS, and the oracle prior with the graph and alone.
 """
 
 from __future__ import annotations
@@ -11,18 +11,27 @@ from pathlib import Path
 from gipgraph.cli import commands
 
 
+RUNS = (("network", "graph"), ("network", "lbfgs"), ("oracle", "graph"), ("oracle", "none"))
+
+
 def run_demo(out_dir: str) -> str:
+    from gipgraph.net.infer import DEFAULT_WEIGHTS
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    session, lines = str(out / "session.h5"), []
+    session, lines, results = str(out / "session.h5"), [], []
     lines.append(commands.simulate([], 2, 30.0, "gipdb", 7, session, 10.0))
-    for method in ("graph", "lbfgs", "none"):
-        result = str(out / f"result_{method}.h5")
-        lines.append(commands.solve_file(session, result, None, "oracle", method, None, 0))
-        lines.append(commands.evaluate_files(result, session, str(out / f"metrics_{method}.json")))
+    for prior, method in RUNS:
+        if prior == "network" and not DEFAULT_WEIGHTS.is_file():
+            lines.append(f"(no shipped network weights at {DEFAULT_WEIGHTS}: skipping --prior network)")
+            continue
+        result = str(out / f"result_{prior}_{method}.h5")
+        lines.append(commands.solve_file(session, result, None, prior, method, None, 0))
+        lines.append(commands.evaluate_files(result, session, str(out / f"metrics_{prior}_{method}.json")))
+        results.append(result)
     plot = out / "trajectories.png"
-    plot_results(session, [str(out / f"result_{m}.h5") for m in ("graph", "lbfgs", "none")], plot)
-    lines.append(f"plot: {plot}\n(body model: generated stand-in, not SMPL; prior: oracle = truth + prior noise)")
+    plot_results(session, results, plot)
+    lines.append(f"plot: {plot}\n(body model: generated stand-in, not SMPL; oracle prior = truth + prior noise)")
     return "\n\n".join(lines)
 
 
@@ -45,7 +54,7 @@ def plot_results(session_path: str, result_paths: list[str], png: Path) -> None:
             c = f"C{k}"
             ax.plot(s.truth.trans[:, 0], s.truth.trans[:, 1], color=c, lw=1, ls="--", label=f"{p.id} truth")
             ax.plot(p.trans[:, 0] + shift[0], p.trans[:, 1] + shift[1], color=c, lw=1.5, label=f"{p.id} {res.method}")
-        ax.set_title(f"--method {res.method}")
+        ax.set_title(f"--prior {res.prior} --method {res.method}")
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")

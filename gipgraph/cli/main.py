@@ -26,7 +26,9 @@ def _parser() -> argparse.ArgumentParser:
     v = sub.add_parser("solve", help="fuse priors and ranges into shared-frame trajectories")
     v.add_argument("session")
     v.add_argument("--people", type=int, default=None, help="track the first N people")
-    v.add_argument("--prior", default="oracle", choices=["network", "oracle"])
+    v.add_argument("--prior", default="network", choices=["network", "oracle", "mean"],
+                   help="network (default, shipped weights), oracle (truth + prior noise), mean (pose baseline)")
+    v.add_argument("--weights", default=None, help="network checkpoint (default: the shipped one)")
     v.add_argument("--method", default="graph", choices=["graph", "lbfgs", "none"])
     v.add_argument("--config", default=None, help="solver TOML (default configs/solver.toml)")
     v.add_argument("--seed", type=int, default=0, help="seed of the oracle prior's noise")
@@ -40,11 +42,26 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--repeat", type=int, default=3, help="runs per cell (the fastest is reported)")
 
-    y = sub.add_parser("study", help="tables behind the solver's claims: outliers, people")
-    y.add_argument("which", choices=["outliers", "people"])
+    y = sub.add_parser("study", help="tables behind the claims: outliers, people (solver), network (pose net)")
+    y.add_argument("which", choices=["outliers", "people", "network"])
+    y.add_argument("--weights", default=None, help="network checkpoint (study network)")
     y.add_argument("--seeds", default="0,1,2")
     y.add_argument("--duration", type=float, default=30.0)
     y.add_argument("--counts", default="2,3,4,6", help="people per scene (study people)")
+
+    t = sub.add_parser("train", help="train the per-person pose network (CPU is fine)")
+    t.add_argument("-o", "--output", required=True, help="checkpoint path (written every --every steps)")
+    t.add_argument("--steps", type=int, default=3000)
+    t.add_argument("--batch", type=int, default=16)
+    t.add_argument("--scenes", type=int, default=40, help="procedural two-person training scenes")
+    t.add_argument("--scene-seconds", type=float, default=30.0)
+    t.add_argument("--backbone", default="s4", choices=["s4", "lstm"])
+    t.add_argument("--hidden", type=int, default=256)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--every", type=int, default=250, help="checkpoint and validation interval")
+    t.add_argument("--amass", default=None, help="folder of AMASS-style .npz files to train on instead")
+    t.add_argument("--resume", action="store_true")
+    t.add_argument("--export", default=None, help="also write the weights alone (no optimiser state) here")
 
     e = sub.add_parser("eval", help="metrics of a result against a session's truth")
     e.add_argument("result")
@@ -66,7 +83,7 @@ def _run(args: argparse.Namespace) -> str:
                                  args.output, args.room)
     if args.command == "solve":
         return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
-                                   args.config, args.seed, covariance=not args.no_cov)
+                                   args.config, args.seed, covariance=not args.no_cov, weights=args.weights)
     if args.command == "bench":
         from gipgraph.cli.bench import run_bench
 
@@ -74,7 +91,9 @@ def _run(args: argparse.Namespace) -> str:
                          args.methods.split(","), args.seed, args.repeat)
     if args.command == "study":
         return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
-                              [int(x) for x in args.counts.split(",")])
+                              [int(x) for x in args.counts.split(",")], args.weights)
+    if args.command == "train":
+        return commands.train_network(args)
     if args.command == "eval":
         return commands.evaluate_files(args.result, args.truth, args.json)
     if args.command == "demo":

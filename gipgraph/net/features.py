@@ -1,0 +1,65 @@
+"""Network inputs and targets, normalised to the pelvis sensor's frame as in PIP/UIP.
+
+Inputs per frame (96): the other five sensors' orientations relative to the pelvis sensor (45),
+gravity in the pelvis frame (3), all six accelerations in the pelvis frame / 10 (18), the 15
+same-person distances divided by the person's median distance (15) and their presence mask (15).
+Targets: sensor offsets from the root joint in the pelvis frame (18), local rotations of joints
+1-23 in 6D (138), root velocity in the pelvis frame (3), foot contacts (2).
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+PAIRS = tuple(combinations(range(6), 2))  # the 15 same-person sensor pairs
+N_IN, N_OFF, N_ROT, N_VEL, N_CONTACT = 96, 18, 138, 3, 2
+ACC_SCALE = 10.0
+
+
+def dense_distances(t: np.ndarray, rows_t: np.ndarray, ja: np.ndarray, jb: np.ndarray, d: np.ndarray):
+    """Same-person range rows -> (N, 15) distances at IMU times t (linear in time) and (N, 15) mask.
+
+    A pair never measured in a gap of more than 0.5 s has mask 0 (and distance 0) there.
+    """
+    out, mask = np.zeros((len(t), 15)), np.zeros((len(t), 15))
+    lo, hi = np.minimum(ja, jb), np.maximum(ja, jb)
+    for k, (i, j) in enumerate(PAIRS):
+        m = (lo == i) & (hi == j)
+        if m.sum() < 2:
+            continue
+        rt, rd = rows_t[m], d[m]
+        out[:, k] = np.interp(t, rt, rd)
+        idx = np.clip(np.searchsorted(rt, t), 1, len(rt) - 1)
+        gap = np.minimum(np.abs(t - rt[idx - 1]), np.abs(rt[idx] - t))
+        mask[:, k] = gap < 0.5
+    out *= mask
+    return out, mask
+
+
+def inputs(ori: np.ndarray, acc: np.ndarray, dist: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """ori (N, 6, 3, 3) sensor-to-world, acc (N, 6, 3) world, dist/mask (N, 15) -> (N, 96) float32."""
+    root = ori[:, 5]  # (N, 3, 3) pelvis sensor
+    rel = np.einsum("nji,nsjk->nsik", root, ori[:, :5]).reshape(len(ori), 45)
+    gravity = np.einsum("nji,j->ni", root, np.array([0.0, 0.0, -1.0]))
+    a = np.einsum("nji,nsj->nsi", root, acc).reshape(len(ori), 18) / ACC_SCALE
+    present = dist[mask > 0]
+    scale = float(np.median(present)) if present.size else 1.0
+    return np.concatenate([rel, gravity, a, dist / scale, mask], axis=1).astype(np.float32)
+
+
+def rot_to_6d(r: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> (..., 6): the first two columns."""
+    return np.concatenate([r[..., :, 0], r[..., :, 1]], axis=-1)
+
+
+def targets(root_rot: np.ndarray, joints: np.ndarray, sensors: np.ndarray, local_rots: np.ndarray,
+            fps: float, contact_speed: float = 0.1) -> dict[str, np.ndarray]:
+    """Training targets from truth FK: root_rot (N, 3, 3) pelvis sensor orientation, joints (N, 24, 3)."""
+    root = joints[:, 0]
+    off = np.einsum("nji,nsj->nsi", root_rot, sensors - root[:, None]).reshape(len(root), 18)
+    vel = np.einsum("nji,nj->ni", root_rot, np.gradient(root, 1.0 / fps, axis=0))
+    feet = np.linalg.norm(np.gradient(joints[:, [10, 11]], 1.0 / fps, axis=0), axis=2)
+    return {"off": off.astype(np.float32), "rot": rot_to_6d(local_rots[:, 1:]).reshape(len(root), N_ROT).astype(np.float32),
+            "vel": vel.astype(np.float32), "contact": (feet < contact_speed).astype(np.float32)}

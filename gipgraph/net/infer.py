@@ -1,0 +1,111 @@
+"""The network prior: the trained estimator run on each person's IMU and same-person ranges.
+
+Whole sequences go through in one pass (FFT convolution), all people of a session in one batch
+when their lengths agree. Outputs become a PersonPrior: pose (root from the pelvis IMU), root
+translation integrated from the predicted velocity, sensor offsets and their sigmas from the
+predicted variances, contacts, and foot offsets from forward kinematics of the predicted pose.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from gipgraph.constants import FOOT_JOINTS
+from gipgraph.priors import PersonPrior
+from gipgraph.rotations import matrix_to_aa
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pt"
+
+
+@lru_cache(maxsize=4)
+def load_estimator(path: str | None = None):
+    """(model in eval mode, checkpoint dict) from a `gipgraph train` checkpoint."""
+    import torch
+
+    from gipgraph.net.model import NetConfig, PoseEstimator
+
+    p = Path(path) if path else DEFAULT_WEIGHTS
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: network weights not found (train them with `gipgraph train -o {p}`)")
+    ck = torch.load(p, map_location="cpu", weights_only=False)
+    model = PoseEstimator(NetConfig(**ck["net_config"]))
+    model.load_state_dict(ck["model"])
+    return model.eval(), ck
+
+
+def predict(model, x: np.ndarray) -> dict[str, np.ndarray]:
+    """x (P, N, 96) -> network outputs as numpy (P, N, .)."""
+    import torch
+
+    with torch.no_grad():
+        out = model(torch.as_tensor(x, dtype=torch.float32))
+    return {k: v.numpy().astype(np.float64) for k, v in out.items()}
+
+
+def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
+    import torch
+
+    from gipgraph.net.model import six_d_to_matrix
+
+    return six_d_to_matrix(torch.tensor(rot6d.reshape(len(rot6d), 23, 6))).numpy()
+
+
+def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray], body,
+             sigma_scale: dict[str, float] | None = None) -> PersonPrior:
+    """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
+    sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`."""
+    n = len(t)
+    scale = sigma_scale or {"off": 1.0, "vel": 1.0}
+    root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
+    local = np.concatenate([root[:, None], _local_rotations(out["rot"])], axis=1)  # (N, 24, 3, 3)
+    pose = matrix_to_aa(local)
+    j0 = body.rest_joints()[0]  # world root joint = trans + J0 (mean shape)
+    off = np.einsum("nij,nsj->nsi", root, out["off"].reshape(n, 6, 3)) + j0
+    off_sigma = scale["off"] * np.sqrt(np.exp(out["off_logvar"]).reshape(n, 6, 3).mean(axis=2))
+    vel = np.einsum("nij,nj->ni", root, out["vel"])
+    dt = np.diff(t, prepend=t[0])
+    trans = np.cumsum(vel * dt[:, None], axis=0)
+    trans -= trans[0]
+    disp_sigma = scale["vel"] * np.sqrt(np.exp(out["vel_logvar"]).mean(axis=1)) * dt
+    st = body.forward_np(pose, trans, None, mesh=False)
+    feet = st.joints[:, list(FOOT_JOINTS)] - trans[:, None]
+    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0, feet)
+
+
+def network_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
+    from gipgraph.net.data import person_features, same_person_rows
+
+    model, ck = load_estimator(weights)
+    feats = [person_features(person, same_person_rows(session, k)) for k, person in enumerate(session.people)]
+    n = max(len(x) for x, _ in feats)
+    # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
+    batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x, _ in feats])
+    out = predict(model, batch)
+    return [to_prior(person.id, person.t, ori, {key: v[k, :len(x)] for key, v in out.items()}, body, ck.get("sigma_scale"))
+            for k, (person, (x, ori)) in enumerate(zip(session.people, feats))]
+
+
+def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
+    """The honest pose baseline: the training set's mean pose under the pelvis IMU's orientation,
+    standing still (zero velocity), sensor offsets from that pose."""
+    from gipgraph.net.data import person_features, same_person_rows
+    from gipgraph.net.features import rot_to_6d
+
+    _, ck = load_estimator(weights)
+    priors = []
+    for k, person in enumerate(session.people):
+        _, ori = person_features(person, same_person_rows(session, k))
+        n = len(person.t)
+        mean = np.broadcast_to(rot_to_6d(ck["mean_pose"][1:]).reshape(1, -1), (n, 138))
+        st_local = _local_rotations(mean)
+        pose = matrix_to_aa(np.concatenate([ori[:, 5][:, None], st_local], axis=1))
+        st = body.forward_np(pose, None, None, mesh=False)
+        off = st.sensors
+        out = {"rot": mean, "off": np.einsum("nji,nsj->nsi", ori[:, 5], off - st.joints[:, :1] ).reshape(n, 18),
+               "off_logvar": np.full((n, 18), np.log(0.1**2)), "vel": np.zeros((n, 3)),
+               "vel_logvar": np.full((n, 3), np.log(0.5**2)), "contact": np.ones((n, 2))}
+        priors.append(to_prior(person.id, person.t, ori, out, body))
+    return priors

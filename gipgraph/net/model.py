@@ -1,0 +1,104 @@
+"""GIP's individual pose estimator: SSM-J and a GCN fused, then SSM-R, SSM-V and SSM-C.
+
+Shapes: x (B, L, 96) features (gipgraph.net.features). Outputs (B, L, .): offsets (18) and their
+log-variance (18), rotations 6D (138), root velocity (3) and its log-variance (3), contact logits (2).
+The log-variances are trained by Gaussian negative log-likelihood; they become the graph's
+per-frame prior sigmas.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from gipgraph.net.features import N_CONTACT, N_IN, N_OFF, N_ROT, N_VEL, PAIRS
+from gipgraph.net.s4d import LSTMNet, S4Net
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    backbone: str = "s4"  # s4 | lstm (the paper's ablation)
+    hidden: int = 256
+    hidden_contact: int = 32
+    layers: int = 2
+    state: int = 64  # S4D state size N
+    dropout: float = 0.2
+    gcn_hidden: int = 64
+
+
+class SensorGCN(nn.Module):
+    """Two graph-convolution layers over the 6 sensors; edge weights exp(-d) from same-person distances."""
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.l1, self.l2 = nn.Linear(12, hidden), nn.Linear(hidden, 6)  # per node: offset (3) + log-var (3)
+        pairs = torch.tensor(PAIRS)
+        self.register_buffer("pi", pairs[:, 0])
+        self.register_buffer("pj", pairs[:, 1])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x (B, L, 96) -> (B, L, 36): per sensor offset (3) then log-var (3)."""
+        b, l = x.shape[:2]
+        rel = x[..., :45].reshape(b, l, 5, 9)
+        eye = torch.eye(3, device=x.device).reshape(1, 1, 1, 9).expand(b, l, 1, 9)
+        nodes = torch.cat([torch.cat([rel, eye], dim=2), x[..., 48:66].reshape(b, l, 6, 3)], dim=3)  # (B, L, 6, 12)
+        w = torch.exp(-x[..., 66:81]) * x[..., 81:96]  # (B, L, 15): edge weights, 0 where missing
+        adj = torch.eye(6, device=x.device).expand(b, l, 6, 6).clone()
+        adj[..., self.pi, self.pj] = w
+        adj[..., self.pj, self.pi] = w
+        adj = adj / adj.sum(-1, keepdim=True)  # row-normalised
+        h = torch.relu(adj @ self.l1(nodes))  # (B, L, 6, hidden)
+        out = adj @ self.l2(h)  # (B, L, 6, 6)
+        return torch.cat([out[..., :3].reshape(b, l, 18), out[..., 3:].reshape(b, l, 18)], dim=-1)
+
+
+class PoseEstimator(nn.Module):
+    def __init__(self, cfg: NetConfig = NetConfig()) -> None:
+        super().__init__()
+        self.cfg = cfg
+        make = S4Net if cfg.backbone == "s4" else LSTMNet
+        kw = dict(layers=cfg.layers, dropout=cfg.dropout) | ({"n": cfg.state} if cfg.backbone == "s4" else {})
+        self.ssm_j = make(N_IN, 2 * N_OFF, h=cfg.hidden, **kw)
+        self.gcn = SensorGCN(cfg.gcn_hidden)
+        self.fuse = nn.Parameter(torch.zeros(2 * N_OFF))  # sigmoid weight of SSM-J against the GCN
+        d = N_IN + N_OFF
+        self.ssm_r = make(d, N_ROT, h=cfg.hidden, **kw)
+        self.ssm_v = make(d, 2 * N_VEL, h=cfg.hidden, **kw)
+        self.ssm_c = make(d, N_CONTACT, h=cfg.hidden_contact, **kw)
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        j, g = self.ssm_j(x), self.gcn(x)  # (B, L, 36) each
+        a = torch.sigmoid(self.fuse)
+        fused = a * j + (1 - a) * g
+        off, off_logvar = fused[..., :N_OFF], fused[..., N_OFF:].clamp(-12, 4)
+        z = torch.cat([x, off], dim=-1)
+        v = self.ssm_v(z)
+        return {"off": off, "off_logvar": off_logvar, "off_j": j[..., :N_OFF], "off_g": g[..., :N_OFF],
+                "rot": self.ssm_r(z), "vel": v[..., :N_VEL], "vel_logvar": v[..., N_VEL:].clamp(-12, 4),
+                "contact": self.ssm_c(z)}
+
+
+def gaussian_nll(mu: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return 0.5 * (logvar + (target - mu) ** 2 * torch.exp(-logvar)).mean()
+
+
+def loss_terms(out: dict[str, torch.Tensor], tgt: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The training losses; their sum is optimised."""
+    mse = nn.functional.mse_loss
+    return {
+        "off_nll": gaussian_nll(out["off"], out["off_logvar"], tgt["off"]),
+        "off_mse": mse(out["off_j"], tgt["off"]) + mse(out["off_g"], tgt["off"]),
+        "rot": mse(out["rot"], tgt["rot"]) * 10.0,
+        "vel_nll": gaussian_nll(out["vel"], out["vel_logvar"], tgt["vel"]),
+        "contact": nn.functional.binary_cross_entropy_with_logits(out["contact"], tgt["contact"]),
+    }
+
+
+def six_d_to_matrix(x: torch.Tensor) -> torch.Tensor:
+    """(..., 6) -> (..., 3, 3) by Gram-Schmidt on the two columns."""
+    a, b = x[..., :3], x[..., 3:]
+    c1 = nn.functional.normalize(a, dim=-1)
+    c2 = nn.functional.normalize(b - (c1 * b).sum(-1, keepdim=True) * c1, dim=-1)
+    return torch.stack([c1, c2, torch.cross(c1, c2, dim=-1)], dim=-1)

@@ -1,0 +1,138 @@
+"""Diagonal state-space layer (S4D, Gu et al. 2022) in plain PyTorch.
+
+Per channel h (H of them) a diagonal complex SSM with N/2 conjugate-pair modes:
+    x'(t) = A x(t) + B u(t),  y(t) = 2 Re(C x(t)) + D u(t),  B = 1,
+A_n = -exp(log_A_real_n) + i A_imag_n with the S4D-Lin initialisation (-1/2 + i pi n), and
+zero-order-hold discretisation with step dt = exp(log_dt):
+    dA = exp(dt A),  dB = (exp(dt A) - 1) / A.
+`forward` convolves the whole sequence with the kernel K_l = 2 Re(C dB dA^l) by FFT (training,
+offline inference); `step` runs the same recurrence one sample at a time (streaming). The two
+agree to float precision (tests/net/test_s4d.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+class S4D(nn.Module):
+    def __init__(self, h: int, n: int = 64, dt_min: float = 1e-3, dt_max: float = 1e-1) -> None:
+        super().__init__()
+        self.h, self.n = h, n // 2
+        log_dt = torch.rand(h) * (math.log(dt_max) - math.log(dt_min)) + math.log(dt_min)  # (H,)
+        self.log_dt = nn.Parameter(log_dt)
+        self.C = nn.Parameter(torch.randn(h, self.n, 2) * 0.5**0.5)  # (H, N/2, 2): real view of complex
+        self.log_A_real = nn.Parameter(torch.log(0.5 * torch.ones(h, self.n)))  # (H, N/2)
+        self.A_imag = nn.Parameter(math.pi * torch.arange(self.n).float().repeat(h, 1))  # (H, N/2)
+        self.D = nn.Parameter(torch.randn(h))  # (H,)
+        for p in (self.log_dt, self.log_A_real, self.A_imag):
+            p._optim = {"lr": 1e-3, "weight_decay": 0.0}  # SSM parameters: own optimiser settings
+
+    def _discrete(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(dt A, dA, dB, C), each (H, N/2) complex."""
+        dt = torch.exp(self.log_dt)[:, None]  # (H, 1)
+        a = -torch.exp(self.log_A_real) + 1j * self.A_imag  # (H, N/2)
+        dta = dt * a  # (H, N/2)
+        d_a = torch.exp(dta)  # (H, N/2)
+        d_b = (d_a - 1.0) / a  # (H, N/2)
+        c = torch.view_as_complex(self.C.contiguous())  # (H, N/2)
+        return dta, d_a, d_b, c
+
+    def kernel(self, length: int, block: int = 64) -> torch.Tensor:
+        """(H, L) convolution kernel K_l = 2 Re(C dB dA^l).
+
+        dA^l = dA^(block m) dA^b for l = block m + b: two small tables of complex exponentials and
+        one batched matrix product over the modes, instead of an exponential per (h, n, l).
+        """
+        dta, _, d_b, c = self._discrete()
+        steps = torch.arange(block, device=dta.device)
+        blocks = torch.arange((length + block - 1) // block, device=dta.device) * block
+        inner = (c * d_b)[..., None] * torch.exp(dta[..., None] * steps)  # (H, N/2, B): C dB dA^b
+        outer = torch.exp(dta[..., None] * blocks)  # (H, N/2, M): dA^(B m)
+        k = torch.einsum("hnm,hnb->hmb", outer, inner).reshape(self.h, -1)[:, :length]  # (H, L)
+        return 2.0 * k.real
+
+    def forward(self, u: torch.Tensor) -> torch.Tensor:
+        """u (B, H, L) -> y (B, H, L), causal."""
+        length = u.shape[-1]
+        k = self.kernel(length)  # (H, L)
+        k_f = torch.fft.rfft(k, n=2 * length)  # (H, L+1)
+        u_f = torch.fft.rfft(u, n=2 * length)  # (B, H, L+1)
+        y = torch.fft.irfft(u_f * k_f, n=2 * length)[..., :length]  # (B, H, L)
+        return y + u * self.D[:, None]
+
+    def initial_state(self, batch: int) -> torch.Tensor:
+        return torch.zeros(batch, self.h, self.n, dtype=torch.complex64, device=self.D.device)
+
+    def step(self, u: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One sample: u (B, H), state (B, H, N/2) complex -> y (B, H), new state."""
+        _, d_a, d_b, c = self._discrete()
+        state = d_a * state + d_b * u[..., None]  # (B, H, N/2)
+        y = 2.0 * torch.einsum("hn,bhn->bh", c, state).real  # (B, H)
+        return y + u * self.D, state
+
+
+class S4Block(nn.Module):
+    """Residual block: LayerNorm -> S4D -> GELU -> dropout -> Linear, added to the input."""
+
+    def __init__(self, h: int, n: int = 64, dropout: float = 0.2) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(h)
+        self.ssm = S4D(h, n)
+        self.out = nn.Linear(h, h)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x (B, L, H) -> (B, L, H)."""
+        z = self.ssm(self.norm(x).transpose(1, 2)).transpose(1, 2)  # (B, L, H)
+        return x + self.out(self.drop(nn.functional.gelu(z)))
+
+    def step(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (B, H) one sample."""
+        z, state = self.ssm.step(self.norm(x), state)
+        return x + self.out(self.drop(nn.functional.gelu(z))), state
+
+
+class S4Net(nn.Module):
+    """Linear encoder -> residual S4 blocks -> linear decoder, as each SSM-* module of GIP."""
+
+    def __init__(self, d_in: int, d_out: int, h: int = 256, layers: int = 2, n: int = 64, dropout: float = 0.2) -> None:
+        super().__init__()
+        self.enc = nn.Linear(d_in, h)
+        self.blocks = nn.ModuleList(S4Block(h, n, dropout) for _ in range(layers))
+        self.dec = nn.Linear(h, d_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x (B, L, d_in) -> (B, L, d_out)."""
+        z = self.enc(x)
+        for b in self.blocks:
+            z = b(z)
+        return self.dec(z)
+
+    def initial_state(self, batch: int) -> list[torch.Tensor]:
+        return [b.ssm.initial_state(batch) for b in self.blocks]
+
+    def step(self, x: torch.Tensor, states: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """x (B, d_in) one sample -> (B, d_out), new states."""
+        z = self.enc(x)
+        new = []
+        for b, s in zip(self.blocks, states):
+            z, s = b.step(z, s)
+            new.append(s)
+        return self.dec(z), new
+
+
+class LSTMNet(nn.Module):
+    """The paper's ablation: the same encoder/decoder around a 2-layer LSTM."""
+
+    def __init__(self, d_in: int, d_out: int, h: int = 256, layers: int = 2, dropout: float = 0.2, **_: object) -> None:
+        super().__init__()
+        self.enc = nn.Linear(d_in, h)
+        self.lstm = nn.LSTM(h, h, num_layers=layers, batch_first=True, dropout=dropout if layers > 1 else 0.0)
+        self.dec = nn.Linear(h, d_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.dec(self.lstm(self.enc(x))[0])

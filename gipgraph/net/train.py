@@ -1,0 +1,154 @@
+"""`gipgraph train`: fit the pose estimator on synthesised sequences, with checkpoints.
+
+Deterministic per seed (numpy and torch generators seeded from it), resumable (the checkpoint
+holds model, optimiser, scheduler, step and generator states), and a held-out validation split
+(scenes of other seeds). Learning rate 1e-3 decayed by 0.33 three times over the run (the
+paper: every 20 epochs).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = 2000
+    batch: int = 16
+    window: int = 200
+    lr: float = 1e-3
+    train_scenes: int = 40
+    val_scenes: int = 6
+    scene_s: float = 30.0
+    seed: int = 0
+    checkpoint_every: int = 250
+
+
+def _batch(seqs, cfg: TrainConfig, rng: np.random.Generator):
+    import torch
+
+    xs, ys = [], {k: [] for k in seqs[0].y}
+    for _ in range(cfg.batch):
+        s = seqs[rng.integers(len(seqs))]
+        start = rng.integers(0, max(1, len(s.x) - cfg.window))
+        xs.append(s.x[start:start + cfg.window])
+        for k in ys:
+            ys[k].append(s.y[k][start:start + cfg.window])
+    return torch.as_tensor(np.stack(xs)), {k: torch.as_tensor(np.stack(v)) for k, v in ys.items()}
+
+
+def mean_pose(seqs) -> np.ndarray:
+    """(24, 3, 3) chordal mean of the training local rotations: the 'mean pose' baseline."""
+    m = sum(s.local.sum(axis=0) for s in seqs) / sum(len(s.local) for s in seqs)
+    u, _, vt = np.linalg.svd(m)  # nearest rotation to the mean matrix, per joint
+    fix = np.ones((len(m), 3))
+    fix[:, 2] = np.sign(np.linalg.det(u @ vt))
+    return (u * fix[:, None, :]) @ vt
+
+
+def sigma_scales(model, seqs) -> dict[str, float]:
+    """Temperature of the predicted sigmas on held-out sequences: RMS of error / sigma, per
+    quantity. Multiplying the sigmas by it makes them calibrated on that data (1 when they already are)."""
+    import torch
+
+    model.eval()
+    sums = {"off": [0.0, 0], "vel": [0.0, 0]}
+    with torch.no_grad():
+        for s in seqs:
+            out = model(torch.as_tensor(s.x[None]))
+            for k in sums:
+                z2 = (out[k][0].numpy() - s.y[k]) ** 2 / np.exp(out[f"{k}_logvar"][0].numpy())
+                sums[k][0] += float(z2.sum())
+                sums[k][1] += z2.size
+    model.train()
+    return {k: float(np.sqrt(total / max(count, 1))) for k, (total, count) in sums.items()}
+
+
+def _validate(model, seqs, cfg: TrainConfig) -> float:
+    import torch
+
+    from gipgraph.net.model import loss_terms
+
+    model.eval()
+    rng = np.random.default_rng(12345)  # the same validation windows every time
+    with torch.no_grad():
+        x, y = _batch(seqs, TrainConfig(batch=32, window=cfg.window), rng)
+        val = float(sum(loss_terms(model(x), y).values()))
+    model.train()
+    return val
+
+
+def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, resume: bool = False) -> dict:
+    """Train and write checkpoints to `out` (atomically). Returns the loss history."""
+    import torch
+    from tqdm import tqdm
+
+    from gipgraph.body import load_body_model
+    from gipgraph.io.atomic import atomic_path
+    from gipgraph.net.data import amass_sequences, procedural_sequences
+    from gipgraph.net.model import NetConfig, PoseEstimator, loss_terms
+
+    torch.manual_seed(cfg.seed)
+    body = load_body_model()
+    t0 = time.perf_counter()
+    train_seqs = amass_sequences(amass, cfg.seed, body) if amass else procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body)
+    val_seqs = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, body)
+    data_s = time.perf_counter() - t0
+    net_cfg = net_cfg or NetConfig()
+    model = PoseEstimator(net_cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.33)
+    rng = np.random.default_rng(cfg.seed)
+    history = {"step": [], "train": [], "val": [], "data_s": data_s, "train_s": 0.0}
+    start = 0
+    if resume and Path(out).is_file():
+        ck = torch.load(out, weights_only=False)
+        model.load_state_dict(ck["model"]), opt.load_state_dict(ck["opt"]), sched.load_state_dict(ck["sched"])
+        rng.bit_generator.state, start, history = ck["rng"], ck["step"], ck["history"]
+        torch.set_rng_state(ck["torch_rng"])
+    mean = mean_pose(train_seqs)
+    bar = tqdm(range(start, cfg.steps), desc="train", initial=start, total=cfg.steps)
+    t1, running = time.perf_counter(), None
+    for step in bar:
+        x, y = _batch(train_seqs, cfg, rng)
+        terms = loss_terms(model(x), y)
+        loss = sum(terms.values())
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        sched.step()
+        running = float(loss) if running is None else 0.95 * running + 0.05 * float(loss)
+        bar.set_postfix(loss=f"{running:.3f}", rot=f"{float(terms['rot']):.3f}")
+        if (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.steps:
+            history["step"].append(step + 1)
+            history["train"].append(running)
+            history["val"].append(_validate(model, val_seqs, cfg))
+            history["train_s"] += time.perf_counter() - t1
+            t1 = time.perf_counter()
+            ck = {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "step": step + 1,
+                  "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "history": history,
+                  "net_config": asdict(net_cfg), "train_config": asdict(cfg), "mean_pose": mean,
+                  "sigma_scale": sigma_scales(model, val_seqs),
+                  "data": f"amass:{amass}" if amass else f"procedural:{cfg.train_scenes}x{cfg.scene_s:g}s x2 people, seed {cfg.seed}"}
+            with atomic_path(out) as tmp:
+                torch.save(ck, tmp)
+    return history
+
+
+RELEASE_KEYS = ("model", "net_config", "train_config", "mean_pose", "history", "data", "step", "sigma_scale")
+
+
+def export_weights(checkpoint: str, out: str) -> None:
+    """Copy of a checkpoint without optimiser and generator state: what ships in the package."""
+    import torch
+
+    from gipgraph.io.atomic import atomic_path
+
+    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    with atomic_path(out) as tmp:
+        torch.save({k: ck[k] for k in RELEASE_KEYS if k in ck}, tmp)

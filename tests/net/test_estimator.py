@@ -1,0 +1,71 @@
+import numpy as np
+import pytest
+import torch
+
+from gipgraph.net.features import N_IN, dense_distances, inputs, rot_to_6d, targets
+from gipgraph.net.model import NetConfig, PoseEstimator, gaussian_nll, loss_terms, six_d_to_matrix
+from gipgraph.rotations import aa_to_matrix
+
+
+def test_6d_round_trip(rng):
+    r = aa_to_matrix(rng.normal(size=(20, 3)))
+    back = six_d_to_matrix(torch.as_tensor(rot_to_6d(r))).numpy()
+    np.testing.assert_allclose(back, r, atol=1e-6)
+
+
+def test_features_are_invariant_to_a_yaw_of_the_world(rng):
+    from gipgraph.rotations import rot_z
+
+    ori = aa_to_matrix(rng.normal(size=(10, 6, 3)))
+    acc = rng.normal(size=(10, 6, 3))
+    dist, mask = np.abs(rng.normal(size=(10, 15))) + 0.3, np.ones((10, 15))
+    yaw = rot_z(np.full(10, 1.1))
+    a = inputs(ori, acc, dist, mask)
+    b = inputs(np.einsum("nij,nsjk->nsik", yaw, ori), np.einsum("nij,nsj->nsi", yaw, acc), dist, mask)
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert a.shape == (10, N_IN)
+
+
+def test_dense_distances_interpolate_and_mask_gaps():
+    t = np.linspace(0, 2, 21)
+    rows_t = np.array([0.0, 0.5, 1.0, 2.0])
+    d, m = dense_distances(t, rows_t, np.zeros(4, int), np.ones(4, int), np.array([1.0, 2.0, 3.0, 3.0]))
+    assert d[5, 0] == pytest.approx(2.0) and m[5, 0] == 1  # t = 0.5
+    assert m[15, 0] == 0  # t = 1.5: 0.5 s from any measurement of the pair
+    assert m[:, 1:].sum() == 0  # other pairs never measured
+
+
+def test_targets_of_a_standing_body(body):
+    pose = np.zeros((30, 24, 3))
+    st = body.forward_np(pose, np.zeros((30, 3)), mesh=False)
+    y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(pose), 60.0)
+    np.testing.assert_allclose(y["vel"], 0.0, atol=1e-9)
+    assert y["contact"].all()
+    np.testing.assert_allclose(y["off"].reshape(30, 6, 3)[0], st.sensors[0] - st.joints[0, 0], atol=1e-6)
+
+
+@pytest.mark.parametrize("backbone", ["s4", "lstm"])
+def test_estimator_shapes_and_a_training_step_lowers_the_loss(backbone):
+    torch.manual_seed(0)
+    model = PoseEstimator(NetConfig(backbone=backbone, hidden=32, hidden_contact=8, gcn_hidden=16, dropout=0.0))
+    x = torch.randn(4, 50, N_IN)
+    x[..., 81:] = 1.0  # all distances present
+    y = {"off": torch.randn(4, 50, 18) * 0.3, "rot": torch.randn(4, 50, 138), "vel": torch.randn(4, 50, 3),
+         "contact": (torch.rand(4, 50, 2) > 0.5).float()}
+    out = model(x)
+    assert out["off"].shape == (4, 50, 18) and out["rot"].shape == (4, 50, 138) and out["contact"].shape == (4, 50, 2)
+    opt = torch.optim.Adam(model.parameters(), 1e-2)
+    first = float(sum(loss_terms(model(x), y).values()))
+    for _ in range(40):
+        loss = sum(loss_terms(model(x), y).values())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss) < 0.8 * first
+
+
+def test_gaussian_nll_is_minimised_at_the_true_variance():
+    torch.manual_seed(0)
+    err = torch.randn(100_000) * 0.3
+    best = min(np.linspace(-4, 0, 81), key=lambda lv: float(gaussian_nll(torch.zeros(1), torch.tensor(lv), err)))
+    assert best == pytest.approx(np.log(0.09), abs=0.06)

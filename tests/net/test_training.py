@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+import torch
+
+from gipgraph.net.model import NetConfig
+from gipgraph.net.train import TrainConfig, export_weights, train
+
+TINY = NetConfig(hidden=16, hidden_contact=8, gcn_hidden=8, state=8)
+
+
+def _cfg(steps):
+    return TrainConfig(steps=steps, batch=2, window=40, train_scenes=1, val_scenes=1, scene_s=4.0, checkpoint_every=2)
+
+
+def _weights(path):
+    return torch.load(path, weights_only=False)["model"]
+
+
+def test_training_is_deterministic_and_resumable(tmp_path):
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    hist = train(str(a), _cfg(4), TINY)
+    train(str(b), _cfg(2), TINY)
+    train(str(b), _cfg(4), TINY, resume=True)
+    assert hist["step"] == [2, 4] and len(hist["val"]) == 2
+    wa, wb = _weights(a), _weights(b)
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
+
+
+def test_network_prior_from_a_checkpoint(tmp_path, gipdb_session, body):
+    from gipgraph.net.infer import network_priors
+    from gipgraph.pipeline import Method, solve
+    from gipgraph.graph.config import load_solver_config
+
+    ck, rel = tmp_path / "c.pt", tmp_path / "w.pt"
+    train(str(ck), _cfg(2), TINY)
+    export_weights(str(ck), str(rel))
+    assert "opt" not in torch.load(rel, weights_only=False)
+    session, _ = gipdb_session
+    priors = network_priors(session, body, str(rel))
+    n = len(session.people[0].t)
+    p = priors[0]
+    assert p.pose.shape == (n, 24, 3) and p.sensor_offsets.shape == (n, 6, 3) and p.contacts.shape == (n, 2)
+    np.testing.assert_allclose(p.trans[0], 0.0)
+    assert np.all(p.offset_sigma > 0) and np.all(p.disp_sigma[1:] > 0)
+    # the root orientation is the pelvis IMU's, whatever the network says
+    from gipgraph.rotations import aa_to_matrix, quat_to_matrix
+
+    np.testing.assert_allclose(aa_to_matrix(p.pose[:, 0]), quat_to_matrix(session.people[0].ori[:, 5]), atol=1e-5)
+    report = solve(session, priors, Method.GRAPH, load_solver_config(), covariance=False)
+    assert np.isfinite(report.result.people[1].trans).all()
+
+
+def test_missing_weights_are_named(tmp_path, gipdb_session, body):
+    from gipgraph.net.infer import network_priors
+
+    with pytest.raises(FileNotFoundError, match="nothing.pt: network weights not found"):
+        network_priors(gipdb_session[0], body, str(tmp_path / "nothing.pt"))
