@@ -55,7 +55,8 @@ def test_estimator_shapes_and_a_training_step_lowers_the_loss(backbone):
     out = model(x)
     assert out["off"].shape == (4, 50, 18) and out["rot"].shape == (4, 50, 138) and out["contact"].shape == (4, 50, 2)
     opt = torch.optim.Adam(model.parameters(), 1e-2)
-    first = float(sum(loss_terms(model(x), y).values()))
+    with torch.no_grad():
+        first = float(sum(loss_terms(model(x), y).values()))
     for _ in range(40):
         loss = sum(loss_terms(model(x), y).values())
         opt.zero_grad()
