@@ -50,6 +50,7 @@ class SolverConfig:
     accel_sigma: float = 0.05  # m, second difference of roots between keyframes
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
     drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
+    convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     max_iterations: int = 30
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -72,9 +73,19 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     offsets = initial_offsets(priors, ranges, anchors, cfg.offsets)
     start = [pr.trans + o for pr, o in zip(priors, offsets)]
     t1 = time.perf_counter()
+    iterations = 0
+    if cfg.convex_start and cfg.between.kernel != "huber":
+        # A redescending kernel ignores ranges that a drifting prior puts far off, and then
+        # follows the drift. A Huber solve first pulls every range in; the robust one then
+        # starts where the ranges agree.
+        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345))
+        first = build_problem(priors, ranges, start, anchors, convex)
+        result, iterations = _optimise(first, convex)
+        start = _trans(priors, first, result)
     problem = build_problem(priors, ranges, start, anchors, cfg)
     t2 = time.perf_counter()
-    result, iterations = _optimise(problem, cfg)
+    result, it = _optimise(problem, cfg)
+    iterations += it
     t3 = time.perf_counter()
     trans = _trans(priors, problem, result)
     kf = problem.keyframes
