@@ -100,11 +100,9 @@ def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPr
         _, ori = person_features(person, same_person_rows(session, k))
         n = len(person.t)
         mean = np.broadcast_to(rot_to_6d(ck["mean_pose"][1:]).reshape(1, -1), (n, 138))
-        st_local = _local_rotations(mean)
-        pose = matrix_to_aa(np.concatenate([ori[:, 5][:, None], st_local], axis=1))
+        pose = matrix_to_aa(np.concatenate([ori[:, 5][:, None], _local_rotations(mean)], axis=1))
         st = body.forward_np(pose, None, None, mesh=False)
-        off = st.sensors
-        out = {"rot": mean, "off": np.einsum("nji,nsj->nsi", ori[:, 5], off - st.joints[:, :1] ).reshape(n, 18),
+        out = {"rot": mean, "off": np.einsum("nji,nsj->nsi", ori[:, 5], st.sensors - st.joints[:, :1]).reshape(n, 18),
                "off_logvar": np.full((n, 18), np.log(0.1**2)), "vel": np.zeros((n, 3)),
                "vel_logvar": np.full((n, 3), np.log(0.5**2)), "contact": np.ones((n, 2))}
         priors.append(to_prior(person.id, person.t, ori, out, body))

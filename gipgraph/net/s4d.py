@@ -28,8 +28,6 @@ class S4D(nn.Module):
         self.log_A_real = nn.Parameter(torch.log(0.5 * torch.ones(h, self.n)))  # (H, N/2)
         self.A_imag = nn.Parameter(math.pi * torch.arange(self.n).float().repeat(h, 1))  # (H, N/2)
         self.D = nn.Parameter(torch.randn(h))  # (H,)
-        for p in (self.log_dt, self.log_A_real, self.A_imag):
-            p._optim = {"lr": 1e-3, "weight_decay": 0.0}  # SSM parameters: own optimiser settings
 
     def _discrete(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(dt A, dA, dB, C), each (H, N/2) complex."""
