@@ -96,7 +96,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     from gipgraph.body import load_body_model
     from gipgraph.net.data import person_features, same_person_rows
     from gipgraph.net.features import targets
-    from gipgraph.net.infer import load_estimator, mean_pose_priors, network_priors, predict
+    from gipgraph.net.infer import context_window, load_estimator, mean_pose_priors, network_priors, predict
     from gipgraph.rotations import aa_to_matrix
 
     body, cfg = load_body_model(), load_solver_config()
@@ -120,7 +120,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
                 add(f"{name}.{k}", m[k])
         for k, person in enumerate(session.people):
             x, ori = person_features(person, same_person_rows(session, k))
-            out = {key: v[0] for key, v in predict(model, x[None]).items()}
+            out = {key: v[0] for key, v in predict(model, x[None], context_window(ck)).items()}
             st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
             y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)
             add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))

@@ -145,6 +145,11 @@ def train_network(args) -> str:
     from gipgraph.net.model import NetConfig
     from gipgraph.net.train import TrainConfig, train
 
+    if args.recalibrate:
+        from gipgraph.net.train import recalibrate
+
+        scale = recalibrate(args.output)
+        return f"{args.output}: sigma temperature offsets {scale['off']:.3f}, velocity {scale['vel']:.3f}"
     cfg = TrainConfig(steps=args.steps, batch=args.batch, train_scenes=args.scenes, scene_s=args.scene_seconds,
                       seed=args.seed, checkpoint_every=args.every)
     hist = train(args.output, cfg, NetConfig(backbone=args.backbone, hidden=args.hidden), args.amass, args.resume)

@@ -62,6 +62,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--amass", default=None, help="folder of AMASS-style .npz files to train on instead")
     t.add_argument("--resume", action="store_true")
     t.add_argument("--export", default=None, help="also write the weights alone (no optimiser state) here")
+    t.add_argument("--recalibrate", action="store_true",
+                   help="train nothing: recompute the sigma temperature of the -o checkpoint on its validation split")
 
     e = sub.add_parser("eval", help="metrics of a result against a session's truth")
     e.add_argument("result")

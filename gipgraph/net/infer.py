@@ -36,13 +36,46 @@ def load_estimator(path: str | None = None):
     return model.eval(), ck
 
 
-def predict(model, x: np.ndarray) -> dict[str, np.ndarray]:
-    """x (P, N, 96) -> network outputs as numpy (P, N, .)."""
+def context_window(ck: dict) -> int | None:
+    """Frames of context the checkpoint was trained on (its training window)."""
+    return (ck.get("train_config") or {}).get("window")
+
+
+def predict(model, x: np.ndarray, window: int | None = None) -> dict[str, np.ndarray]:
+    """x (P, N, 96) -> network outputs as numpy (P, N, .).
+
+    With `window`, the sequence goes through in overlapping windows of that many frames (each
+    window's first half only warms the state up, except at the start) instead of in one pass. A
+    network trained on short windows has never seen its convolution kernels' long tails: on
+    30 s held-out scenes, one pass left a root-velocity error of 0.095 m/s per frame where
+    windows of the training length left 0.047 (`gipgraph study network` measures the effect).
+    """
     import torch
 
-    with torch.no_grad():
-        out = model(torch.as_tensor(x, dtype=torch.float32))
-    return {k: v.numpy().astype(np.float64) for k, v in out.items()}
+    def run(chunk):
+        with torch.no_grad():
+            out = model(torch.as_tensor(chunk, dtype=torch.float32))
+        return {k: v.numpy().astype(np.float64) for k, v in out.items()}
+
+    n = x.shape[1]
+    if window is None or n <= window:
+        return run(x)
+    warm = window // 2
+    stride = window - warm
+    # Window k reads frames [k * stride, k * stride + window) and writes its last `stride` of
+    # them (window 0 writes all). Every window goes in one batch; the last one is zero-padded
+    # at its end, which changes nothing before the padding (causal model).
+    count = 1 + int(np.ceil((n - window) / stride))
+    lows = [k * stride for k in range(count)]
+    chunks = [np.pad(x[:, lo:lo + window], ((0, 0), (0, max(0, lo + window - n)), (0, 0))) for lo in lows]
+    out = run(np.concatenate(chunks, axis=0))
+    p = x.shape[0]
+    merged = {k: np.zeros((p, n) + v.shape[2:]) for k, v in out.items()}
+    for w, lo in enumerate(lows):
+        first, last = (0 if w == 0 else warm), min(window, n - lo)
+        for k, v in out.items():
+            merged[k][:, lo + first:lo + last] = v[w * p:(w + 1) * p, first:last]
+    return merged
 
 
 def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
@@ -83,7 +116,7 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
     n = max(len(x) for x, _ in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
     batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x, _ in feats])
-    out = predict(model, batch)
+    out = predict(model, batch, context_window(ck))
     return [to_prior(person.id, person.t, ori, {key: v[k, :len(x)] for key, v in out.items()}, body, ck.get("sigma_scale"))
             for k, (person, (x, ori)) in enumerate(zip(session.people, feats))]
 

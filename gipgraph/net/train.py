@@ -50,22 +50,43 @@ def mean_pose(seqs) -> np.ndarray:
     return (u * fix[:, None, :]) @ vt
 
 
-def sigma_scales(model, seqs) -> dict[str, float]:
-    """Temperature of the predicted sigmas on held-out sequences: RMS of error / sigma, per
-    quantity. Multiplying the sigmas by it makes them calibrated on that data (1 when they already are)."""
-    import torch
+def sigma_scales(model, seqs, window: int | None) -> dict[str, float]:
+    """Temperature of the predicted sigmas on held-out sequences, run as inference runs them
+    (windows of the training length): RMS of error / sigma, per quantity. Multiplying the
+    sigmas by it makes them calibrated on that data (1 when they already are)."""
+    from gipgraph.net.infer import predict
 
     model.eval()
     sums = {"off": [0.0, 0], "vel": [0.0, 0]}
-    with torch.no_grad():
-        for s in seqs:
-            out = model(torch.as_tensor(s.x[None]))
-            for k in sums:
-                z2 = (out[k][0].numpy() - s.y[k]) ** 2 / np.exp(out[f"{k}_logvar"][0].numpy())
-                sums[k][0] += float(z2.sum())
-                sums[k][1] += z2.size
+    for s in seqs:
+        out = predict(model, s.x[None], window)
+        for k in sums:
+            z2 = (out[k][0] - s.y[k]) ** 2 / np.exp(out[f"{k}_logvar"][0])
+            sums[k][0] += float(z2.sum())
+            sums[k][1] += z2.size
     model.train()
     return {k: float(np.sqrt(total / max(count, 1))) for k, (total, count) in sums.items()}
+
+
+def recalibrate(path: str) -> dict[str, float]:
+    """Recompute a checkpoint's `sigma_scale` on its own validation split (the scenes training
+    validated on) and write it back, atomically. Returns the new scales."""
+    import torch
+
+    from gipgraph.body import load_body_model
+    from gipgraph.io.atomic import atomic_path
+    from gipgraph.net.data import procedural_sequences
+    from gipgraph.net.model import NetConfig, PoseEstimator
+
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    cfg = TrainConfig(**ck["train_config"])
+    model = PoseEstimator(NetConfig(**ck["net_config"]))
+    model.load_state_dict(ck["model"])
+    val_seqs = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, load_body_model())
+    ck["sigma_scale"] = sigma_scales(model, val_seqs, cfg.window)
+    with atomic_path(path) as tmp:
+        torch.save(ck, tmp)
+    return ck["sigma_scale"]
 
 
 def _validate(model, seqs, cfg: TrainConfig) -> float:
@@ -133,7 +154,7 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
             ck = {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "step": step + 1,
                   "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "history": history,
                   "net_config": asdict(net_cfg), "train_config": asdict(cfg), "mean_pose": mean,
-                  "sigma_scale": sigma_scales(model, val_seqs),
+                  "sigma_scale": sigma_scales(model, val_seqs, cfg.window),
                   "data": f"amass:{amass}" if amass else f"procedural:{cfg.train_scenes}x{cfg.scene_s:g}s x2 people, seed {cfg.seed}"}
             with atomic_path(out) as tmp:
                 torch.save(ck, tmp)

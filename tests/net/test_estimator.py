@@ -70,3 +70,21 @@ def test_gaussian_nll_is_minimised_at_the_true_variance():
     err = torch.randn(100_000) * 0.3
     best = min(np.linspace(-4, 0, 81), key=lambda lv: float(gaussian_nll(torch.zeros(1), torch.tensor(lv), err)))
     assert best == pytest.approx(np.log(0.09), abs=0.06)
+
+
+def test_windowed_inference_gives_each_frame_the_context_of_its_window():
+    from gipgraph.net.infer import predict
+
+    torch.manual_seed(1)
+    model = PoseEstimator(NetConfig(hidden=16, hidden_contact=8, gcn_hidden=8, dropout=0.0)).eval()
+    x = np.random.default_rng(2).normal(size=(2, 53, N_IN)).astype(np.float32)
+    x[..., 81:] = 1.0
+    whole, windowed = predict(model, x), predict(model, x, window=20)
+    # Window 0 covers frames 0-19 from the start: the same as one pass (causal model).
+    np.testing.assert_allclose(windowed["vel"][:, :20], whole["vel"][:, :20], atol=1e-5)
+    # Frames 40-49 come from the window reading frames 30-49, warmed up on 30-39 only.
+    alone = predict(model, x[:, 30:50])
+    np.testing.assert_allclose(windowed["vel"][:, 40:50], alone["vel"][:, 10:20], atol=1e-5)
+    # The last window (frames 40-52, padded) writes the final frames.
+    np.testing.assert_allclose(windowed["off"][:, 50:], predict(model, x[:, 40:])["off"][:, 10:], atol=1e-5)
+    assert not np.allclose(windowed["vel"][:, 40:], whole["vel"][:, 40:], atol=1e-4)
