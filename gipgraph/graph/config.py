@@ -33,6 +33,7 @@ class OffsetSearchConfig:
     refine_top: int = 12  # best coarse candidates refined by local Gauss-Newton
     coarse_max_ranges: int = 1024  # binned ranges (evenly strided) that score the coarse grid
     huber_m: float = 0.3  # robust scale of the score
+    track_window_s: float = 5.0  # the start follows the priors' drift, refined once per window (0: off)
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class SolverConfig:
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
     drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
+    convex_tol: float = 1e-2  # relative error tolerance of that first solve: it only has to reach the robust basin
     max_iterations: int = 30
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
@@ -60,6 +62,8 @@ class SolverConfig:
             raise ValueError("keyframe_hz must be > 0")
         if not 0.0 <= self.range_quantile <= 1.0:
             raise ValueError("range_quantile must be in [0, 1]")
+        if self.relative_error_tol <= 0 or self.convex_tol <= 0:
+            raise ValueError("relative_error_tol and convex_tol must be > 0")
         if self.range_reduce not in ("median", "none"):
             raise ValueError("range_reduce must be 'median' or 'none'")
 

@@ -10,6 +10,8 @@ at a time, each against everyone already placed, the best-connected first.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from gipgraph.graph.config import OffsetSearchConfig
@@ -25,32 +27,23 @@ def _huber(r: np.ndarray, k: float) -> np.ndarray:
     return a
 
 
-def _pairs_for(p: int, placed: dict[int, np.ndarray], ranges: Ranges, priors, anchors: np.ndarray,
-               cfg: OffsetSearchConfig, t0: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Binned ranges between p and placed people/anchors: (own points (M,3), partner points (M,3), d (M,)).
+@dataclass
+class _Binned:
+    """One person's ranges to other people and anchors, one median per pair and time bin."""
 
-    `ranges` is already cut to the search window starting at t0.
-    """
-    own_pts, other_pts, dists = [], [], []
-    for flip in (False, True):
-        pa, ja, pb, jb = (ranges.pb, ranges.jb, ranges.pa, ranges.ja) if flip else (ranges.pa, ranges.ja, ranges.pb, ranges.jb)
-        m = (pa == p) & ((pb == ANCHOR) | np.isin(pb, list(placed)))
-        if not m.any():
-            continue
-        keys = np.stack([pb[m], ja[m], jb[m], np.floor((ranges.t[m] - t0) / cfg.bin_s).astype(np.int64)], axis=1)
-        times = ranges.t[m]
-        # Bin times by the median of their bin, so both ends are taken at one instant.
-        ukeys, d, _ = bin_medians(keys, ranges.d[m])
-        _, tmed, _ = bin_medians(keys, times)
-        own = prior_points(priors[p], tmed, ukeys[:, 1])
-        other = np.empty_like(own)
-        for q in np.unique(ukeys[:, 0]):
-            sel = ukeys[:, 0] == q
-            other[sel] = anchors[ukeys[sel, 2]] if q == ANCHOR else prior_points(priors[q], tmed[sel], ukeys[sel, 2]) + placed[q]
-        own_pts.append(own), other_pts.append(other), dists.append(d)
-    if not dists:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
-    return np.concatenate(own_pts), np.concatenate(other_pts), np.concatenate(dists)
+    partner: np.ndarray  # (M,) person index, or ANCHOR
+    t: np.ndarray  # (M,) median time of the bin's rows
+    own: np.ndarray  # (M, 3) own sensor, own prior frame
+    other: np.ndarray  # (M, 3) partner's sensor in the partner's prior frame (an anchor: world)
+    d: np.ndarray  # (M,) median range
+
+    def against(self, offsets: np.ndarray, placed: np.ndarray, lo: float = -np.inf, hi: float = np.inf):
+        """(own, partner points in the shared frame, d) for bins in [lo, hi) with placed partners.
+
+        offsets (P, 3) of every person; placed (P + 1,) bool, its last entry for anchors."""
+        m = placed[self.partner] & (self.t >= lo) & (self.t < hi)
+        shift = np.where((self.partner[m] == ANCHOR)[:, None], 0.0, offsets[self.partner[m]])
+        return self.own[m], self.other[m] + shift, self.d[m]
 
 
 def _score(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k: float) -> np.ndarray:
@@ -70,8 +63,9 @@ def _refine(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k:
         r = dist - d[None]
         w = np.where(np.abs(r) <= k, 1.0, k / np.abs(r))
         jac = diff / dist[..., None]  # dr/dx
-        h = np.einsum("cm,cmi,cmj->cij", w, jac, jac) + 1e-6 * np.eye(3)
-        g = np.einsum("cm,cmi,cm->ci", w, jac, r)
+        wj = jac * w[..., None]
+        h = np.swapaxes(wj, 1, 2) @ jac + 1e-6 * np.eye(3)
+        g = np.einsum("cmi,cm->ci", wj, r)
         x -= np.linalg.solve(h, g[..., None])[..., 0]
     return x
 
@@ -89,29 +83,93 @@ def search_offset(own: np.ndarray, other: np.ndarray, d: np.ndarray, cfg: Offset
     o, q, dd = own[::step], other[::step], d[::step]
     scores = np.concatenate([_score(cand[s:s + 2048], o, q, dd, cfg.huber_m) for s in range(0, len(cand), 2048)])
     best = cand[np.argsort(scores)[: cfg.refine_top]]
-    refined = _refine(best, own, other, d, cfg.huber_m)
+    # Every basin is refined on the coarse subset; the three best of those on all ranges.
+    refined = _refine(best, o, q, dd, cfg.huber_m)
+    top = refined[np.argsort(_score(refined, o, q, dd, cfg.huber_m))[:3]]
+    refined = _refine(top, own, other, d, cfg.huber_m, iters=6) if step > 1 else top
     return refined[int(np.argmin(_score(refined, own, other, d, cfg.huber_m)))]
 
 
-def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchConfig) -> np.ndarray:
+def bin_ranges(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchConfig) -> list[_Binned]:
+    """Every person's binned ranges to people and anchors, one binning for all; shared by
+    `initial_offsets` and `offset_track`."""
+    t0 = min(pr.t[0] for pr in priors)
+    r = ranges.select(ranges.between | ranges.to_anchor)
+    keys = np.stack([r.pa, r.ja, r.pb, r.jb, np.floor((r.t - t0) / cfg.bin_s).astype(np.int64)], axis=1)
+    ukeys, d, _ = bin_medians(keys, r.d)
+    # Bin times by the median of their bin, so both ends are taken at one instant.
+    _, tmed, _ = bin_medians(keys, r.t)
+    pa, ja, pb, jb = ukeys[:, :4].T
+    pos_a, pos_b = np.zeros((len(d), 3)), np.zeros((len(d), 3))
+    for p, prior in enumerate(priors):
+        for people, sensors, pos in ((pa, ja, pos_a), (pb, jb, pos_b)):
+            m = people == p
+            pos[m] = prior_points(prior, tmed[m], sensors[m])
+    anc = pb == ANCHOR
+    pos_b[anc] = anchors[jb[anc]] if anc.any() else pos_b[anc]
+    out = []
+    for p in range(len(priors)):
+        ma, mb = pa == p, pb == p  # p at end a (partner b), p at end b (partner a)
+        out.append(_Binned(np.concatenate([pb[ma], pa[mb]]), np.concatenate([tmed[ma], tmed[mb]]),
+                           np.concatenate([pos_a[ma], pos_b[mb]]), np.concatenate([pos_b[ma], pos_a[mb]]),
+                           np.concatenate([d[ma], d[mb]])))
+    return out
+
+
+def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchConfig,
+                    binned: list[_Binned] | None = None) -> np.ndarray:
     """(P, 3) offsets of every person's prior frame in the shared frame; person 0 at the origin
     unless anchors fix the frame, in which case everyone is placed against the anchors too."""
     n = len(priors)
     t0 = min(pr.t[0] for pr in priors)
-    ranges = ranges.select((ranges.t <= t0 + cfg.window_s) & (ranges.between | ranges.to_anchor))  # once, not per try
-    placed: dict[int, np.ndarray] = {} if len(anchors) else {0: np.zeros(3)}
+    if binned is None:
+        binned = bin_ranges(priors, ranges.select(ranges.t <= t0 + cfg.window_s), anchors, cfg)
+    placed = np.zeros(n + 1, dtype=bool)  # the last entry: anchors (index ANCHOR = -1)
+    placed[ANCHOR] = True
+    if not len(anchors):
+        placed[0] = True
     offsets = np.zeros((n, 3))
-    while len(placed) < n:
+    while not placed[:n].all():
         best_p, best_data = None, None
-        for p in range(n):
-            if p in placed:
-                continue
-            data = _pairs_for(p, placed, ranges, priors, anchors, cfg, t0)
+        for p in np.flatnonzero(~placed[:n]):
+            data = binned[p].against(offsets, placed, -np.inf, t0 + cfg.window_s)
             if best_data is None or len(data[2]) > len(best_data[2]):
-                best_p, best_data = p, data
+                best_p, best_data = int(p), data
         if len(best_data[2]) == 0:
             raise ValueError(f"person {best_p} has no ranges to anyone placed in the first "
                              f"{cfg.window_s} s; raise offsets.window_s")
-        placed[best_p] = search_offset(*best_data, cfg)
-        offsets[best_p] = placed[best_p]
+        offsets[best_p] = search_offset(*best_data, cfg)
+        placed[best_p] = True
     return offsets
+
+
+def offset_track(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchConfig, offsets: np.ndarray,
+                 binned: list[_Binned] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets that follow the priors' drift: (W,) window centre times and (W, P, 3) offsets.
+
+    The start offsets hold near the start only; a drifting prior moves away from its ranges
+    later, and a long session then starts the graph far from its solution (LM needed 11
+    iterations for 2 people x 120 s against 4 for 30 s). Window by window (`track_window_s`),
+    each person's offset is refined locally (Gauss-Newton with Huber weights, from the previous
+    window's offset: no global search, so no jump to a mirror image) against everyone else's
+    current offset. Person 0 stays at its offset unless anchors fix the frame.
+    """
+    n = len(priors)
+    t0 = min(pr.t[0] for pr in priors)
+    t1 = max(pr.t[-1] for pr in priors)
+    width = cfg.track_window_s
+    count = max(1, int(np.ceil((t1 - t0) / width)))
+    centres, track = t0 + width * (np.arange(count) + 0.5), np.repeat(offsets[None], count, axis=0)
+    binned = binned if binned is not None else bin_ranges(priors, ranges, anchors, cfg)
+    movable = range(n) if len(anchors) else range(1, n)
+    for w in range(count):
+        if w:
+            track[w] = track[w - 1]
+        lo = t0 + w * width
+        for p in movable:
+            placed = np.ones(n + 1, dtype=bool)
+            placed[p] = False
+            own, other, d = binned[p].against(track[w], placed, lo, lo + width)
+            if len(d) >= 8:  # too few ranges in this window: keep the previous offset
+                track[w, p] = _refine(track[w, p][None], own, other, d, cfg.huber_m, iters=8)[0]
+    return centres, track

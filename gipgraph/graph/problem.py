@@ -12,6 +12,7 @@ estimate), then rows of one pair and keyframe are reduced to their median (confi
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import gtsam
@@ -39,6 +40,11 @@ class Problem:
     keyframes: Keyframes
     range_factors: list[tuple[int, float, float]]  # (graph index, sigma, kernel k) of robust range factors
     n_rows: int  # range rows used
+    # For `reweighted`: the graph without its between-person ranges, the range factors in it,
+    # and the reduced between-person rows (rows (M, 5), distances, counts).
+    base: gtsam.NonlinearFactorGraph
+    base_ranges: list[tuple[int, float, float]]
+    between: tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def make_keyframes(priors, hz: float) -> Keyframes:
@@ -63,20 +69,21 @@ def _initial_points(priors, start: list[np.ndarray], kf: Keyframes) -> tuple[np.
 def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, anchors: np.ndarray):
     """Each row at its nearest keyframe, its distance corrected for the motion over the gap."""
     k = np.clip(np.rint(np.interp(ranges.t, kf.t, np.arange(len(kf.t)))).astype(np.int64), 0, len(kf.t) - 1)
-    da, db = np.zeros((len(ranges), 3)), np.zeros((len(ranges), 3))
-    end_a = np.zeros((len(ranges), 3))
-    end_b = np.zeros((len(ranges), 3))
+    delta = np.zeros((len(ranges), 3))  # (motion of end a) - (motion of end b) from keyframe to row time
+    end_a, end_b = np.zeros((len(ranges), 3)), np.zeros((len(ranges), 3))
     for p, prior in enumerate(priors):
-        for side, (pp, jj, delta, end) in enumerate(((ranges.pa, ranges.ja, da, end_a), (ranges.pb, ranges.jb, db, end_b))):
-            m = pp == p
-            if m.any():
-                delta[m] = prior_points(prior, ranges.t[m], jj[m]) - prior_points(prior, kf.t[k[m]], jj[m])
-                end[m] = sensors0[p, k[m], jj[m]]
+        for people, sensors, sign, end in ((ranges.pa, ranges.ja, 1.0, end_a), (ranges.pb, ranges.jb, -1.0, end_b)):
+            rows = np.flatnonzero(people == p)
+            if rows.size:
+                kk, j = k[rows], sensors[rows]
+                # The keyframe variable stands for the prior frame nearest the keyframe time.
+                delta[rows] += sign * (prior_points(prior, ranges.t[rows], j) - prior.sensors[kf.frames[p][kk], j])
+                end[rows] = sensors0[p, kk, j]
     anc = ranges.pb == ANCHOR
     end_b[anc] = anchors[ranges.jb[anc]] if anc.any() else end_b[anc]
     u = end_a - end_b
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
-    return k, ranges.d - np.einsum("ki,ki->k", u, da - db)
+    return k, ranges.d - np.einsum("ki,ki->k", u, delta)
 
 
 def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float):
@@ -147,7 +154,8 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
     rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
     graph = gtsam.NonlinearFactorGraph()
-    robust = _add_ranges(graph, rows, dists, counts, cfg)
+    between = (rows[:, 0] != rows[:, 2]) & (rows[:, 2] != ANCHOR)
+    robust = _add_ranges(graph, rows[~between], dists[~between], counts[~between], cfg)
     ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])
     needed = np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
     for p, kk, j in needed.tolist():
@@ -168,4 +176,18 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         initial.insert(keys.sensor(p, kk, j), sensors0[p, kk, j])
     for a, pos in enumerate(anchors):
         initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
-    return Problem(graph, initial, kf, robust, int(use.sum()))
+    base, base_ranges = gtsam.NonlinearFactorGraph(), list(robust)
+    base.push_back(graph)
+    between_rows = (rows[between], dists[between], counts[between])
+    robust += _add_ranges(graph, *between_rows, cfg)
+    return Problem(graph, initial, kf, robust, int(use.sum()), base, base_ranges, between_rows)
+
+
+def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values) -> Problem:
+    """The same problem with the between-person ranges under `cfg.between` (kernel, sigma) and
+    a new initial estimate; every other factor is shared, not rebuilt. The motion priors'
+    linearisation points stay valid: the second-difference factor is exactly linear."""
+    graph = gtsam.NonlinearFactorGraph()
+    graph.push_back(problem.base)
+    robust = problem.base_ranges + _add_ranges(graph, *problem.between, cfg)
+    return dataclasses.replace(problem, graph=graph, initial=initial, range_factors=robust)

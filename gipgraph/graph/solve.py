@@ -11,8 +11,8 @@ import numpy as np
 
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
-from gipgraph.graph.offsets import initial_offsets
-from gipgraph.graph.problem import Problem, build_problem
+from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
+from gipgraph.graph.problem import Problem, build_problem, reweighted
 from gipgraph.graph.ranges import Ranges
 
 
@@ -70,20 +70,28 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
                 covariance: bool = True) -> Solution:
     """Offsets by global search, then LM over all people; trans mapped back to every frame."""
     t0 = time.perf_counter()
-    offsets = initial_offsets(priors, ranges, anchors, cfg.offsets)
-    start = [pr.trans + o for pr, o in zip(priors, offsets)]
+    binned = bin_ranges(priors, ranges, anchors, cfg.offsets)
+    offsets = initial_offsets(priors, ranges, anchors, cfg.offsets, binned)
+    if cfg.offsets.track_window_s > 0:
+        centres, track = offset_track(priors, ranges, anchors, cfg.offsets, offsets, binned)
+        start = [pr.trans + np.stack([np.interp(pr.t, centres, track[:, p, i]) for i in range(3)], axis=1)
+                 for p, pr in enumerate(priors)]
+    else:
+        start = [pr.trans + o for pr, o in zip(priors, offsets)]
     t1 = time.perf_counter()
-    iterations = 0
     if cfg.convex_start and cfg.between.kernel != "huber":
         # A redescending kernel ignores ranges that a drifting prior puts far off, and then
         # follows the drift. A Huber solve first pulls every range in; the robust one then
-        # starts where the ranges agree.
-        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345))
-        first = build_problem(priors, ranges, start, anchors, convex)
-        result, iterations = _optimise(first, convex)
-        start = _trans(priors, first, result)
-    problem = build_problem(priors, ranges, start, anchors, cfg)
-    t2 = time.perf_counter()
+        # starts where the ranges agree, on the same graph with only the kernel changed.
+        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
+                                     relative_error_tol=cfg.convex_tol)
+        problem = build_problem(priors, ranges, start, anchors, convex)
+        t2 = time.perf_counter()
+        result, iterations = _optimise(problem, convex)
+        problem = reweighted(problem, cfg, result)
+    else:
+        problem = build_problem(priors, ranges, start, anchors, cfg)
+        t2, iterations = time.perf_counter(), 0
     result, it = _optimise(problem, cfg)
     iterations += it
     t3 = time.perf_counter()

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from gipgraph.graph.config import OffsetSearchConfig, load_solver_config
-from gipgraph.graph.offsets import search_offset
+from gipgraph.graph.offsets import initial_offsets, offset_track, search_offset
 from gipgraph.graph.ranges import bin_medians, resolve_ranges
 from gipgraph.io.errors import FileFormatError
 from gipgraph.pipeline import Method, make_priors, solve
@@ -36,6 +36,29 @@ def test_offset_search_finds_the_true_offset(sep, rng):
     d = np.linalg.norm(own_pts + true - other_pts, axis=1) + rng.normal(0, 0.05, len(own_pts))
     found = search_offset(own_pts, other_pts, d, OffsetSearchConfig())
     np.testing.assert_allclose(found, true, atol=0.1)
+
+
+def test_offset_track_follows_a_drifting_prior(gipdb_session, body):
+    import copy
+
+    session, _ = gipdb_session
+    priors = copy.deepcopy(make_priors(session, "oracle", 0, body, "s"))
+    drift = np.outer(priors[1].t - priors[1].t[0], [0.1, -0.05, 0.0])  # 1.3 m off after 12 s
+    priors[1].trans = priors[1].trans + drift
+    ranges = resolve_ranges(session, session.ids, [], "s")
+    cfg = load_solver_config().offsets
+    start = initial_offsets(priors, ranges, np.zeros((0, 3)), cfg)
+    centres, track = offset_track(priors, ranges, np.zeros((0, 3)), cfg, start)
+    truth = [p.truth.trans for p in session.people]
+
+    def error(offset, w):  # person 1 against person 0 at window centre w, horizontal
+        k = min(np.searchsorted(priors[1].t, centres[w]), len(priors[1].t) - 1)
+        placed = priors[1].trans[k] + offset - priors[0].trans[k]
+        return np.linalg.norm((placed - (truth[1][k] - truth[0][k]))[:2])
+
+    assert np.allclose(track[:, 0], 0.0)  # person 0 holds the gauge
+    assert error(start[1], -1) > 0.6  # the start offset alone is far off at the end
+    assert error(track[-1, 1], -1) < 0.3
 
 
 def test_graph_beats_the_prior_and_lbfgs(gipdb_session, body):
