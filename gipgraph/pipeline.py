@@ -18,6 +18,7 @@ from gipgraph.priors import PersonPrior, PriorNoise, oracle_priors
 
 class Method(str, Enum):
     GRAPH = "graph"
+    ISAM2 = "isam2"
     LBFGS = "lbfgs"
     NONE = "none"
 
@@ -67,6 +68,7 @@ def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
     """Fuse the priors with the session's ranges by `method`."""
     from gipgraph.baselines.lbfgs import solve_lbfgs
     from gipgraph.graph.solve import solve_graph
+    from gipgraph.graph.tracker import track_session
 
     ids = [p.id for p in priors]
     anchor_names = list(session.anchors)
@@ -79,8 +81,9 @@ def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
     else:
         ranges = resolve_ranges(session, ids, anchor_names, source)
         stats["ranges_used"] = int(len(ranges))
-        if method == Method.GRAPH:
-            sol = solve_graph(priors, ranges, anchors, cfg, covariance=covariance)
+        if method in (Method.GRAPH, Method.ISAM2):
+            run = solve_graph if method == Method.GRAPH else track_session
+            sol = run(priors, ranges, anchors, cfg, covariance=covariance)
             trans, covs, stats = sol.trans, sol.trans_cov, {**stats, **sol.stats}
         else:
             trans = solve_lbfgs(priors, ranges)

@@ -27,6 +27,17 @@ def test_simulate_solve_eval(tmp_path, session_file, capsys):
     assert "keyframe_hz" in r.config and len(r.session_sha256) == 64
 
 
+def test_solve_online_writes_update_times(tmp_path, session_file, capsys):
+    from gipgraph.io.result import read_result
+
+    res = tmp_path / "online.h5"
+    assert main(["solve", str(session_file), "--method", "isam2", "--prior", "oracle", "-o", str(res)]) == 0
+    assert "update ms mean" in capsys.readouterr().out
+    r = read_result(res)
+    assert r.method == "isam2" and {"update_ms_mean", "update_ms_p95", "update_ms_max"} <= set(r.timings)
+    assert np.isfinite(r.people[1].trans).all()
+
+
 def test_simulate_from_amass_files(tmp_path, scene):
     from gipgraph.motion import save_amass
 

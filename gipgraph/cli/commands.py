@@ -107,14 +107,19 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     result = report.result
     result.prior, result.session_sha256 = prior, file_sha256(session_path)
     result.timings = {"total_s": time.perf_counter() - t0, "network_s": t2 - t1,
-                      "graph_s": report.stats.get("graph_s", 0.0), **report.stats}
+                      "graph_s": report.stats.get("graph_s", 0.0),
+                      **{k: v for k, v in report.stats.items() if isinstance(v, (int, float))}}
     write_result(result, out)
     steps.update(1)
     steps.close()
     st = report.stats
-    return table(["result", "people", "frames", "ranges used", "outliers", "graph s", "total s"],
-                 [[out, len(priors), len(priors[0].t), st.get("ranges_used"), st.get("outliers"),
-                   st.get("graph_s"), result.timings["total_s"]]], digits=3)
+    summary = table(["result", "people", "frames", "ranges used", "outliers", "graph s", "total s"],
+                    [[out, len(priors), len(priors[0].t), st.get("ranges_used"), st.get("outliers"),
+                      st.get("graph_s"), result.timings["total_s"]]], digits=3)
+    if "update_ms_mean" in st:
+        summary += "\n" + table(["updates", "update ms mean", "p95", "max"],
+                                 [[st["updates"], st["update_ms_mean"], st["update_ms_p95"], st["update_ms_max"]]], digits=2)
+    return summary
 
 
 def study(which: str, seeds: list[int], duration: float, counts: list[int], weights: str | None = None) -> str:

@@ -29,7 +29,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--prior", default="network", choices=["network", "oracle", "mean"],
                    help="network (default, shipped weights), oracle (truth + prior noise), mean (pose baseline)")
     v.add_argument("--weights", default=None, help="network checkpoint (default: the shipped one)")
-    v.add_argument("--method", default="graph", choices=["graph", "lbfgs", "none"])
+    v.add_argument("--method", default="graph", choices=["graph", "isam2", "lbfgs", "none"],
+                   help="graph: batch LM; isam2: online GroupTracker replayed frame by frame; lbfgs: the paper's")
     v.add_argument("--config", default=None, help="solver TOML (default configs/solver.toml)")
     v.add_argument("--seed", type=int, default=0, help="seed of the oracle prior's noise")
     v.add_argument("--no-cov", action="store_true", help="skip the marginal covariances")

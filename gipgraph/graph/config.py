@@ -54,6 +54,8 @@ class SolverConfig:
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     convex_tol: float = 1e-2  # relative error tolerance of that first solve: it only has to reach the robust basin
     max_iterations: int = 30
+    online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
+    warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
 
@@ -64,6 +66,8 @@ class SolverConfig:
             raise ValueError("range_quantile must be in [0, 1]")
         if self.relative_error_tol <= 0 or self.convex_tol <= 0:
             raise ValueError("relative_error_tol and convex_tol must be > 0")
+        if self.online_kernel not in KERNELS:
+            raise ValueError(f"online_kernel {self.online_kernel!r} not one of {', '.join(KERNELS)}")
         if self.range_reduce not in ("median", "none"):
             raise ValueError("range_reduce must be 'median' or 'none'")
 

@@ -121,24 +121,60 @@ def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, 
     return robust
 
 
-def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig) -> None:
+def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, first: int = 1) -> None:
+    """Motion priors into keyframes first..K-1: displacement and contacts on each step k-1 -> k,
+    the second difference on each triple ending at k."""
+    contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
     for p, prior in enumerate(priors):
         f = kf.frames[p]
-        disp = np.diff(prior.trans[f], axis=0)  # (K-1, 3)
-        var = np.add.reduceat(prior.disp_sigma**2, f[:-1])[: len(f) - 1] if len(f) > 1 else np.zeros(0)
-        for k in range(len(f) - 1):
-            sigma = np.sqrt(var[k]) + cfg.drift_fraction * np.linalg.norm(disp[k]) + 1e-3
-            graph.add(displacement_prior(keys.root(p, k), keys.root(p, k + 1), disp[k], fnoise.isotropic(3, sigma)))
-        accel = prior.trans[f[2:]] - 2 * prior.trans[f[1:-1]] + prior.trans[f[:-2]]
-        for k in range(1, len(f) - 1):
-            graph.add(second_difference((keys.root(p, k - 1), keys.root(p, k), keys.root(p, k + 1)), accel[k - 1],
-                                        cfg.accel_sigma, (roots0[p, k - 1], roots0[p, k], roots0[p, k + 1])))
-        contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
-        for k in range(len(f) - 1):
+        for k in range(max(first, 1), len(f)):
+            disp = prior.trans[f[k]] - prior.trans[f[k - 1]]
+            # disp_sigma[n] is the sigma of the displacement into frame n: frames f[k-1]+1 .. f[k]
+            sigma = np.sqrt(np.sum(prior.disp_sigma[f[k - 1] + 1:f[k] + 1] ** 2)) + cfg.drift_fraction * np.linalg.norm(disp) + 1e-3
+            graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp, fnoise.isotropic(3, sigma)))
             for foot in range(2):
-                if prior.contacts[f[k]:f[k + 1] + 1, foot].all():
-                    graph.add(contact_prior(keys.root(p, k), keys.root(p, k + 1), prior.foot_offsets[f[k], foot],
-                                            prior.foot_offsets[f[k + 1], foot], contact_noise))
+                if prior.contacts[f[k - 1]:f[k] + 1, foot].all():
+                    graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[k - 1], foot],
+                                            prior.foot_offsets[f[k], foot], contact_noise))
+            if k >= 2:
+                accel = prior.trans[f[k]] - 2 * prior.trans[f[k - 1]] + prior.trans[f[k - 2]]
+                graph.add(second_difference((keys.root(p, k - 2), keys.root(p, k - 1), keys.root(p, k)), accel,
+                                            cfg.accel_sigma, (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k])))
+
+
+def _sensor_points(rows: np.ndarray) -> np.ndarray:
+    """(M, 3) distinct (person, keyframe, sensor) that the reduced rows touch."""
+    ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])
+    return np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
+
+
+def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray) -> None:
+    for p, kk, j in needed.tolist():
+        frame = kf.frames[p][kk]
+        graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), priors[p].sensor_offsets[frame, j],
+                               fnoise.isotropic(3, float(priors[p].offset_sigma[frame, j]))))
+
+
+def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.ndarray, sensors0: np.ndarray,
+                     anchors: np.ndarray, cfg: SolverConfig) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, int]:
+    """What keyframe k (the newest of kf) adds to a growing graph: its ranges (`ranges` are the rows
+    nearest it), the offset priors of the sensor points they touch, and the motion priors into it.
+    Returns (factors, new values: root and sensor points of keyframe k, range rows used).
+    roots0 (P, >k+1, 3) and sensors0 (P, >k+1, 6, 3) hold the current estimates of the keyframes up to k."""
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    use = ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
+    rng_used = ranges.select(use)
+    kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
+    rows, dists, counts = _reduce(rng_used, np.full_like(kk, k), d, cfg.range_reduce, cfg.range_quantile)
+    _add_ranges(graph, rows, dists, counts, cfg)
+    needed = _sensor_points(rows)
+    _add_offsets(graph, priors, kf, needed)
+    _add_motion(graph, priors, kf, roots0, cfg, first=k)
+    for p in range(len(priors)):
+        values.insert(keys.root(p, k), roots0[p, k])
+    for p, kk_, j in needed.tolist():
+        values.insert(keys.sensor(p, kk_, j), sensors0[p, kk_, j])
+    return graph, values, int(use.sum())
 
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
@@ -156,12 +192,8 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     graph = gtsam.NonlinearFactorGraph()
     between = (rows[:, 0] != rows[:, 2]) & (rows[:, 2] != ANCHOR)
     robust = _add_ranges(graph, rows[~between], dists[~between], counts[~between], cfg)
-    ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])
-    needed = np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
-    for p, kk, j in needed.tolist():
-        frame = kf.frames[p][kk]
-        graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), priors[p].sensor_offsets[frame, j],
-                               fnoise.isotropic(3, float(priors[p].offset_sigma[frame, j]))))
+    needed = _sensor_points(rows)
+    _add_offsets(graph, priors, kf, needed)
     _add_motion(graph, priors, kf, roots0, cfg)
     if len(anchors):
         for a, pos in enumerate(anchors):

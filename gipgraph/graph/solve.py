@@ -41,6 +41,15 @@ def _covariances(problem: Problem, result: gtsam.Values, n_people: int) -> list[
     return [np.stack([marginals.marginalCovariance(keys.root(p, k)) for k in range(kcount)]) for p in range(n_people)]
 
 
+def frame_covariances(priors, kf, covs_kf: list[np.ndarray]) -> list[np.ndarray]:
+    """Keyframe root covariances (K, 3, 3) per person -> (N, 3, 3) on every frame (nearest keyframe)."""
+    out = []
+    for p, pr in enumerate(priors):
+        nearest = np.clip(np.rint(np.interp(pr.t, kf.t, np.arange(len(kf.t)))).astype(int), 0, len(kf.t) - 1)
+        out.append(covs_kf[p][nearest])
+    return out
+
+
 def _count_outliers(problem: Problem, result: gtsam.Values) -> int:
     """Range factors whose whitened residual lies beyond their kernel's threshold."""
     n = 0
@@ -51,7 +60,7 @@ def _count_outliers(problem: Problem, result: gtsam.Values) -> int:
     return n
 
 
-def _optimise(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
+def optimise(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(cfg.max_iterations)
     params.setRelativeErrorTol(cfg.relative_error_tol)
@@ -66,43 +75,53 @@ def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
     return [_to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
+def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray,
+                cfg: SolverConfig) -> tuple[Problem, gtsam.Values, int, float]:
+    """LM from `start`: (problem, solution, LM iterations, seconds spent building the graph)."""
+    t = time.perf_counter()
+    if not (cfg.convex_start and cfg.between.kernel != "huber"):
+        problem = build_problem(priors, ranges, start, anchors, cfg)
+        build_s = time.perf_counter() - t
+        result, iterations = optimise(problem, cfg)
+        return problem, result, iterations, build_s
+    # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
+    # the drift. A Huber solve first pulls every range in; the robust one then starts where the
+    # ranges agree, on the same graph with only the kernel changed.
+    convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
+                                 relative_error_tol=cfg.convex_tol)
+    problem = build_problem(priors, ranges, start, anchors, convex)
+    build_s = time.perf_counter() - t
+    result, first = optimise(problem, convex)
+    problem = reweighted(problem, cfg, result)
+    result, second = optimise(problem, cfg)
+    return problem, result, first + second, build_s
+
+
+def start_positions(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig) -> tuple[list[np.ndarray], np.ndarray]:
+    """Start of the local solve: (per person trans (N, 3) in the shared frame, (P, 3) start offsets),
+    from the global offset search and, with `offsets.track_window_s`, the drift-following track."""
+    binned = bin_ranges(priors, ranges, anchors, cfg.offsets)
+    offsets = initial_offsets(priors, ranges, anchors, cfg.offsets, binned)
+    if cfg.offsets.track_window_s <= 0:
+        return [pr.trans + o for pr, o in zip(priors, offsets)], offsets
+    centres, track = offset_track(priors, ranges, anchors, cfg.offsets, offsets, binned)
+    return [pr.trans + np.stack([np.interp(pr.t, centres, track[:, p, i]) for i in range(3)], axis=1)
+            for p, pr in enumerate(priors)], offsets
+
+
 def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
                 covariance: bool = True) -> Solution:
     """Offsets by global search, then LM over all people; trans mapped back to every frame."""
     t0 = time.perf_counter()
-    binned = bin_ranges(priors, ranges, anchors, cfg.offsets)
-    offsets = initial_offsets(priors, ranges, anchors, cfg.offsets, binned)
-    if cfg.offsets.track_window_s > 0:
-        centres, track = offset_track(priors, ranges, anchors, cfg.offsets, offsets, binned)
-        start = [pr.trans + np.stack([np.interp(pr.t, centres, track[:, p, i]) for i in range(3)], axis=1)
-                 for p, pr in enumerate(priors)]
-    else:
-        start = [pr.trans + o for pr, o in zip(priors, offsets)]
+    start, offsets = start_positions(priors, ranges, anchors, cfg)
     t1 = time.perf_counter()
-    if cfg.convex_start and cfg.between.kernel != "huber":
-        # A redescending kernel ignores ranges that a drifting prior puts far off, and then
-        # follows the drift. A Huber solve first pulls every range in; the robust one then
-        # starts where the ranges agree, on the same graph with only the kernel changed.
-        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
-                                     relative_error_tol=cfg.convex_tol)
-        problem = build_problem(priors, ranges, start, anchors, convex)
-        t2 = time.perf_counter()
-        result, iterations = _optimise(problem, convex)
-        problem = reweighted(problem, cfg, result)
-    else:
-        problem = build_problem(priors, ranges, start, anchors, cfg)
-        t2, iterations = time.perf_counter(), 0
-    result, it = _optimise(problem, cfg)
-    iterations += it
+    problem, result, iterations, build_s = local_solve(priors, ranges, start, anchors, cfg)
+    t2 = t1 + build_s
     t3 = time.perf_counter()
     trans = _trans(priors, problem, result)
     kf = problem.keyframes
     covs_kf = _covariances(problem, result, len(priors)) if covariance else None
-    covs = [None] * len(priors)
-    if covs_kf is not None:
-        for p, pr in enumerate(priors):
-            nearest = np.clip(np.rint(np.interp(pr.t, kf.t, np.arange(len(kf.t)))).astype(int), 0, len(kf.t) - 1)
-            covs[p] = covs_kf[p][nearest]
+    covs = frame_covariances(priors, kf, covs_kf) if covs_kf is not None else [None] * len(priors)
     t4 = time.perf_counter()
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
              "graph_s": t3 - t0, "iterations": iterations, "factors": problem.graph.size(),

@@ -1,0 +1,315 @@
+"""Online tracking: `GroupTracker`, iSAM2 over keyframes, fed one frame at a time.
+
+The batch solver's graph, grown as the data arrive. For the first `warmup_s` seconds the
+tracker only buffers: then it searches the start offsets (as the batch solver does, on what
+it has), solves that stretch in one batch (Huber start, then the robust kernel) and hands the
+graph to iSAM2. From then on each keyframe is added once the ranges around it have arrived
+(half a keyframe interval after it): its ranges, sensor points, offset and motion priors go in
+one `ISAM2.update`, its roots start at the previous estimate plus the prior's motion. Between
+keyframes the answer is the latest keyframe's estimate plus the prior's motion since, so every
+call returns a position at once.
+
+Input per person and frame is a `PriorFrame`, what the per-person estimator emits; the S4
+network is causal (windowed inference included), so priors computed live equal those computed
+over a whole recording, which is what `gipgraph solve --method isam2` feeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import gtsam
+import numpy as np
+
+from gipgraph.graph import keys
+from gipgraph.graph.config import SolverConfig
+from gipgraph.graph.problem import Keyframes, keyframe_factors
+from gipgraph.graph.ranges import Ranges
+from gipgraph.priors import PersonPrior
+
+
+@dataclass
+class PriorFrame:
+    """One person's prior at one IMU frame, in the person's own frame (trans starts anywhere)."""
+
+    t: float
+    pose: np.ndarray  # (24, 3) axis-angle
+    trans: np.ndarray  # (3,)
+    sensor_offsets: np.ndarray  # (6, 3) sensor minus root, world
+    offset_sigma: np.ndarray  # (6,)
+    disp_sigma: float  # sigma of the root displacement into this frame
+    contacts: np.ndarray  # (2,) bool
+    foot_offsets: np.ndarray  # (2, 3)
+
+    @classmethod
+    def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
+        return cls(float(prior.t[i]), prior.pose[i], prior.trans[i], prior.sensor_offsets[i], prior.offset_sigma[i],
+                   float(prior.disp_sigma[i]), prior.contacts[i], prior.foot_offsets[i])
+
+
+_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets")
+
+
+class _Stream:
+    """One person's frames so far, in arrays that double when full; `prior()` is a view."""
+
+    def __init__(self, pid: str) -> None:
+        self.pid, self.n, self.data = pid, 0, None
+
+    def append(self, f: PriorFrame) -> None:
+        if self.n and f.t <= self.data["t"][self.n - 1]:
+            raise ValueError(f"person {self.pid!r}: frame time {f.t} is not after {self.data['t'][self.n - 1]}")
+        values = {k: np.asarray(getattr(f, k)) for k in _FIELDS}
+        if self.data is None or self.n == len(self.data["t"]):
+            cap = max(256, 2 * self.n)
+            grown = {k: np.zeros((cap,) + v.shape, dtype=bool if k == "contacts" else np.float64) for k, v in values.items()}
+            if self.data is not None:
+                for k in grown:
+                    grown[k][: self.n] = self.data[k][: self.n]
+            self.data = grown
+        for k, v in values.items():
+            self.data[k][self.n] = v
+        self.n += 1
+
+    def prior(self) -> PersonPrior:
+        d = {k: v[: self.n] for k, v in self.data.items()}
+        return PersonPrior(self.pid, d["t"], d["pose"], d["trans"], d["sensor_offsets"], d["offset_sigma"],
+                           d["disp_sigma"], d["contacts"], d["foot_offsets"])
+
+    def nearest(self, t: float) -> int:
+        ts = self.data["t"][: self.n]
+        i = int(np.clip(np.searchsorted(ts, t), 1, self.n - 1)) if self.n > 1 else 0
+        return i - 1 if self.n > 1 and abs(ts[i - 1] - t) <= abs(ts[i] - t) else i
+
+
+@dataclass
+class _Rows:
+    """Range rows not yet given to a keyframe, kept in arrival order and cut by time."""
+
+    parts: list = field(default_factory=list)
+
+    def add(self, r: Ranges) -> None:
+        if len(r):
+            self.parts.append(r)
+
+    def take_before(self, t: float) -> Ranges:
+        """Rows with time < t (removed from the buffer)."""
+        allr = _concat(self.parts)
+        keep = allr.t >= t
+        self.parts = [allr.select(keep)] if keep.any() else []
+        return allr.select(~keep)
+
+
+def _concat(parts: list) -> Ranges:
+    if not parts:
+        return Ranges(np.zeros(0), *(np.zeros(0, np.int64) for _ in range(4)), np.zeros(0))
+    return Ranges(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "pa", "ja", "pb", "jb", "d")))
+
+
+class GroupTracker:
+    """Track any number of people online. Feed `update` each new frame (one list per person,
+    possibly empty) and the range rows measured since the last call; it returns every person's
+    current root position (P, 3) in the shared frame, NaN until the warm-up is over.
+
+    `estimate()` returns the smoothed trajectories so far (iSAM2's current solution, mapped to
+    every frame); `finish()` adds the keyframes still waiting for ranges and returns that too.
+    """
+
+    def __init__(self, ids: Sequence[str], cfg: SolverConfig, anchors: np.ndarray | None = None) -> None:
+        self.ids = list(ids)
+        # Keyframes join from a predicted start, never from a Huber solve as in the batch, so a
+        # redescending kernel would drop the ranges that disagree with a drifting prior:
+        # `online_kernel` replaces the between-person kernel (Huber: 6.5 cm rel_rmse where
+        # Geman-McClure gave 7.7, 4 people x 30 s).
+        kernel = cfg.online_kernel
+        k = 1.345 if kernel == "huber" else cfg.between.k
+        self.cfg = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel=kernel, k=k))
+        self.anchors = np.zeros((0, 3)) if anchors is None else np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
+        self.streams = [_Stream(i) for i in self.ids]
+        self.rows = _Rows()
+        self.isam: gtsam.ISAM2 | None = None
+        self.kf_t: list[float] = []
+        self.kf_frames: list[list[int]] = [[] for _ in self.ids]
+        self.roots = np.zeros((len(self.ids), 0, 3))  # latest estimate of every keyframe's roots
+        self.sensors = np.zeros((len(self.ids), 0, 6, 3))
+        self.update_ms: list[float] = []
+        self.rows_used = 0
+        self.offsets = np.zeros((len(self.ids), 3))  # start offsets found at the warm-up
+
+    # -- public -------------------------------------------------------------------------
+    def update(self, frames: Sequence[Sequence[PriorFrame]], ranges: Ranges | None = None) -> np.ndarray:
+        start = time.perf_counter()
+        if len(frames) != len(self.ids):
+            raise ValueError(f"update: {len(frames)} frame lists for {len(self.ids)} people")
+        for stream, new in zip(self.streams, frames):
+            for f in new:
+                stream.append(f)
+        if ranges is not None:
+            self.rows.add(ranges)
+        if all(s.n for s in self.streams):
+            now = min(s.data["t"][s.n - 1] for s in self.streams)
+            if self.isam is None:
+                if now - self._t0() >= self.cfg.warmup_s:
+                    self._initialise(now)
+            else:
+                while self._time(len(self.kf_t)) + self._half() <= now:
+                    self._add_keyframe()
+        out = self.current()
+        self.update_ms.append(1000.0 * (time.perf_counter() - start))
+        return out
+
+    def current(self) -> np.ndarray:
+        """(P, 3) each person's root now: the latest keyframe's estimate plus the prior's motion since."""
+        if self.isam is None:
+            return np.full((len(self.ids), 3), np.nan)
+        k = len(self.kf_t) - 1
+        out = np.empty((len(self.ids), 3))
+        for p, s in enumerate(self.streams):
+            tr = s.data["trans"]
+            out[p] = self.roots[p, k] + tr[s.n - 1] - tr[self.kf_frames[p][k]]
+        return out
+
+    def estimate(self) -> list[np.ndarray]:
+        """Smoothed trans (N_p, 3) of every person on every frame so far (NaN before any keyframe)."""
+        if self.isam is None:
+            return [np.full((s.n, 3), np.nan) for s in self.streams]
+        self._refresh()
+        out = []
+        for p, s in enumerate(self.streams):
+            prior, frames = s.prior(), np.asarray(self.kf_frames[p])
+            corr = self.roots[p, : len(frames)] - prior.trans[frames]
+            out.append(prior.trans + np.stack([np.interp(prior.t, prior.t[frames], corr[:, i]) for i in range(3)], axis=1))
+        return out
+
+    def finish(self) -> list[np.ndarray]:
+        """Add the keyframes that were waiting for their ranges, then `estimate()`."""
+        if self.isam is None and all(s.n > 1 for s in self.streams):
+            self._initialise(min(s.data["t"][s.n - 1] for s in self.streams) + self._half())
+        elif self.isam is not None:
+            end = min(s.data["t"][s.n - 1] for s in self.streams)
+            while self._time(len(self.kf_t)) <= end + 1e-9:
+                self._add_keyframe()
+        return self.estimate()
+
+    def root_covariances(self) -> list[np.ndarray] | None:
+        """(K, 3, 3) marginal covariance of every keyframe root, per person (None before the warm-up)."""
+        if self.isam is None:
+            return None
+        return [np.stack([self.isam.marginalCovariance(keys.root(p, k)) for k in range(len(self.kf_t))])
+                for p in range(len(self.ids))]
+
+    # -- internals ------------------------------------------------------------------------
+    def _t0(self) -> float:
+        return max(s.data["t"][0] for s in self.streams)
+
+    def _half(self) -> float:
+        return 0.5 / self.cfg.keyframe_hz
+
+    def _time(self, k: int) -> float:
+        return self._t0() + k / self.cfg.keyframe_hz
+
+    def _keyframes(self) -> Keyframes:
+        return Keyframes(np.asarray(self.kf_t), [np.asarray(f, dtype=np.int64) for f in self.kf_frames])
+
+    def _grow(self, k: int) -> None:
+        if k >= self.roots.shape[1]:
+            cap = max(64, 2 * k)
+            self.roots = np.concatenate([self.roots, np.zeros((len(self.ids), cap - self.roots.shape[1], 3))], axis=1)
+            self.sensors = np.concatenate([self.sensors, np.zeros((len(self.ids), cap - self.sensors.shape[1], 6, 3))], axis=1)
+
+    def _initialise(self, now: float) -> None:
+        """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over."""
+        from gipgraph.graph.solve import local_solve, start_positions
+
+        priors = [s.prior() for s in self.streams]
+        count = int(np.floor((now - self._half() - self._t0()) * self.cfg.keyframe_hz)) + 1
+        if count < 3:
+            raise ValueError("GroupTracker: the warm-up needs at least three keyframes; raise warmup_s")
+        cut = self._time(count - 1) + self._half()
+        ranges = self.rows.take_before(cut)
+        # Keyframes 0..count-1 exactly: cut the priors at the last keyframe's nearest frame.
+        ends = [min(s.nearest(self._time(count - 1)) + 2, s.n) for s in self.streams]  # one frame past it
+        batch = [dataclasses.replace(pr, **{k: getattr(pr, k)[:e] for k in _FIELDS}) for pr, e in zip(priors, ends)]
+        start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
+        problem, result, _, _ = local_solve(batch, ranges, start, self.anchors, self.cfg)
+        kf = problem.keyframes
+        self.kf_t = list(kf.t)
+        self.kf_frames = [list(f) for f in kf.frames]
+        self._grow(len(kf.t))
+        self.isam = gtsam.ISAM2(gtsam.ISAM2Params())
+        self.isam.update(problem.graph, result)
+        self.rows_used += problem.n_rows
+        self._refresh(result)
+
+    def _add_keyframe(self) -> None:
+        k = len(self.kf_t)
+        self._grow(k + 1)
+        self.kf_t.append(self._time(k))
+        priors = [s.prior() for s in self.streams]
+        for p, s in enumerate(self.streams):
+            self.kf_frames[p].append(s.nearest(self.kf_t[k]))
+            f0, f1 = self.kf_frames[p][k - 1], self.kf_frames[p][k]
+            self.roots[p, k] = self.roots[p, k - 1] + priors[p].trans[f1] - priors[p].trans[f0]
+            self.sensors[p, k] = self.roots[p, k] + priors[p].sensor_offsets[f1]
+        rows = self.rows.take_before(self.kf_t[k] + self._half())
+        graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
+                                               self.anchors, self.cfg)
+        self.isam.update(graph, values)
+        self.rows_used += used
+        for p in range(len(self.ids)):
+            self.roots[p, k] = self.isam.calculateEstimatePoint3(keys.root(p, k))
+
+    def _refresh(self, values: gtsam.Values | None = None) -> None:
+        """Copy the current solution of every keyframe root (and sensor) into the arrays."""
+        values = values if values is not None else self.isam.calculateEstimate()
+        for p in range(len(self.ids)):
+            for k in range(len(self.kf_t)):
+                self.roots[p, k] = values.atPoint3(keys.root(p, k))
+
+
+def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
+                  covariance: bool = True, progress=None):
+    """A recording replayed through a GroupTracker as if live: the first person's frames are the
+    clock; at each, everybody's new frames and the ranges since the last call go to `update`.
+    Returns a graph.solve.Solution of the final (smoothed) estimate; its stats hold the online
+    estimate (`online_trans`, what `update` returned at each frame) and per-call update times."""
+    from gipgraph.graph.solve import Solution, frame_covariances
+
+    t_start = time.perf_counter()
+    order = np.argsort(ranges.t, kind="stable")
+    ranges = ranges.select(order)
+    tracker = GroupTracker([p.id for p in priors], cfg, anchors)
+    online = [np.full((len(p.t), 3), np.nan) for p in priors]
+    fed, r_fed = [0] * len(priors), 0
+    clock = priors[0].t
+    for i, t in enumerate(clock):
+        last = i == len(clock) - 1
+        frames = []
+        for p, pr in enumerate(priors):
+            hi = len(pr.t) if last else int(np.searchsorted(pr.t, t, side="right"))
+            frames.append([PriorFrame.of(pr, j) for j in range(fed[p], hi)])
+            fed[p] = hi
+        r_hi = len(ranges.t) if last else int(np.searchsorted(ranges.t, t, side="right"))
+        out = tracker.update(frames, ranges.select(slice(r_fed, r_hi)))
+        r_fed = r_hi
+        for p in range(len(priors)):
+            if fed[p]:
+                online[p][fed[p] - 1] = out[p]
+        if progress is not None:
+            progress(i + 1, len(clock))
+    online_s = time.perf_counter() - t_start
+    trans = tracker.finish()
+    covs = [None] * len(priors)
+    if covariance:
+        kf_covs = tracker.root_covariances()
+        if kf_covs is not None:
+            covs = frame_covariances(priors, tracker._keyframes(), kf_covs)
+    ms = np.asarray(tracker.update_ms)
+    stats = {"graph_s": time.perf_counter() - t_start, "online_s": online_s, "keyframes": len(tracker.kf_t),
+             "ranges_used": tracker.rows_used, "update_ms_mean": float(ms.mean()),
+             "update_ms_p95": float(np.percentile(ms, 95)), "update_ms_max": float(ms.max()), "updates": len(ms),
+             "online_trans": online}
+    return Solution(trans, covs, tracker.offsets, stats)
