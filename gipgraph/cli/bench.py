@@ -1,7 +1,8 @@
 """`gipgraph bench`: solve time and peak memory against sequence length and people.
 
 Each cell simulates one procedural session (gipdb noise, oracle prior), then solves it with
-every method in a fresh child process (timing the fastest of a few runs) whose resident high-water mark is reset just before the
+every method (graph: batch LM; isam2: the online tracker replayed frame by frame, with the 95th
+percentile of its per-frame update time; lbfgs: the paper's) in a fresh child process (timing the fastest of a few runs) whose resident high-water mark is reset just before the
 solve, so the peak memory is the method's own (Linux /proc; elsewhere ru_maxrss of the child).
 """
 
@@ -33,7 +34,8 @@ def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
         t = time.perf_counter()
         report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
         times.append(report.stats.get("graph_s", time.perf_counter() - t))
-    queue.put({"graph_s": min(times), "peak_mb": _peak_mb(), "ranges": report.stats.get("ranges_used")})
+    queue.put({"graph_s": min(times), "peak_mb": _peak_mb(), "ranges": report.stats.get("ranges_used"),
+               "update_ms_p95": report.stats.get("update_ms_p95")})
 
 
 def _reset_peak() -> None:
@@ -80,8 +82,9 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
                 cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
                 row = [n, length, cells[methods[0]]["ranges"]]
                 for m in methods:
-                    row += [cells[m]["graph_s"], cells[m]["peak_mb"]]
+                    row += [cells[m]["graph_s"], cells[m]["peak_mb"]] + ([cells[m]["update_ms_p95"]] if m == "isam2" else [])
                 rows.append(row)
-    headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB")]
+    headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB")
+                                                 + (("isam2 update p95 ms",) if m == "isam2" else ())]
     return (f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, else one) and "
             "peak resident memory, oracle prior, gipdb noise\n" + table(headers, rows, digits=3))

@@ -39,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="solve time and memory against length and people")
     b.add_argument("--lengths", default="10,30,120")
     b.add_argument("--people", default="2,4,8")
-    b.add_argument("--methods", default="graph,lbfgs")
+    b.add_argument("--methods", default="graph,isam2,lbfgs")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--repeat", type=int, default=3, help="runs per cell (the fastest is reported)")
 
