@@ -27,6 +27,7 @@ def _metrics(session, method: Method, body, cfg) -> dict:
     out = evaluate(pred, truth, body, 60.0, with_pose=False)
     dist = [v for v in out["mean"]["dist_err_cm"].values() if v is not None]
     return {"rel_rmse_cm": out["mean"]["rel_rmse_cm"], "dist_err_cm": float(np.mean(dist)) if dist else None,
+            "dist_by_s": out["mean"]["dist_err_cm"],
             "pair12_cm": out["people"][session.people[1].id]["rel_rmse_cm"], "graph_s": report.stats.get("graph_s")}
 
 
@@ -38,8 +39,9 @@ def _sessions(n_people: int, duration: float, seed: int, noises: list[str], body
     return [simulate_session(motions, load_noise(n), seed, body=body)[0] for n in noises]
 
 
-def outlier_study(seeds: list[int], duration: float = 30.0) -> list[list]:
-    """Rows: method, rel_rmse and Dist Err without / with outliers, growth in %."""
+def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list], list[list]]:
+    """Rows: method, rel_rmse and Dist Err without / with outliers, growth in %; and per noise and
+    method, Dist Err at each horizon (4, 8, 12, 16, 20 s), means over seeds."""
     from gipgraph.body import load_body_model
 
     body, cfg = load_body_model(), load_solver_config()
@@ -55,7 +57,17 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> list[list]:
         d0 = np.mean([x["dist_err_cm"] for x in acc[(m, "gipdb")]])
         d1 = np.mean([x["dist_err_cm"] for x in acc[(m, "gipdb_outliers")]])
         rows.append([m.value, float(clean), float(dirty), float(100 * (dirty / clean - 1)), float(d0), float(d1)])
-    return rows
+    horizons = []
+    for noise in ("gipdb", "gipdb_outliers"):
+        for m in (Method.GRAPH, Method.LBFGS):
+            runs = acc[(m, noise)]
+            horizons.append([noise, m.value] + [_mean_of(r["dist_by_s"][h] for r in runs) for h in runs[0]["dist_by_s"]])
+    return rows, horizons
+
+
+def _mean_of(values) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
 
 
 def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) -> list[list]:
@@ -81,6 +93,16 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
     return rows
 
 
+def online_rel_rmse_cm(online: list[np.ndarray], session) -> float:
+    """rel_rmse of what the tracker answered live (each frame's estimate when it arrived), over the
+    frames after its warm-up; every person against the first, averaged, as `evaluate` does."""
+    truth = [p.truth.trans for p in session.people]
+    ready = np.all([np.isfinite(o[:, 0]) for o in online], axis=0)
+    errs = [np.sqrt(np.mean(np.sum(((o - online[0]) - (t - truth[0]))[ready] ** 2, axis=1))) * 100
+            for o, t in zip(online[1:], truth[1:])]
+    return float(np.mean(errs))
+
+
 def _calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
     """Fractions of |error| inside 1 and 2 predicted sigmas (Gaussian: 0.683, 0.954)."""
     z = np.abs(err) / sigma
@@ -90,7 +112,7 @@ def _calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
 def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0) -> dict:
     """Held-out procedural sessions (2 people, gipdb): pose metrics of the network and of the
     mean-pose baseline, calibration of the predicted sigmas, inference time, and the solver's
-    rel_rmse with network / oracle priors (graph and lbfgs on identical network outputs)."""
+    rel_rmse with network / oracle priors (graph, isam2 smoothed and live, lbfgs, on identical priors)."""
     import time
 
     from gipgraph.body import load_body_model
@@ -126,8 +148,10 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
             add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))
             add("vel_cal", _calibration(out["vel"] - y["vel"], scale["vel"] * np.exp(0.5 * out["vel_logvar"])))
         for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body, "<study>"))):
-            for method in (Method.GRAPH, Method.LBFGS):
+            for method in (Method.GRAPH, Method.ISAM2, Method.LBFGS):
                 report = solve(session, priors, method, cfg, covariance=False)
                 pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
                 add(f"{prior_name}.{method.value}.rel_rmse_cm", evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+                if method == Method.ISAM2:
+                    add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(report.stats["online_trans"], session))
     return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else float(np.mean(v))) for k, v in acc.items()}

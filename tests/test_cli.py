@@ -75,3 +75,10 @@ def test_failed_solve_keeps_an_existing_result(tmp_path, session_file):
     res.write_bytes(b"precious")
     assert main(["solve", str(session_file), "--people", "5", "-o", str(res)]) == 2
     assert res.read_bytes() == b"precious"
+
+
+@pytest.mark.parametrize("which", ["outliers", "network"])
+def test_studies_run_end_to_end(which, capsys):
+    assert main(["study", which, "--seeds", "4", "--duration", "8"]) == 0
+    out = capsys.readouterr().out
+    assert "graph" in out and "lbfgs" in out

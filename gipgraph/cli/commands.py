@@ -129,16 +129,19 @@ def study(which: str, seeds: list[int], duration: float, counts: list[int], weig
         r = studies.network_study(seeds, weights, duration)
         keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")
         pose = table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "mean")])
-        solver = table(["prior", "graph rel_rmse cm", "lbfgs rel_rmse cm"],
-                       [[n, r[f"{n}.graph.rel_rmse_cm"], r[f"{n}.lbfgs.rel_rmse_cm"]] for n in ("network", "oracle")])
+        solver = table(["prior", "graph rel_rmse cm", "isam2 rel_rmse cm", "isam2 online cm", "lbfgs rel_rmse cm"],
+                       [[n, r[f"{n}.graph.rel_rmse_cm"], r[f"{n}.isam2.rel_rmse_cm"], r[f"{n}.isam2.online_cm"],
+                         r[f"{n}.lbfgs.rel_rmse_cm"]] for n in ("network", "oracle")])
         cal = table(["quantity", "inside 1 sigma", "inside 2 sigma"],
                     [["sensor offsets", *r["off_cal"]], ["root velocity", *r["vel_cal"]], ["Gaussian", 0.683, 0.954]], digits=3)
         return (f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise\n{pose}\n\n{cal}\n\n"
                 f"{solver}\nnetwork inference, 2 people: {r['network_s']:.3f} s")
     if which == "outliers":
-        rows = studies.outlier_study(seeds, duration)
+        rows, horizons = studies.outlier_study(seeds, duration)
         head = ["method", "rel_rmse gipdb", "rel_rmse +20% outliers", "growth %", "Dist Err gipdb", "Dist Err +outliers"]
         title = f"2 people x {duration:g} s, seeds {seeds}, oracle prior; cm, Dist Err = mean over 4-20 s"
+        by_s = table(["noise", "method", "Dist Err 4 s", "8 s", "12 s", "16 s", "20 s"], horizons)
+        return title + "\n" + table(head, rows) + "\n\n" + by_s
     else:
         rows = studies.people_study(counts, seeds, duration)
         head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]

@@ -1,7 +1,7 @@
 """`gipgraph demo`: a built-in two-person scene, simulated, solved, evaluated and plotted.
 
-Runs on the generated stand-in body model (not SMPL): the shipped network prior with the graph
-and with the paper's L-BFGS, and the oracle prior with the graph and alone.
+Runs on the generated stand-in body model (not SMPL): the shipped network prior with the batch
+graph, the online tracker (iSAM2) and the paper's L-BFGS, and the oracle prior with the graph and alone.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 from gipgraph.cli import commands
 
 
-RUNS = (("network", "graph"), ("network", "lbfgs"), ("oracle", "graph"), ("oracle", "none"))
+RUNS = (("network", "graph"), ("network", "isam2"), ("network", "lbfgs"), ("oracle", "graph"), ("oracle", "none"))
 
 
 def run_demo(out_dir: str) -> str:
