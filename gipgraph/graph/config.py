@@ -45,6 +45,13 @@ class SolverConfig:
     # 6.2 to 4.5 cm, and cost 0.3 cm (3.05 -> 3.39) where no range was NLOS.
     range_quantile: float = 0.35
     within_ranges: bool = True
+    # A between-person sensor pair is used at every between_stride-th keyframe (phases staggered,
+    # rows moved to the pair's nearest active keyframe, none dropped); 0 = auto: ceil((P - 1) / 2)
+    # for P people, so each person keeps 36-54 between-person factors per keyframe and the range
+    # factor count grows linearly in people instead of quadratically. Measured (study people,
+    # 3 seeds): auto took 4 people x 30 s from 1.89 to 1.29 s and 6 people from 4.41 to 2.76 s, but
+    # mean rel_rmse rose 5.71 -> 6.20 and 4.71 -> 5.38 cm; the default keeps every pair.
+    between_stride: int = 1
     same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", 1.345))
     between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "geman_mcclure", 1.0))
     anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
@@ -68,8 +75,15 @@ class SolverConfig:
             raise ValueError("relative_error_tol and convex_tol must be > 0")
         if self.online_kernel not in KERNELS:
             raise ValueError(f"online_kernel {self.online_kernel!r} not one of {', '.join(KERNELS)}")
+        if self.between_stride < 0:
+            raise ValueError("between_stride must be >= 0 (0: auto)")
         if self.range_reduce not in ("median", "none"):
             raise ValueError("range_reduce must be 'median' or 'none'")
+
+
+def between_stride(cfg: SolverConfig, people: int) -> int:
+    """The between-person pair stride for `people` people (resolving 0 = auto)."""
+    return cfg.between_stride or max(1, -(-(people - 1) // 2))
 
 
 def load_solver_config(path: str | Path | None = None) -> SolverConfig:

@@ -23,7 +23,7 @@ from factors.priors import contact_prior, displacement_prior, gauge, offset_prio
 from factors.range import anchor_prior, sensor_range
 from factors.smoothness import second_difference
 from gipgraph.graph import keys
-from gipgraph.graph.config import RangeNoiseConfig, SolverConfig
+from gipgraph.graph.config import RangeNoiseConfig, SolverConfig, between_stride
 from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points
 
 
@@ -66,9 +66,19 @@ def _initial_points(priors, start: list[np.ndarray], kf: Keyframes) -> tuple[np.
     return roots, sensors
 
 
-def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, anchors: np.ndarray):
-    """Each row at its nearest keyframe, its distance corrected for the motion over the gap."""
-    k = np.clip(np.rint(np.interp(ranges.t, kf.t, np.arange(len(kf.t)))).astype(np.int64), 0, len(kf.t) - 1)
+def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, anchors: np.ndarray,
+                  between_stride: int = 1):
+    """Each row at its nearest keyframe, its distance corrected for the motion over the gap.
+
+    With between_stride m > 1, a between-person sensor pair is active at every m-th keyframe
+    only, the pairs' phases staggered so that every keyframe keeps 1/m of them; each row goes to
+    its pair's nearest active keyframe (no row is dropped)."""
+    at = np.interp(ranges.t, kf.t, np.arange(len(kf.t)))
+    if between_stride > 1:
+        phase = np.where(ranges.between, (6 * ranges.ja + ranges.jb + 7 * (ranges.pa + ranges.pb)) % between_stride, 0)
+        step = np.where(ranges.between, between_stride, 1)
+        at = np.rint((at + phase) / step) * step - phase
+    k = np.clip(np.rint(at), 0, len(kf.t) - 1).astype(np.int64)
     delta = np.zeros((len(ranges), 3))  # (motion of end a) - (motion of end b) from keyframe to row time
     end_a, end_b = np.zeros((len(ranges), 3)), np.zeros((len(ranges), 3))
     for p, prior in enumerate(priors):
@@ -187,7 +197,7 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     half = 0.5 * (kf.t[1] - kf.t[0]) if len(kf.t) > 1 else 0.0
     use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
     rng_used = ranges.select(use)
-    k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
+    k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, between_stride(cfg, len(priors)))
     rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
     graph = gtsam.NonlinearFactorGraph()
     between = (rows[:, 0] != rows[:, 2]) & (rows[:, 2] != ANCHOR)

@@ -61,6 +61,31 @@ def test_offset_track_follows_a_drifting_prior(gipdb_session, body):
     assert error(track[-1, 1], -1) < 0.3
 
 
+def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
+    import dataclasses
+
+    from gipgraph.graph.problem import build_problem
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    ranges = resolve_ranges(session, session.ids, [], "s")
+    start = [p.truth.trans for p in session.people]
+    cfg = load_solver_config()
+    every = build_problem(priors, ranges, start, np.zeros((0, 3)), cfg)
+    strided = build_problem(priors, ranges, start, np.zeros((0, 3)), dataclasses.replace(cfg, between_stride=2))
+    rows1, _, n1 = every.between
+    rows2, _, n2 = strided.between
+    assert n1.sum() == n2.sum()  # no row dropped
+    assert 0.45 < len(n2) / len(n1) < 0.55
+    # each sensor pair is active on every other keyframe only (the last keyframe takes the rows
+    # past it), and every keyframe keeps some pairs
+    pair = rows2[:, 1] * 6 + rows2[:, 3]
+    inner = rows2[:, 4] < len(every.keyframes.t) - 1
+    for j in np.unique(pair):
+        assert len(np.unique(rows2[(pair == j) & inner, 4] % 2)) == 1
+    assert len(np.unique(rows2[:, 4])) == len(every.keyframes.t)
+
+
 def test_graph_beats_the_prior_and_lbfgs(gipdb_session, body):
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body, "s")
