@@ -88,8 +88,23 @@ def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
         else:
             trans = solve_lbfgs(priors, ranges)
     graph_s = time.perf_counter() - t0
-    people = [PersonResult(pr.id, pr.t, pr.pose, tr, tr[:, None] + pr.sensor_offsets, pr.trans, pr.sensors, cov)
-              for pr, tr, cov in zip(priors, trans, covs)]
     stats.setdefault("graph_s", graph_s)
     stats["method_s"] = graph_s
+    return report(priors, trans, covs, method, cfg, stats)
+
+
+def report(priors: list[PersonPrior], trans: list[np.ndarray], covs: list, method: Method, cfg: SolverConfig,
+           stats: dict) -> SolveReport:
+    """The result of a fusion: per person the prior's pose, the fused trans and sensors."""
+    people = [PersonResult(pr.id, pr.t, pr.pose, tr, tr[:, None] + pr.sensor_offsets, pr.trans, pr.sensors, cov)
+              for pr, tr, cov in zip(priors, trans, covs)]
     return SolveReport(Result(people, method.value, "", to_toml(cfg)), stats)
+
+
+def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True) -> tuple[list, SolveReport]:
+    """The live pipeline on a recording: network priors emitted as the frames arrive
+    (gipgraph.net.live.LivePriors) straight into the online tracker. Returns (priors, report)."""
+    from gipgraph.net.live import replay
+
+    priors, sol = replay(session, body, cfg, weights, covariance=covariance)
+    return priors, report(priors, sol.trans, sol.trans_cov, Method.ISAM2, cfg, sol.stats)

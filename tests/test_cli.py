@@ -38,6 +38,24 @@ def test_solve_online_writes_update_times(tmp_path, session_file, capsys):
     assert np.isfinite(r.people[1].trans).all()
 
 
+def test_solve_live_runs_network_and_tracker_together(tmp_path, session_file, capsys):
+    from gipgraph.io.result import read_result
+
+    res = tmp_path / "live.h5"
+    assert main(["solve", str(session_file), "--method", "isam2", "--live", "-o", str(res)]) == 0
+    r = read_result(res)
+    assert r.method == "isam2" and r.timings["network_s"] > 0 and r.timings["updates"] > 0
+    assert len(r.people[0].t) == len(read_session_times(session_file))  # flush emits the last frames too
+    with pytest.raises(SystemExit):
+        main(["solve", str(session_file), "--live", "-o", str(res)])  # --live needs --method isam2
+
+
+def read_session_times(path):
+    from gipgraph.io.session import read_session
+
+    return read_session(path).people[0].t
+
+
 def test_simulate_from_amass_files(tmp_path, scene):
     from gipgraph.motion import save_amass
 

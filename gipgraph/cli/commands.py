@@ -81,7 +81,8 @@ def metrics_table(metrics: dict, title: str) -> str:
 
 
 def solve_file(session_path: str, out: str, people: int | None, prior: str, method: str,
-               config: str | None, seed: int, covariance: bool = True, weights: str | None = None) -> str:
+               config: str | None, seed: int, covariance: bool = True, weights: str | None = None,
+               live: bool = False) -> str:
     """`gipgraph solve`: read, build priors, fuse, write the result atomically, summarise."""
     import time
 
@@ -99,11 +100,18 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     duration = float(session.people[0].t[-1] - session.people[0].t[0])
     steps = tqdm(total=3, desc="solve", unit="step", disable=duration < 60.0, leave=False)
     t1 = time.perf_counter()
-    priors = make_priors(session, prior, seed, load_body_model(), session_path, weights)
-    t2 = time.perf_counter()
-    steps.update(1)
-    report = solve(session, priors, Method(method), cfg, session_path, covariance=covariance)
-    steps.update(1)
+    if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
+        from gipgraph.pipeline import solve_live
+
+        priors, report = solve_live(session, load_body_model(), cfg, weights, covariance)
+        t2 = t1 + report.stats["network_s"]
+        steps.update(2)
+    else:
+        priors = make_priors(session, prior, seed, load_body_model(), session_path, weights)
+        t2 = time.perf_counter()
+        steps.update(1)
+        report = solve(session, priors, Method(method), cfg, session_path, covariance=covariance)
+        steps.update(1)
     result = report.result
     result.prior, result.session_sha256 = prior, file_sha256(session_path)
     result.timings = {"total_s": time.perf_counter() - t0, "network_s": t2 - t1,

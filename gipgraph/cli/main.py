@@ -34,6 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--config", default=None, help="solver TOML (default configs/solver.toml)")
     v.add_argument("--seed", type=int, default=0, help="seed of the oracle prior's noise")
     v.add_argument("--no-cov", action="store_true", help="skip the marginal covariances")
+    v.add_argument("--live", action="store_true",
+                   help="with --method isam2: run the network live too (priors emitted as frames arrive)")
     v.add_argument("-o", "--output", required=True)
 
     b = sub.add_parser("bench", help="solve time and memory against length and people")
@@ -86,7 +88,8 @@ def _run(args: argparse.Namespace) -> str:
                                  args.output, args.room)
     if args.command == "solve":
         return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
-                                   args.config, args.seed, covariance=not args.no_cov, weights=args.weights)
+                                   args.config, args.seed, covariance=not args.no_cov, weights=args.weights,
+                                   live=args.live)
     if args.command == "bench":
         from gipgraph.cli.bench import run_bench
 
@@ -107,7 +110,10 @@ def _run(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command == "solve" and args.live and (args.method != "isam2" or args.prior != "network"):
+        parser.error("--live needs --method isam2 and --prior network")
     from gipgraph.config import ConfigError
     from gipgraph.io.errors import FileFormatError
     from gipgraph.motion.amass import MotionFileError

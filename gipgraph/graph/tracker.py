@@ -53,6 +53,13 @@ class PriorFrame:
 _FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets")
 
 
+def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:
+    """PriorFrames of one person -> one PersonPrior (its trans shifted to start at 0)."""
+    d = {k: np.stack([np.asarray(getattr(f, k)) for f in frames]) for k in _FIELDS}
+    return PersonPrior(pid, d["t"], d["pose"], d["trans"] - d["trans"][0], d["sensor_offsets"], d["offset_sigma"],
+                       d["disp_sigma"], d["contacts"].astype(bool), d["foot_offsets"])
+
+
 class _Stream:
     """One person's frames so far, in arrays that double when full; `prior()` is a view."""
 

@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+from gipgraph.graph.config import load_solver_config
+from gipgraph.graph.ranges import resolve_ranges
+from gipgraph.graph.tracker import GroupTracker
+from gipgraph.net.data import same_person_rows
+from gipgraph.net.infer import network_priors
+from gipgraph.net.live import LivePriors
+
+
+def test_live_network_and_tracker_end_to_end(gipdb_session, body):
+    session, _ = gipdb_session
+    offline = network_priors(session, body)
+    live = LivePriors(session.ids, body, hop=10)
+    tracker = GroupTracker(session.ids, load_solver_config())
+    ranges = resolve_ranges(session, session.ids, [], "s")
+    own = [np.stack(same_person_rows(session, k), axis=1) for k in range(len(session.people))]
+    clock = session.people[0].t
+    got, r0, answers = [[] for _ in session.people], 0, []
+    for i, t in enumerate(clock):
+        for k, person in enumerate(session.people):
+            new_rows = (own[k][:, 0] > (clock[i - 1] if i else -np.inf)) & (own[k][:, 0] <= t)
+            live.push(k, t, person.ori[i], person.acc[i], own[k][new_rows])
+        frames = live.ready()
+        if frames[0]:
+            r1 = int(np.searchsorted(ranges.t, frames[0][-1].t, side="right"))
+            answers.append(tracker.update(frames, ranges.select(slice(r0, r1))))
+            r0 = r1
+        for k in range(len(got)):
+            got[k] += frames[k]
+    n = len(clock) - len(clock) % 10
+    assert [len(g) for g in got] == [n, n]
+    for k, frames in enumerate(got):
+        offsets = np.array([f.sensor_offsets for f in frames])
+        assert np.abs(offsets - offline[k].sensor_offsets[:n]).mean() < 0.01  # same network, causal inputs
+        assert [f.t for f in frames] == list(session.people[k].t[:n])
+    assert np.isfinite(answers[-1]).all()
+    est = tracker.finish()
+    truth = [p.truth.trans for p in session.people]
+    rel = (est[1] - est[0]) - (truth[1][:len(est[1])] - truth[0][:len(est[0])])
+    assert np.sqrt(np.mean(np.sum(rel**2, axis=1))) < 0.2
+
+
+def test_live_refuses_a_bad_hop_and_time_going_back(body):
+    with pytest.raises(ValueError, match="hop must be"):
+        LivePriors(["a"], body, hop=0)
+    live = LivePriors(["a"], body)
+    q = np.tile([1.0, 0, 0, 0], (6, 1))
+    live.push(0, 1.0, q, np.zeros((6, 3)))
+    with pytest.raises(ValueError, match="person 'a': IMU time"):
+        live.push(0, 0.5, q, np.zeros((6, 3)))
