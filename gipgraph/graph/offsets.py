@@ -27,6 +27,10 @@ def _huber(r: np.ndarray, k: float) -> np.ndarray:
     return a
 
 
+class UnplacedPersonError(ValueError):
+    """A person has no ranges to anyone already placed (nor to an anchor) in the search window."""
+
+
 @dataclass
 class _Binned:
     """One person's ranges to other people and anchors, one median per pair and time bin."""
@@ -38,12 +42,12 @@ class _Binned:
     d: np.ndarray  # (M,) median range
 
     def against(self, offsets: np.ndarray, placed: np.ndarray, lo: float = -np.inf, hi: float = np.inf):
-        """(own, partner points in the shared frame, d) for bins in [lo, hi) with placed partners.
+        """(own, partner points in the shared frame, d, t) for bins in [lo, hi) with placed partners.
 
         offsets (P, 3) of every person; placed (P + 1,) bool, its last entry for anchors."""
         m = placed[self.partner] & (self.t >= lo) & (self.t < hi)
         shift = np.where((self.partner[m] == ANCHOR)[:, None], 0.0, offsets[self.partner[m]])
-        return self.own[m], self.other[m] + shift, self.d[m]
+        return self.own[m], self.other[m] + shift, self.d[m], self.t[m]
 
 
 def _score(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k: float) -> np.ndarray:
@@ -119,11 +123,13 @@ def bin_ranges(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchCon
 def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchConfig,
                     binned: list[_Binned] | None = None) -> np.ndarray:
     """(P, 3) offsets of every person's prior frame in the shared frame; person 0 at the origin
-    unless anchors fix the frame, in which case everyone is placed against the anchors too."""
+    unless anchors fix the frame, in which case everyone is placed against the anchors too.
+
+    Each person is scored on the first `window_s` seconds in which they have ranges to anyone
+    already placed (from the session's start when they have them from the start)."""
     n = len(priors)
-    t0 = min(pr.t[0] for pr in priors)
     if binned is None:
-        binned = bin_ranges(priors, ranges.select(ranges.t <= t0 + cfg.window_s), anchors, cfg)
+        binned = bin_ranges(priors, ranges, anchors, cfg)
     placed = np.zeros(n + 1, dtype=bool)  # the last entry: anchors (index ANCHOR = -1)
     placed[ANCHOR] = True
     if not len(anchors):
@@ -132,12 +138,13 @@ def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSear
     while not placed[:n].all():
         best_p, best_data = None, None
         for p in np.flatnonzero(~placed[:n]):
-            data = binned[p].against(offsets, placed, -np.inf, t0 + cfg.window_s)
+            _, _, _, t = binned[p].against(offsets, placed)
+            lo = float(t.min()) if len(t) else 0.0
+            data = binned[p].against(offsets, placed, lo, lo + cfg.window_s)[:3]
             if best_data is None or len(data[2]) > len(best_data[2]):
                 best_p, best_data = int(p), data
         if len(best_data[2]) == 0:
-            raise ValueError(f"person {best_p} has no ranges to anyone placed in the first "
-                             f"{cfg.window_s} s; raise offsets.window_s")
+            raise UnplacedPersonError(f"person {best_p} has no ranges to anyone placed (nor to an anchor)")
         offsets[best_p] = search_offset(*best_data, cfg)
         placed[best_p] = True
     return offsets
@@ -169,7 +176,7 @@ def offset_track(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchC
         for p in movable:
             placed = np.ones(n + 1, dtype=bool)
             placed[p] = False
-            own, other, d = binned[p].against(track[w], placed, lo, lo + width)
+            own, other, d, _ = binned[p].against(track[w], placed, lo, lo + width)
             if len(d) >= 8:  # too few ranges in this window: keep the previous offset
                 track[w, p] = _refine(track[w, p][None], own, other, d, cfg.huber_m, iters=8)[0]
     return centres, track

@@ -26,6 +26,7 @@ import numpy as np
 
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
+from gipgraph.graph.offsets import UnplacedPersonError
 from gipgraph.graph.problem import Keyframes, keyframe_factors
 from gipgraph.graph.ranges import Ranges
 from gipgraph.priors import PersonPrior
@@ -145,6 +146,7 @@ class GroupTracker:
         self.update_ms: list[float] = []
         self.rows_used = 0
         self.offsets = np.zeros((len(self.ids), 3))  # start offsets found at the warm-up
+        self._retry_at = 0.0  # seconds after the start before which the warm-up is not tried again
 
     # -- public -------------------------------------------------------------------------
     def update(self, frames: Sequence[Sequence[PriorFrame]], ranges: Ranges | None = None) -> np.ndarray:
@@ -159,8 +161,11 @@ class GroupTracker:
         if all(s.n for s in self.streams):
             now = min(s.data["t"][s.n - 1] for s in self.streams)
             if self.isam is None:
-                if now - self._t0() >= self.cfg.warmup_s:
-                    self._initialise(now)
+                if now - self._t0() >= max(self.cfg.warmup_s, self._retry_at):
+                    try:
+                        self._initialise(now)
+                    except UnplacedPersonError:  # somebody has no ranges to anyone yet: keep buffering, retry in 1 s
+                        self._retry_at = now - self._t0() + 1.0
             else:
                 while self._time(len(self.kf_t)) + self._half() <= now:
                     self._add_keyframe()

@@ -57,3 +57,20 @@ def test_tracker_refuses_time_going_backwards(gipdb_session, body):
     tracker.update([[PriorFrame.of(p, 5)] for p in priors])
     with pytest.raises(ValueError, match="person 'p1': frame time"):
         tracker.update([[PriorFrame.of(p, 3)] for p in priors])
+
+
+def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    ranges = resolve_ranges(session, session.ids, [], "s")
+    late = ~(ranges.between & (ranges.t < priors[0].t[0] + 7.0))  # no between-person ranges for 7 s
+    ranges = ranges.select(late)
+    tracker = GroupTracker(session.ids, load_solver_config())
+    r0, first = 0, None
+    for i, t in enumerate(priors[0].t):
+        r1 = int(np.searchsorted(ranges.t, t, side="right"))
+        out = tracker.update([[PriorFrame.of(p, i)] for p in priors], ranges.select(slice(r0, r1)))
+        r0 = r1
+        if first is None and np.isfinite(out).all():
+            first = t - priors[0].t[0]
+    assert first is not None and 7.0 < first < 9.5
