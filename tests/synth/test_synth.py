@@ -79,6 +79,35 @@ def test_a_body_in_between_blocks_the_path():
     assert through[0] and not beside[0]
 
 
+def test_nlos_is_more_frequent_when_people_are_close(body, rng):
+    """Two standing people with random headings: the share of the 36 between-person paths that
+    pass through a body falls with their distance (the partner fills more of the view up close).
+    In procedural scenes the share at < 1 m is lower than further apart, because close people
+    there mostly face each other (talk, approach); this pins the sensing model, all else equal."""
+    from gipgraph.geometry import BODY_CAPSULES
+
+    ends = np.array([[a, b] for a, b, _ in BODY_CAPSULES])
+    radii = np.array([r for *_, r in BODY_CAPSULES])
+    n = 300
+
+    def standing(yaw, at):
+        pose = np.zeros((n, 24, 3))
+        pose[:, 0, 2] = yaw  # root rotation about the vertical (z up)
+        st = body.forward_np(pose, at, None, mesh=False)
+        return st.sensors, st.joints
+
+    def nlos_share(d):
+        ang = rng.uniform(-np.pi, np.pi, n)
+        sa, ja = standing(rng.uniform(-np.pi, np.pi, n), np.zeros((n, 3)))
+        sb, jb = standing(rng.uniform(-np.pi, np.pi, n), d * np.stack([np.cos(ang), np.sin(ang), 0 * ang], axis=1))
+        np.testing.assert_allclose(sa[:, 4, 2], sa[0, 4, 2])  # yaw keeps the head's height: upright bodies
+        caps = np.stack([ja[:, ends], jb[:, ends]], axis=1)
+        return np.mean([blocked(sa[:, i], sb[:, j], caps, radii).mean() for i in range(6) for j in range(6)])
+
+    close, far = nlos_share(0.6), nlos_share(5.0)
+    assert close > far + 0.15
+
+
 def test_segment_distance_matches_brute_force(rng):
     p1, q1, p2, q2 = (rng.normal(size=(50, 3)) for _ in range(4))
     s = np.linspace(0, 1, 201)
