@@ -101,10 +101,11 @@ def report(priors: list[PersonPrior], trans: list[np.ndarray], covs: list, metho
     return SolveReport(Result(people, method.value, "", to_toml(cfg)), stats)
 
 
-def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True) -> tuple[list, SolveReport]:
+def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True,
+               source: object = "<session>") -> tuple[list, SolveReport]:
     """The live pipeline on a recording: network priors emitted as the frames arrive
     (gipgraph.net.live.LivePriors) straight into the online tracker. Returns (priors, report)."""
     from gipgraph.net.live import replay
 
-    priors, sol = replay(session, body, cfg, weights, covariance=covariance)
+    priors, sol = replay(session, body, cfg, weights, covariance=covariance, source=source)
     return priors, report(priors, sol.trans, sol.trans_cov, Method.ISAM2, cfg, sol.stats)

@@ -103,7 +103,7 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
         from gipgraph.pipeline import solve_live
 
-        priors, report = solve_live(session, load_body_model(), cfg, weights, covariance)
+        priors, report = solve_live(session, load_body_model(), cfg, weights, covariance, session_path)
         t2 = t1 + report.stats["network_s"]
         steps.update(2)
     else:

@@ -108,17 +108,53 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0, feet)
 
 
+def _at_rate(person, fps: float):
+    """The person's IMU stream on a uniform clock at `fps` (orientations by slerp, accelerations
+    linearly), or the person itself when its clock already runs at that rate (within 2 %)."""
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from gipgraph.rotations import matrix_to_quat, quat_to_matrix, resample_rotvecs
+
+    t = person.t
+    if len(t) < 2 or abs(1.0 / float(np.median(np.diff(t))) - fps) < 0.02 * fps:
+        return person
+    grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * fps)) + 1) / fps
+    rotvec = Rotation.from_matrix(quat_to_matrix(person.ori.astype(np.float64)).reshape(-1, 3, 3)).as_rotvec()
+    mats = Rotation.from_rotvec(resample_rotvecs(t, rotvec.reshape(len(t), 6, 3), grid).reshape(-1, 3)).as_matrix()
+    acc = np.stack([np.interp(grid, t, col) for col in person.acc.reshape(len(t), -1).T], axis=1)
+    return SimpleNamespace(t=grid, ori=matrix_to_quat(mats.reshape(len(grid), 6, 3, 3)), acc=acc.reshape(len(grid), 6, 3))
+
+
+def _to_clock(out: dict[str, np.ndarray], t_from: np.ndarray, t_to: np.ndarray) -> dict[str, np.ndarray]:
+    """Network outputs (N, C) from one clock to another, linearly per channel."""
+    if len(t_from) == len(t_to) and np.array_equal(t_from, t_to):
+        return out
+    return {k: np.stack([np.interp(t_to, t_from, col) for col in v.T], axis=1) for k, v in out.items()}
+
+
 def network_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
+    """Priors of every person of the session. IMU streams at another rate than the network's
+    (WORKING_FPS, 60 Hz) are resampled to it for the network and its outputs interpolated back
+    to the person's own clock (GIP-DB records at 104 Hz)."""
+    from gipgraph.constants import WORKING_FPS
     from gipgraph.net.data import person_features, same_person_rows
+    from gipgraph.rotations import quat_to_matrix
 
     model, ck = load_estimator(weights)
-    feats = [person_features(person, same_person_rows(session, k)) for k, person in enumerate(session.people)]
-    n = max(len(x) for x, _ in feats)
+    streams = [_at_rate(person, WORKING_FPS) for person in session.people]
+    feats = [person_features(stream, same_person_rows(session, k))[0] for k, stream in enumerate(streams)]
+    n = max(len(x) for x in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
-    batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x, _ in feats])
+    batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x in feats])
     out = predict(model, batch, context_window(ck))
-    return [to_prior(person.id, person.t, ori, {key: v[k, :len(x)] for key, v in out.items()}, body, ck.get("sigma_scale"))
-            for k, (person, (x, ori)) in enumerate(zip(session.people, feats))]
+    priors = []
+    for k, (person, stream, x) in enumerate(zip(session.people, streams, feats)):
+        own = _to_clock({key: v[k, :len(x)] for key, v in out.items()}, stream.t, person.t)
+        ori = quat_to_matrix(person.ori.astype(np.float64))
+        priors.append(to_prior(person.id, person.t, ori, own, body, ck.get("sigma_scale")))
+    return priors
 
 
 def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPrior]:

@@ -8,13 +8,15 @@ training window (the network's regime: see `infer.predict`). The latency is at m
 distances are normalised by the median of the ranges seen so far (offline: of the whole
 recording), and a pair's distance after its newest range holds that range's value.
 
-Feed its output to `GroupTracker.update`: together they are the live pipeline.
+Feed its output to `GroupTracker.update`: together they are the live pipeline. Frames must come at
+the network's rate (60 Hz); `network_priors` resamples other rates offline, this class refuses them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from gipgraph.constants import WORKING_FPS
 from gipgraph.graph.tracker import PriorFrame
 from gipgraph.net.features import dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, predict, to_prior
@@ -52,6 +54,9 @@ class LivePriors:
         p = self.people[person]
         if p.t and t <= p.t[-1]:
             raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.t[-1]}")
+        if len(p.t) == 20 and abs(19.0 / (t - p.t[0]) - WORKING_FPS) > 0.05 * WORKING_FPS:
+            raise ValueError(f"person {p.pid!r}: IMU at {19.0 / (t - p.t[0]):.1f} Hz; LivePriors runs the network "
+                             f"at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
         p.t.append(float(t))
         p.ori.append(quat_to_matrix(np.asarray(ori, dtype=np.float64)))
         p.acc.append(np.asarray(acc, dtype=np.float64))
@@ -127,7 +132,8 @@ class LivePriors:
         return emitted
 
 
-def replay(session, body, cfg, weights: str | None = None, hop: int = 10, covariance: bool = True):
+def replay(session, body, cfg, weights: str | None = None, hop: int = 10, covariance: bool = True,
+           source: object = "<session>"):
     """A recording replayed as if live through LivePriors and a GroupTracker: each IMU frame of
     the first person's clock is pushed (with everybody's frames and ranges up to it), priors are
     emitted every `hop` frames and go straight to `GroupTracker.update`. Returns (the emitted
@@ -140,10 +146,17 @@ def replay(session, body, cfg, weights: str | None = None, hop: int = 10, covari
     from gipgraph.graph.tracker import GroupTracker, stack_frames
     from gipgraph.net.data import same_person_rows
 
+    from gipgraph.io.errors import FileFormatError
+
+    for person in session.people:
+        rate = 1.0 / float(np.median(np.diff(person.t))) if len(person.t) > 1 else WORKING_FPS
+        if abs(rate - WORKING_FPS) > 0.05 * WORKING_FPS:
+            raise FileFormatError(source, f"/people/{person.id}/imu/t", f"{rate:.1f} Hz: --live runs the network at "
+                                  f"{WORKING_FPS:g} Hz only (without --live, other rates are resampled)")
     ids = list(session.ids)
     anchor_names = list(session.anchors)
     anchors = np.array([session.anchors[a] for a in anchor_names], dtype=np.float64).reshape(-1, 3)
-    ranges = resolve_ranges(session, ids, anchor_names)
+    ranges = resolve_ranges(session, ids, anchor_names, source)
     ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
     own = [np.stack(same_person_rows(session, k), axis=1) for k in range(len(ids))]
     live, tracker = LivePriors(ids, body, weights, hop), GroupTracker(ids, cfg, anchors)

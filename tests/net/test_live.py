@@ -50,3 +50,24 @@ def test_live_refuses_a_bad_hop_and_time_going_back(body):
     live.push(0, 1.0, q, np.zeros((6, 3)))
     with pytest.raises(ValueError, match="person 'a': IMU time"):
         live.push(0, 0.5, q, np.zeros((6, 3)))
+
+
+def test_network_priors_at_another_imu_rate(gipdb_session, body):
+    """A 100 Hz recording gets the priors of the same motion at 60 Hz (the network's rate)."""
+    import copy
+
+    from gipgraph.net.infer import _at_rate
+
+    session, _ = gipdb_session
+    fast = copy.deepcopy(session)
+    for person in fast.people:
+        stream = _at_rate(person, 100.0)
+        person.t, person.ori, person.acc = stream.t, stream.ori.astype(np.float32), stream.acc.astype(np.float32)
+    slow_priors, fast_priors = network_priors(session, body), network_priors(fast, body)
+    for s, f in zip(slow_priors, fast_priors):
+        assert len(f.t) > 1.6 * len(s.t)
+        off = np.stack([np.interp(f.t, s.t, col) for col in s.sensor_offsets.reshape(len(s.t), -1).T], axis=1)
+        # measured: 0.3 mm and 3 cm over ~5 m; without the resampling 3-5 mm and 0.3-0.5 m
+        assert np.abs(off - f.sensor_offsets.reshape(len(f.t), -1)).mean() < 0.002
+        moved = lambda p: p.trans[-1] - p.trans[0]
+        assert np.linalg.norm(moved(s) - moved(f)) < 0.1
