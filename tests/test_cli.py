@@ -50,6 +50,22 @@ def test_solve_live_runs_network_and_tracker_together(tmp_path, session_file, ca
         main(["solve", str(session_file), "--live", "-o", str(res)])  # --live needs --method isam2
 
 
+def test_solve_live_names_an_imu_rate_it_cannot_run(tmp_path, session_file, capsys):
+    from gipgraph.io.session import read_session, write_session
+    from gipgraph.net.infer import _at_rate
+
+    session = read_session(session_file)
+    for person in session.people:
+        stream = _at_rate(person, 100.0)
+        person.t, person.ori, person.acc = stream.t, stream.ori.astype(np.float32), stream.acc.astype(np.float32)
+        person.truth = None
+    fast = tmp_path / "fast.h5"
+    write_session(session, fast)
+    assert main(["solve", str(fast), "--method", "isam2", "--live", "-o", str(tmp_path / "r.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "/people/p1/imu/t" in err and "100.0 Hz" in err
+
+
 def read_session_times(path):
     from gipgraph.io.session import read_session
 
