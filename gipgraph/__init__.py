@@ -1,12 +1,12 @@
 """gipgraph: multi-person motion capture from body-worn IMUs and UWB ranges, fused in a factor graph.
 
-`from gipgraph import GroupTracker, PriorFrame` for live tracking (gipgraph.graph.tracker);
+`from gipgraph import GroupTracker, PriorFrame` for live tracking (gipgraph.graph.tracker, gipgraph.priors);
 imported on first use, so `import gipgraph` stays light.
 """
 
 __version__ = "0.1.0"
 
-_LAZY = {"GroupTracker": "gipgraph.graph.tracker", "PriorFrame": "gipgraph.graph.tracker"}
+_LAZY = {"GroupTracker": "gipgraph.graph.tracker", "PriorFrame": "gipgraph.priors"}
 
 
 def __getattr__(name: str):

@@ -8,6 +8,7 @@ A prior lives in its own frame: translation starts at 0; orientations share the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -30,6 +31,35 @@ class PersonPrior:
     def sensors(self) -> np.ndarray:
         """(N, 6, 3) prior sensor positions in the person's own frame."""
         return self.trans[:, None] + self.sensor_offsets
+
+
+@dataclass
+class PriorFrame:
+    """One person's prior at one IMU frame, in the person's own frame (trans starts anywhere)."""
+
+    t: float
+    pose: np.ndarray  # (24, 3) axis-angle
+    trans: np.ndarray  # (3,)
+    sensor_offsets: np.ndarray  # (6, 3) sensor minus root, world
+    offset_sigma: np.ndarray  # (6,)
+    disp_sigma: float  # sigma of the root displacement into this frame
+    contacts: np.ndarray  # (2,) bool
+    foot_offsets: np.ndarray  # (2, 3)
+
+    @classmethod
+    def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
+        return cls(float(prior.t[i]), prior.pose[i], prior.trans[i], prior.sensor_offsets[i], prior.offset_sigma[i],
+                   float(prior.disp_sigma[i]), prior.contacts[i], prior.foot_offsets[i])
+
+
+PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets")
+
+
+def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:
+    """PriorFrames of one person -> one PersonPrior (its trans shifted to start at 0)."""
+    d = {k: np.stack([np.asarray(getattr(f, k)) for f in frames]) for k in PRIOR_FIELDS}
+    return PersonPrior(pid, d["t"], d["pose"], d["trans"] - d["trans"][0], d["sensor_offsets"], d["offset_sigma"],
+                       d["disp_sigma"], d["contacts"].astype(bool), d["foot_offsets"])
 
 
 @dataclass(frozen=True)

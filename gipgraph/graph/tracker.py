@@ -29,36 +29,7 @@ from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import UnplacedPersonError
 from gipgraph.graph.problem import Keyframes, keyframe_factors
 from gipgraph.graph.ranges import Ranges
-from gipgraph.priors import PersonPrior
-
-
-@dataclass
-class PriorFrame:
-    """One person's prior at one IMU frame, in the person's own frame (trans starts anywhere)."""
-
-    t: float
-    pose: np.ndarray  # (24, 3) axis-angle
-    trans: np.ndarray  # (3,)
-    sensor_offsets: np.ndarray  # (6, 3) sensor minus root, world
-    offset_sigma: np.ndarray  # (6,)
-    disp_sigma: float  # sigma of the root displacement into this frame
-    contacts: np.ndarray  # (2,) bool
-    foot_offsets: np.ndarray  # (2, 3)
-
-    @classmethod
-    def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
-        return cls(float(prior.t[i]), prior.pose[i], prior.trans[i], prior.sensor_offsets[i], prior.offset_sigma[i],
-                   float(prior.disp_sigma[i]), prior.contacts[i], prior.foot_offsets[i])
-
-
-_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets")
-
-
-def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:
-    """PriorFrames of one person -> one PersonPrior (its trans shifted to start at 0)."""
-    d = {k: np.stack([np.asarray(getattr(f, k)) for f in frames]) for k in _FIELDS}
-    return PersonPrior(pid, d["t"], d["pose"], d["trans"] - d["trans"][0], d["sensor_offsets"], d["offset_sigma"],
-                       d["disp_sigma"], d["contacts"].astype(bool), d["foot_offsets"])
+from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
 
 class _Stream:
@@ -70,7 +41,7 @@ class _Stream:
     def append(self, f: PriorFrame) -> None:
         if self.n and f.t <= self.data["t"][self.n - 1]:
             raise ValueError(f"person {self.pid!r}: frame time {f.t} is not after {self.data['t'][self.n - 1]}")
-        values = {k: np.asarray(getattr(f, k)) for k in _FIELDS}
+        values = {k: np.asarray(getattr(f, k)) for k in PRIOR_FIELDS}
         if self.data is None or self.n == len(self.data["t"]):
             cap = max(256, 2 * self.n)
             grown = {k: np.zeros((cap,) + v.shape, dtype=bool if k == "contacts" else np.float64) for k, v in values.items()}
@@ -244,7 +215,7 @@ class GroupTracker:
         ranges = self.rows.take_before(cut)
         # Keyframes 0..count-1 exactly: cut the priors at the last keyframe's nearest frame.
         ends = [min(s.nearest(self._time(count - 1)) + 2, s.n) for s in self.streams]  # one frame past it
-        batch = [dataclasses.replace(pr, **{k: getattr(pr, k)[:e] for k in _FIELDS}) for pr, e in zip(priors, ends)]
+        batch = [dataclasses.replace(pr, **{k: getattr(pr, k)[:e] for k in PRIOR_FIELDS}) for pr, e in zip(priors, ends)]
         start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
         problem, result, _, _ = local_solve(batch, ranges, start, self.anchors, self.cfg)
         kf = problem.keyframes

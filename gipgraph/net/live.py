@@ -8,7 +8,8 @@ training window (the network's regime: see `infer.predict`). The latency is at m
 distances are normalised by the median of the ranges seen so far (offline: of the whole
 recording), and a pair's distance after its newest range holds that range's value.
 
-Feed its output to `GroupTracker.update`: together they are the live pipeline. Frames must come at
+Feed its output to `GroupTracker.update`: together they are the live pipeline
+(`gipgraph.pipeline.solve_live` replays a recording through both). Frames must come at
 the network's rate (60 Hz); `network_priors` resamples other rates offline, this class refuses them.
 """
 
@@ -17,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.constants import WORKING_FPS
-from gipgraph.graph.tracker import PriorFrame
 from gipgraph.net.features import dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, predict, to_prior
+from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
 _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalising median uses them)
@@ -131,65 +132,3 @@ class LivePriors:
             emitted.append(frames)
         return emitted
 
-
-def replay(session, body, cfg, weights: str | None = None, hop: int = 10, covariance: bool = True,
-           source: object = "<session>"):
-    """A recording replayed as if live through LivePriors and a GroupTracker: each IMU frame of
-    the first person's clock is pushed (with everybody's frames and ranges up to it), priors are
-    emitted every `hop` frames and go straight to `GroupTracker.update`. Returns (the emitted
-    priors as PersonPriors, the tracker's Solution; stats as track_session's, with network_s,
-    the time spent in the network)."""
-    import time
-
-    from gipgraph.graph.ranges import resolve_ranges
-    from gipgraph.graph.solve import Solution, frame_covariances
-    from gipgraph.graph.tracker import GroupTracker, stack_frames
-    from gipgraph.net.data import same_person_rows
-
-    from gipgraph.io.errors import FileFormatError
-
-    for person in session.people:
-        rate = 1.0 / float(np.median(np.diff(person.t))) if len(person.t) > 1 else WORKING_FPS
-        if abs(rate - WORKING_FPS) > 0.05 * WORKING_FPS:
-            raise FileFormatError(source, f"/people/{person.id}/imu/t", f"{rate:.1f} Hz: --live runs the network at "
-                                  f"{WORKING_FPS:g} Hz only (without --live, other rates are resampled)")
-    ids = list(session.ids)
-    anchor_names = list(session.anchors)
-    anchors = np.array([session.anchors[a] for a in anchor_names], dtype=np.float64).reshape(-1, 3)
-    ranges = resolve_ranges(session, ids, anchor_names, source)
-    ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
-    own = [np.stack(same_person_rows(session, k), axis=1) for k in range(len(ids))]
-    live, tracker = LivePriors(ids, body, weights, hop), GroupTracker(ids, cfg, anchors)
-    emitted: list[list[PriorFrame]] = [[] for _ in ids]
-    fed, own_fed, r_fed, network_s = [0] * len(ids), [0] * len(ids), 0, 0.0
-    t_start = time.perf_counter()
-    clock = session.people[0].t
-    for i, t in enumerate(clock):
-        for k, person in enumerate(session.people):
-            hi = len(person.t) if i == len(clock) - 1 else int(np.searchsorted(person.t, t, side="right"))
-            for j in range(fed[k], hi):
-                r_hi = int(np.searchsorted(own[k][:, 0], person.t[j], side="right"))
-                live.push(k, person.t[j], person.ori[j], person.acc[j], own[k][own_fed[k]:r_hi])
-                own_fed[k] = r_hi
-            fed[k] = hi
-        t_net = time.perf_counter()
-        frames = live.flush() if i == len(clock) - 1 else live.ready()
-        network_s += time.perf_counter() - t_net
-        if any(frames):
-            newest = min(f[-1].t for f in frames if f)
-            r_hi = int(np.searchsorted(ranges.t, newest, side="right"))
-            tracker.update(frames, ranges.select(slice(r_fed, r_hi)))
-            r_fed = r_hi
-            for k, f in enumerate(frames):
-                emitted[k] += f
-    trans = tracker.finish()
-    priors = [stack_frames(pid, frames) for pid, frames in zip(ids, emitted)]
-    covs = [None] * len(ids)
-    if covariance and (kf_covs := tracker.root_covariances()) is not None:
-        covs = frame_covariances(priors, tracker._keyframes(), kf_covs)
-    ms = np.asarray(tracker.update_ms)
-    stats = {"graph_s": time.perf_counter() - t_start - network_s, "network_s": network_s,
-             "keyframes": len(tracker.kf_t), "ranges_used": tracker.rows_used, "updates": len(ms),
-             "update_ms_mean": float(ms.mean()), "update_ms_p95": float(np.percentile(ms, 95)),
-             "update_ms_max": float(ms.max())}
-    return priors, Solution(trans, covs, tracker.offsets, stats)

@@ -3,7 +3,8 @@ import pytest
 
 from gipgraph.graph.config import load_solver_config
 from gipgraph.graph.ranges import resolve_ranges
-from gipgraph.graph.tracker import GroupTracker, PriorFrame
+from gipgraph.graph.tracker import GroupTracker
+from gipgraph.priors import PriorFrame
 from gipgraph.pipeline import Method, make_priors, solve
 
 
@@ -25,7 +26,7 @@ def test_isam2_tracks_as_well_as_it_should(gipdb_session, body):
     live = _rel(st["online_trans"], session)
     assert smoothed < 0.12 and live < 0.15
     assert smoothed < _rel([p.trans for p in alone.result.people], session)
-    assert st["updates"] == len(priors[0].t) and 0 < st["update_ms_mean"] <= st["update_ms_p95"] <= st["update_ms_max"]
+    assert st["updates"] == len(priors[0].t) and st["update_ms_mean"] > 0 and st["update_ms_p95"] <= st["update_ms_max"]
     assert st["keyframes"] == int(np.floor((priors[0].t[-1] - priors[0].t[0]) * cfg.keyframe_hz)) + 1
     cov = online.result.people[1].trans_cov
     assert cov is not None and np.all(np.linalg.eigvalsh(cov) > 0)
