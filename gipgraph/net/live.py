@@ -55,8 +55,8 @@ class LivePriors:
         p = self.people[person]
         if p.t and t <= p.t[-1]:
             raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.t[-1]}")
-        if len(p.t) == 20 and abs(19.0 / (t - p.t[0]) - WORKING_FPS) > 0.05 * WORKING_FPS:
-            raise ValueError(f"person {p.pid!r}: IMU at {19.0 / (t - p.t[0]):.1f} Hz; LivePriors runs the network "
+        if len(p.t) == 20 and abs(20.0 / (t - p.t[0]) - WORKING_FPS) > 0.05 * WORKING_FPS:  # 20 intervals so far
+            raise ValueError(f"person {p.pid!r}: IMU at {20.0 / (t - p.t[0]):.1f} Hz; LivePriors runs the network "
                              f"at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
         p.t.append(float(t))
         p.ori.append(quat_to_matrix(np.asarray(ori, dtype=np.float64)))

@@ -50,6 +50,13 @@ def test_live_refuses_a_bad_hop_and_time_going_back(body):
     live.push(0, 1.0, q, np.zeros((6, 3)))
     with pytest.raises(ValueError, match="person 'a': IMU time"):
         live.push(0, 0.5, q, np.zeros((6, 3)))
+    fast = LivePriors(["b"], body)
+    with pytest.raises(ValueError, match=r"person 'b': IMU at 100.0 Hz"):
+        for i in range(30):
+            fast.push(0, i / 100.0, q, np.zeros((6, 3)))
+    steady = LivePriors(["c"], body)
+    for i in range(30):  # 60 Hz passes
+        steady.push(0, i / 60.0, q, np.zeros((6, 3)))
 
 
 def test_network_priors_at_another_imu_rate(gipdb_session, body):
