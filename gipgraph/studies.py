@@ -132,6 +132,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     for seed in seeds:
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
         truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
+        model.eval()  # drops the cached S4 kernels: each timing includes computing them
         t = time.perf_counter()
         net = network_priors(session, body, weights)
         add("network_s", time.perf_counter() - t)

@@ -28,6 +28,7 @@ class S4D(nn.Module):
         self.log_A_real = nn.Parameter(torch.log(0.5 * torch.ones(h, self.n)))  # (H, N/2)
         self.A_imag = nn.Parameter(math.pi * torch.arange(self.n).float().repeat(h, 1))  # (H, N/2)
         self.D = nn.Parameter(torch.randn(h))  # (H,)
+        self._kernels: dict[int, torch.Tensor] = {}  # eval-mode cache: length -> (H, L) kernel
 
     def _discrete(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(dt A, dA, dB, C), each (H, N/2) complex."""
@@ -39,19 +40,35 @@ class S4D(nn.Module):
         c = torch.view_as_complex(self.C.contiguous())  # (H, N/2)
         return dta, d_a, d_b, c
 
-    def kernel(self, length: int, block: int = 64) -> torch.Tensor:
+    def kernel(self, length: int) -> torch.Tensor:
         """(H, L) convolution kernel K_l = 2 Re(C dB dA^l).
 
-        dA^l = dA^(block m) dA^b for l = block m + b: two small tables of complex exponentials and
-        one batched matrix product over the modes, instead of an exponential per (h, n, l).
+        dA^l = dA^(block m) dA^b for l = block m + b, block = ceil(sqrt(L)): two small tables of
+        complex exponentials and one batched matrix product over the modes, instead of an
+        exponential per (h, n, l). In eval mode the kernel of each length is kept until the
+        module trains again (streaming inference asks for the same length every hop).
         """
+        if not self.training and length in self._kernels:
+            return self._kernels[length]
         dta, _, d_b, c = self._discrete()
+        block = max(1, math.isqrt(length - 1) + 1)
         steps = torch.arange(block, device=dta.device)
         blocks = torch.arange((length + block - 1) // block, device=dta.device) * block
         inner = (c * d_b)[..., None] * torch.exp(dta[..., None] * steps)  # (H, N/2, B): C dB dA^b
         outer = torch.exp(dta[..., None] * blocks)  # (H, N/2, M): dA^(B m)
         k = torch.einsum("hnm,hnb->hmb", outer, inner).reshape(self.h, -1)[:, :length]  # (H, L)
-        return 2.0 * k.real
+        k = 2.0 * k.real
+        if not self.training and not torch.is_grad_enabled():
+            self._kernels[length] = k
+        return k
+
+    def train(self, mode: bool = True) -> "S4D":
+        self._kernels.clear()  # parameters may change from here on
+        return super().train(mode)
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:
+        self._kernels.clear()
+        super()._load_from_state_dict(*args, **kwargs)
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:
         """u (B, H, L) -> y (B, H, L), causal."""
