@@ -92,6 +92,25 @@ class BodyModel:
 
         return BodyState(*(cat(k) for k in ("joints", "vertices", "global_rots", "sensors", "sensor_rots")))
 
+    def joints_np(self, pose: np.ndarray, trans: np.ndarray | None = None) -> np.ndarray:
+        """(N, 24, 3) joints of the mean shape by forward kinematics of the rest joints alone:
+        p_0 = J_0 + trans, p_j = p_parent + G_parent (J_j - J_parent), G_j = G_parent R_j.
+        The same joints as `forward_np` (SMPL's joints depend on shape only, then move rigidly;
+        tests/body check it), without skinning any vertex: what priors need for their feet."""
+        from gipgraph.rotations import aa_to_matrix
+
+        pose = np.asarray(pose, dtype=np.float64).reshape(-1, 24, 3)
+        rest = self.rest_joints()
+        local = aa_to_matrix(pose)  # (N, 24, 3, 3)
+        glob = [local[:, 0]]
+        out = np.empty((len(pose), 24, 3))
+        out[:, 0] = rest[0] + (0.0 if trans is None else np.asarray(trans, dtype=np.float64))
+        for j in range(1, 24):
+            parent = SMPL_PARENTS[j]
+            out[:, j] = out[:, parent] + glob[parent] @ (rest[j] - rest[parent])
+            glob.append(glob[parent] @ local[:, j])
+        return out
+
     def rest_joints(self, betas: np.ndarray | None = None) -> np.ndarray:
         """(24, 3) joints of the zero pose at zero translation (SMPL's y-up canonical frame)."""
         if betas is None:  # asked for on every prior: computed once

@@ -103,8 +103,7 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
     trans = np.cumsum(vel * dt[:, None], axis=0)
     trans -= trans[0]
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out["vel_logvar"]).mean(axis=1)) * dt
-    st = body.forward_np(pose, trans, None, mesh=False)
-    feet = st.joints[:, list(FOOT_JOINTS)] - trans[:, None]
+    feet = body.joints_np(pose)[:, list(FOOT_JOINTS)]  # foot minus root translation, world
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0, feet)
 
 

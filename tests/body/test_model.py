@@ -21,6 +21,12 @@ def test_point_model_matches_full_mesh(body, rng):
     np.testing.assert_allclose(full.sensors, full.vertices[:, body.sensor_vertices], atol=0)
 
 
+def test_joint_kinematics_alone_match_smplx(body, rng):
+    pose = rng.normal(0, 0.4, (7, 24, 3))
+    trans = rng.normal(0, 1.0, (7, 3))
+    np.testing.assert_allclose(body.joints_np(pose, trans), body.forward_np(pose, trans, mesh=False).joints, atol=1e-6)
+
+
 def test_sensor_orientations_are_their_joints_global_rotations(body, rng):
     st = body.forward_np(rng.normal(0, 0.3, size=(5, 24, 3)))
     np.testing.assert_allclose(st.sensor_rots, st.global_rots[:, list(SENSOR_ORIENTATION_JOINTS)])
