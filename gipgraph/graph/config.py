@@ -59,6 +59,11 @@ class SolverConfig:
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
     drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
+    # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and
+    # keyframes): it only has to pull the estimate into the robust kernel's basin, and the robust
+    # solve then uses them all. 3 cut the optimiser's time ~20 % at equal rel_rmse (4x30 s 5.72 ->
+    # 5.71, 2x30 s 3.88 -> 3.82, 2x120 s 7.43 -> 7.44 cm, oracle prior).
+    convex_thin: int = 3
     convex_tol: float = 1e-2  # relative error tolerance of that first solve: it only has to reach the robust basin
     max_iterations: int = 30
     online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
@@ -71,6 +76,8 @@ class SolverConfig:
             raise ValueError("keyframe_hz must be > 0")
         if not 0.0 <= self.range_quantile <= 1.0:
             raise ValueError("range_quantile must be in [0, 1]")
+        if self.convex_thin < 1:
+            raise ValueError("convex_thin must be >= 1")
         if self.relative_error_tol <= 0 or self.convex_tol <= 0:
             raise ValueError("relative_error_tol and convex_tol must be > 0")
         if self.online_kernel not in KERNELS:

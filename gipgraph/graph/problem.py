@@ -225,11 +225,16 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     return Problem(graph, initial, kf, robust, int(use.sum()), base, base_ranges, between_rows)
 
 
-def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values) -> Problem:
+def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values, thin: int = 1) -> Problem:
     """The same problem with the between-person ranges under `cfg.between` (kernel, sigma) and
     a new initial estimate; every other factor is shared, not rebuilt. The motion priors'
-    linearisation points stay valid: the second-difference factor is exactly linear."""
+    linearisation points stay valid: the second-difference factor is exactly linear.
+    With thin m > 1, only every m-th between-person factor (staggered over pairs and keyframes) is kept."""
     graph = gtsam.NonlinearFactorGraph()
     graph.push_back(problem.base)
-    robust = problem.base_ranges + _add_ranges(graph, *problem.between, cfg)
+    rows, dists, counts = problem.between
+    if thin > 1:
+        keep = (6 * rows[:, 1] + rows[:, 3] + rows[:, 4] + 7 * (rows[:, 0] + rows[:, 2])) % thin == 0
+        rows, dists, counts = rows[keep], dists[keep], counts[keep]
+    robust = problem.base_ranges + _add_ranges(graph, rows, dists, counts, cfg)
     return dataclasses.replace(problem, graph=graph, initial=initial, range_factors=robust)

@@ -89,10 +89,16 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     # ranges agree, on the same graph with only the kernel changed.
     convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
                                  relative_error_tol=cfg.convex_tol)
-    problem = build_problem(priors, ranges, start, anchors, convex)
-    build_s = time.perf_counter() - t
-    result, first = optimise(problem, convex)
-    problem = reweighted(problem, cfg, result)
+    if cfg.convex_thin > 1:  # the Huber start on a subset of the between-person factors, then all of them
+        problem = build_problem(priors, ranges, start, anchors, cfg)
+        build_s = time.perf_counter() - t
+        result, first = optimise(reweighted(problem, convex, problem.initial, cfg.convex_thin), convex)
+        problem = dataclasses.replace(problem, initial=result)
+    else:
+        problem = build_problem(priors, ranges, start, anchors, convex)
+        build_s = time.perf_counter() - t
+        result, first = optimise(problem, convex)
+        problem = reweighted(problem, cfg, result)
     result, second = optimise(problem, cfg)
     return problem, result, first + second, build_s
 
