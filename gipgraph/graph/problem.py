@@ -66,6 +66,17 @@ def _initial_points(priors, start: list[np.ndarray], kf: Keyframes) -> tuple[np.
     return roots, sensors
 
 
+def _pair_phase(pa: np.ndarray, ja: np.ndarray, pb: np.ndarray, jb: np.ndarray) -> np.ndarray:
+    """An integer per sensor pair that staggers the pairs thinned by a stride (`between_stride`,
+    `reweighted(thin=...)`), so that each keyframe keeps an even share of them."""
+    return 6 * ja + jb + 7 * (pa + pb)
+
+
+def _usable(ranges: Ranges, cfg: SolverConfig) -> np.ndarray:
+    """Rows the graph takes: between people, to anchors, and within people unless switched off."""
+    return ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
+
+
 def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, anchors: np.ndarray,
                   between_stride: int = 1):
     """Each row at its nearest keyframe, its distance corrected for the motion over the gap.
@@ -75,7 +86,7 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     its pair's nearest active keyframe (no row is dropped)."""
     at = np.interp(ranges.t, kf.t, np.arange(len(kf.t)))
     if between_stride > 1:
-        phase = np.where(ranges.between, (6 * ranges.ja + ranges.jb + 7 * (ranges.pa + ranges.pb)) % between_stride, 0)
+        phase = np.where(ranges.between, _pair_phase(ranges.pa, ranges.ja, ranges.pb, ranges.jb) % between_stride, 0)
         step = np.where(ranges.between, between_stride, 1)
         at = np.rint((at + phase) / step) * step - phase
     k = np.clip(np.rint(at), 0, len(kf.t) - 1).astype(np.int64)
@@ -172,7 +183,7 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
     Returns (factors, new values: root and sensor points of keyframe k, range rows used).
     roots0 (P, >k+1, 3) and sensors0 (P, >k+1, 6, 3) hold the current estimates of the keyframes up to k."""
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    use = ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
+    use = _usable(ranges, cfg)
     rng_used = ranges.select(use)
     kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
     rows, dists, counts = _reduce(rng_used, np.full_like(kk, k), d, cfg.range_reduce, cfg.range_quantile)
@@ -193,7 +204,7 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     per person, the trans (N, 3) in the shared frame on the prior's frames."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
     roots0, sensors0 = _initial_points(priors, start, kf)
-    use = ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
+    use = _usable(ranges, cfg)
     half = 0.5 * (kf.t[1] - kf.t[0]) if len(kf.t) > 1 else 0.0
     use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
     rng_used = ranges.select(use)
@@ -234,7 +245,7 @@ def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values, thin:
     graph.push_back(problem.base)
     rows, dists, counts = problem.between
     if thin > 1:
-        keep = (6 * rows[:, 1] + rows[:, 3] + rows[:, 4] + 7 * (rows[:, 0] + rows[:, 2])) % thin == 0
+        keep = (_pair_phase(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]) + rows[:, 4]) % thin == 0
         rows, dists, counts = rows[keep], dists[keep], counts[keep]
     robust = problem.base_ranges + _add_ranges(graph, rows, dists, counts, cfg)
     return dataclasses.replace(problem, graph=graph, initial=initial, range_factors=robust)
