@@ -53,6 +53,12 @@ def make_priors(session, kind: str, seed: int, body, source: object, weights: st
     raise FileFormatError(source, "--prior", f"{kind!r}: expected oracle, network or mean")
 
 
+def _anchors(session) -> tuple[list[str], np.ndarray]:
+    """The session's anchor names and their positions (A, 3)."""
+    names = list(session.anchors)
+    return names, np.array([session.anchors[a] for a in names], dtype=np.float64).reshape(-1, 3)
+
+
 def _none(priors, session, source) -> list[np.ndarray]:
     """Priors alone, each placed at its true start position."""
     out = []
@@ -71,8 +77,7 @@ def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
     from gipgraph.graph.tracker import track_session
 
     ids = [p.id for p in priors]
-    anchor_names = list(session.anchors)
-    anchors = np.array([session.anchors[a] for a in anchor_names], dtype=np.float64).reshape(-1, 3)
+    anchor_names, anchors = _anchors(session)
     t0 = time.perf_counter()
     covs: list = [None] * len(priors)
     stats: dict = {}
@@ -119,20 +124,19 @@ def _replay(session, body, cfg: SolverConfig, weights: str | None, hop: int, cov
 
     from gipgraph.constants import WORKING_FPS
     from gipgraph.graph.ranges import resolve_ranges
-    from gipgraph.graph.solve import Solution, frame_covariances
     from gipgraph.graph.tracker import GroupTracker
     from gipgraph.net.data import same_person_rows
+    from gipgraph.net.infer import imu_rate
     from gipgraph.net.live import LivePriors
     from gipgraph.priors import stack_frames
 
     for person in session.people:
-        rate = 1.0 / float(np.median(np.diff(person.t))) if len(person.t) > 1 else WORKING_FPS
+        rate = imu_rate(person.t, WORKING_FPS)
         if abs(rate - WORKING_FPS) > 0.05 * WORKING_FPS:
             raise FileFormatError(source, f"/people/{person.id}/imu/t", f"{rate:.1f} Hz: --live runs the network at "
                                   f"{WORKING_FPS:g} Hz only (without --live, other rates are resampled)")
     ids = list(session.ids)
-    anchor_names = list(session.anchors)
-    anchors = np.array([session.anchors[a] for a in anchor_names], dtype=np.float64).reshape(-1, 3)
+    anchor_names, anchors = _anchors(session)
     ranges = resolve_ranges(session, ids, anchor_names, source)
     ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
     own = [np.stack(same_person_rows(session, k), axis=1) for k in range(len(ids))]
@@ -161,12 +165,6 @@ def _replay(session, body, cfg: SolverConfig, weights: str | None, hop: int, cov
                 emitted[k] += f
     trans = tracker.finish()
     priors = [stack_frames(pid, frames) for pid, frames in zip(ids, emitted)]
-    covs = [None] * len(ids)
-    if covariance and (kf_covs := tracker.root_covariances()) is not None:
-        covs = frame_covariances(priors, tracker._keyframes(), kf_covs)
-    ms = np.asarray(tracker.update_ms)
-    stats = {"graph_s": time.perf_counter() - t_start - network_s, "network_s": network_s,
-             "keyframes": len(tracker.kf_t), "ranges_used": tracker.rows_used, "updates": len(ms),
-             "update_ms_mean": float(ms.mean()), "update_ms_p95": float(np.percentile(ms, 95)),
-             "update_ms_max": float(ms.max())}
-    return priors, Solution(trans, covs, tracker.offsets, stats)
+    sol = tracker.solution(priors, trans, covariance)
+    sol.stats.update(graph_s=time.perf_counter() - t_start - network_s, network_s=network_s)
+    return priors, sol

@@ -184,6 +184,20 @@ class GroupTracker:
         return [np.stack([self.isam.marginalCovariance(keys.root(p, k)) for k in range(len(self.kf_t))])
                 for p in range(len(self.ids))]
 
+    def solution(self, priors: list[PersonPrior], trans: list[np.ndarray], covariance: bool = True):
+        """graph.solve.Solution of `trans` (from `finish`) on the priors' frames: covariances of the
+        nearest keyframe roots (with `covariance`), the update times and counts as stats."""
+        from gipgraph.graph.solve import Solution, frame_covariances
+
+        covs = [None] * len(priors)
+        if covariance and (kf_covs := self.root_covariances()) is not None:
+            covs = frame_covariances(priors, self._keyframes(), kf_covs)
+        ms = np.asarray(self.update_ms)
+        stats = {"keyframes": len(self.kf_t), "ranges_used": self.rows_used, "updates": len(ms),
+                 "update_ms_mean": float(ms.mean()), "update_ms_p95": float(np.percentile(ms, 95)),
+                 "update_ms_max": float(ms.max())}
+        return Solution(trans, covs, self.offsets, stats)
+
     # -- internals ------------------------------------------------------------------------
     def _t0(self) -> float:
         return max(s.data["t"][0] for s in self.streams)
@@ -259,8 +273,6 @@ def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray
     clock; at each, everybody's new frames and the ranges since the last call go to `update`.
     Returns a graph.solve.Solution of the final (smoothed) estimate; its stats hold the online
     estimate (`online_trans`, what `update` returned at each frame) and per-call update times."""
-    from gipgraph.graph.solve import Solution, frame_covariances
-
     t_start = time.perf_counter()
     order = np.argsort(ranges.t, kind="stable")
     ranges = ranges.select(order)
@@ -285,14 +297,6 @@ def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray
             progress(i + 1, len(clock))
     online_s = time.perf_counter() - t_start
     trans = tracker.finish()
-    covs = [None] * len(priors)
-    if covariance:
-        kf_covs = tracker.root_covariances()
-        if kf_covs is not None:
-            covs = frame_covariances(priors, tracker._keyframes(), kf_covs)
-    ms = np.asarray(tracker.update_ms)
-    stats = {"graph_s": time.perf_counter() - t_start, "online_s": online_s, "keyframes": len(tracker.kf_t),
-             "ranges_used": tracker.rows_used, "update_ms_mean": float(ms.mean()),
-             "update_ms_p95": float(np.percentile(ms, 95)), "update_ms_max": float(ms.max()), "updates": len(ms),
-             "online_trans": online}
-    return Solution(trans, covs, tracker.offsets, stats)
+    sol = tracker.solution(priors, trans, covariance)
+    sol.stats.update(graph_s=time.perf_counter() - t_start, online_s=online_s, online_trans=online)
+    return sol

@@ -107,6 +107,11 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0, feet)
 
 
+def imu_rate(t: np.ndarray, default: float) -> float:
+    """Frames per second of a clock (its median step); `default` for fewer than two frames."""
+    return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else default
+
+
 def _at_rate(person, fps: float):
     """The person's IMU stream on a uniform clock at `fps` (orientations by slerp, accelerations
     linearly), or the person itself when its clock already runs at that rate (within 2 %)."""
@@ -117,7 +122,7 @@ def _at_rate(person, fps: float):
     from gipgraph.rotations import matrix_to_quat, quat_to_matrix, resample_rotvecs
 
     t = person.t
-    if len(t) < 2 or abs(1.0 / float(np.median(np.diff(t))) - fps) < 0.02 * fps:
+    if abs(imu_rate(t, fps) - fps) < 0.02 * fps:
         return person
     grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * fps)) + 1) / fps
     rotvec = Rotation.from_matrix(quat_to_matrix(person.ori.astype(np.float64)).reshape(-1, 3, 3)).as_rotvec()
