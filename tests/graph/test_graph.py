@@ -7,12 +7,7 @@ from gipgraph.graph.ranges import bin_medians, resolve_ranges
 from gipgraph.io.errors import FileFormatError
 from gipgraph.pipeline import Method, make_priors, solve
 from gipgraph.priors import PriorNoise
-
-
-def _rel_rmse(trans, session):
-    tt = [p.truth.trans for p in session.people]
-    rel = (trans[1] - trans[0]) - (tt[1] - tt[0])
-    return float(np.sqrt(np.mean(np.sum(rel**2, axis=1))))
+from tests.graph import rel_rmse
 
 
 def test_bin_medians():
@@ -93,7 +88,7 @@ def test_graph_beats_the_prior_and_lbfgs(gipdb_session, body):
     graph = solve(session, priors, Method.GRAPH, cfg)
     drift = solve(session, priors, Method.NONE, cfg)
     lbfgs = solve(session, priors, Method.LBFGS, cfg)
-    rel = {name: _rel_rmse([p.trans for p in r.result.people], session)
+    rel = {name: rel_rmse([p.trans for p in r.result.people], session)
            for name, r in (("graph", graph), ("none", drift), ("lbfgs", lbfgs))}
     assert rel["graph"] < 0.12
     assert rel["graph"] < rel["lbfgs"] and rel["graph"] < rel["none"]
@@ -130,5 +125,5 @@ def test_graph_shrugs_off_gross_outliers(scene, body):
     for noise in ("gipdb", "gipdb_outliers"):
         session, _ = simulate_session(scene, load_noise(noise), 1, body=body)
         priors = make_priors(session, "oracle", 0, body, "s")
-        rel[noise] = _rel_rmse([p.trans for p in solve(session, priors, Method.GRAPH, cfg).result.people], session)
+        rel[noise] = rel_rmse([p.trans for p in solve(session, priors, Method.GRAPH, cfg).result.people], session)
     assert rel["gipdb_outliers"] < 1.5 * rel["gipdb"] + 0.01

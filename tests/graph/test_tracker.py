@@ -6,13 +6,7 @@ from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.graph.tracker import GroupTracker
 from gipgraph.priors import PriorFrame
 from gipgraph.pipeline import Method, make_priors, solve
-
-
-def _rel(trans, session):
-    tt = [p.truth.trans for p in session.people]
-    ok = np.isfinite(trans[0][:, 0]) & np.isfinite(trans[1][:, 0])
-    e = (trans[1][ok] - trans[0][ok]) - (tt[1][ok] - tt[0][ok])
-    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+from tests.graph import rel_rmse
 
 
 def test_isam2_tracks_as_well_as_it_should(gipdb_session, body):
@@ -22,10 +16,10 @@ def test_isam2_tracks_as_well_as_it_should(gipdb_session, body):
     online = solve(session, priors, Method.ISAM2, cfg)
     alone = solve(session, priors, Method.NONE, cfg)
     st = online.stats
-    smoothed = _rel([p.trans for p in online.result.people], session)
-    live = _rel(st["online_trans"], session)
+    smoothed = rel_rmse([p.trans for p in online.result.people], session)
+    live = rel_rmse(st["online_trans"], session)
     assert smoothed < 0.12 and live < 0.15
-    assert smoothed < _rel([p.trans for p in alone.result.people], session)
+    assert smoothed < rel_rmse([p.trans for p in alone.result.people], session)
     assert st["updates"] == len(priors[0].t) and st["update_ms_mean"] > 0 and st["update_ms_p95"] <= st["update_ms_max"]
     assert st["keyframes"] == int(np.floor((priors[0].t[-1] - priors[0].t[0]) * cfg.keyframe_hz)) + 1
     cov = online.result.people[1].trans_cov
