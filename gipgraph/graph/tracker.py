@@ -110,8 +110,9 @@ class GroupTracker:
         self.streams = [_Stream(i) for i in self.ids]
         self.rows = _Rows()
         self.isam: gtsam.ISAM2 | None = None
-        self.kf_t: list[float] = []
-        self.kf_frames: list[list[int]] = [[] for _ in self.ids]
+        # Keyframe k sits at _time(k); these arrays grow by doubling (`_grow`), valid up to kf_count.
+        self.kf_count = 0
+        self.kf_frames = np.zeros((len(self.ids), 0), dtype=np.int64)  # prior frame nearest each keyframe
         self.roots = np.zeros((len(self.ids), 0, 3))  # latest estimate of every keyframe's roots
         self.sensors = np.zeros((len(self.ids), 0, 6, 3))
         self.update_ms: list[float] = []
@@ -138,7 +139,7 @@ class GroupTracker:
                     except UnplacedPersonError:  # somebody has no ranges to anyone yet: keep buffering, retry in 1 s
                         self._retry_at = now - self._t0() + 1.0
             else:
-                while self._time(len(self.kf_t)) + self._half() <= now:
+                while self._time(self.kf_count) + self._half() <= now:
                     self._add_keyframe()
         out = self.current()
         self.update_ms.append(1000.0 * (time.perf_counter() - start))
@@ -148,11 +149,11 @@ class GroupTracker:
         """(P, 3) each person's root now: the latest keyframe's estimate plus the prior's motion since."""
         if self.isam is None:
             return np.full((len(self.ids), 3), np.nan)
-        k = len(self.kf_t) - 1
+        k = self.kf_count - 1
         out = np.empty((len(self.ids), 3))
         for p, s in enumerate(self.streams):
             tr = s.data["trans"]
-            out[p] = self.roots[p, k] + tr[s.n - 1] - tr[self.kf_frames[p][k]]
+            out[p] = self.roots[p, k] + tr[s.n - 1] - tr[self.kf_frames[p, k]]
         return out
 
     def estimate(self) -> list[np.ndarray]:
@@ -162,7 +163,7 @@ class GroupTracker:
         self._refresh()
         out = []
         for p, s in enumerate(self.streams):
-            prior, frames = s.prior(), np.asarray(self.kf_frames[p])
+            prior, frames = s.prior(), self.kf_frames[p, :self.kf_count]
             corr = self.roots[p, : len(frames)] - prior.trans[frames]
             out.append(prior.trans + np.stack([np.interp(prior.t, prior.t[frames], corr[:, i]) for i in range(3)], axis=1))
         return out
@@ -173,7 +174,7 @@ class GroupTracker:
             self._initialise(min(s.data["t"][s.n - 1] for s in self.streams) + self._half())
         elif self.isam is not None:
             end = min(s.data["t"][s.n - 1] for s in self.streams)
-            while self._time(len(self.kf_t)) <= end + 1e-9:
+            while self._time(self.kf_count) <= end + 1e-9:
                 self._add_keyframe()
         return self.estimate()
 
@@ -181,7 +182,7 @@ class GroupTracker:
         """(K, 3, 3) marginal covariance of every keyframe root, per person (None before the warm-up)."""
         if self.isam is None:
             return None
-        return [np.stack([self.isam.marginalCovariance(keys.root(p, k)) for k in range(len(self.kf_t))])
+        return [np.stack([self.isam.marginalCovariance(keys.root(p, k)) for k in range(self.kf_count)])
                 for p in range(len(self.ids))]
 
     def solution(self, priors: list[PersonPrior], trans: list[np.ndarray], covariance: bool = True):
@@ -193,7 +194,7 @@ class GroupTracker:
         if covariance and (kf_covs := self.root_covariances()) is not None:
             covs = frame_covariances(priors, self._keyframes(), kf_covs)
         ms = np.asarray(self.update_ms)
-        stats = {"keyframes": len(self.kf_t), "ranges_used": self.rows_used, "updates": len(ms),
+        stats = {"keyframes": self.kf_count, "ranges_used": self.rows_used, "updates": len(ms),
                  "update_ms_mean": float(ms.mean()), "update_ms_p95": float(np.percentile(ms, 95)),
                  "update_ms_max": float(ms.max())}
         return Solution(trans, covs, self.offsets, stats)
@@ -205,17 +206,19 @@ class GroupTracker:
     def _half(self) -> float:
         return 0.5 / self.cfg.keyframe_hz
 
-    def _time(self, k: int) -> float:
+    def _time(self, k):  # keyframe index (or array of them) -> time
         return self._t0() + k / self.cfg.keyframe_hz
 
     def _keyframes(self) -> Keyframes:
-        return Keyframes(np.asarray(self.kf_t), [np.asarray(f, dtype=np.int64) for f in self.kf_frames])
+        return Keyframes(self._time(np.arange(self.kf_count)), list(self.kf_frames[:, :self.kf_count]))
 
     def _grow(self, k: int) -> None:
         if k >= self.roots.shape[1]:
             cap = max(64, 2 * k)
-            self.roots = np.concatenate([self.roots, np.zeros((len(self.ids), cap - self.roots.shape[1], 3))], axis=1)
-            self.sensors = np.concatenate([self.sensors, np.zeros((len(self.ids), cap - self.sensors.shape[1], 6, 3))], axis=1)
+            more = cap - self.roots.shape[1]
+            self.kf_frames = np.concatenate([self.kf_frames, np.zeros((len(self.ids), more), dtype=np.int64)], axis=1)
+            self.roots = np.concatenate([self.roots, np.zeros((len(self.ids), more, 3))], axis=1)
+            self.sensors = np.concatenate([self.sensors, np.zeros((len(self.ids), more, 6, 3))], axis=1)
 
     def _initialise(self, now: float) -> None:
         """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over."""
@@ -233,25 +236,25 @@ class GroupTracker:
         start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
         problem, result, _, _ = local_solve(batch, ranges, start, self.anchors, self.cfg)
         kf = problem.keyframes
-        self.kf_t = list(kf.t)
-        self.kf_frames = [list(f) for f in kf.frames]
         self._grow(len(kf.t))
+        self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too
+        self.kf_frames[:, :self.kf_count] = np.stack(kf.frames)
         self.isam = gtsam.ISAM2(gtsam.ISAM2Params())
         self.isam.update(problem.graph, result)
         self.rows_used += problem.n_rows
         self._refresh(result)
 
     def _add_keyframe(self) -> None:
-        k = len(self.kf_t)
+        k = self.kf_count
         self._grow(k + 1)
-        self.kf_t.append(self._time(k))
+        self.kf_count += 1
         priors = [s.prior() for s in self.streams]
         for p, s in enumerate(self.streams):
-            self.kf_frames[p].append(s.nearest(self.kf_t[k]))
-            f0, f1 = self.kf_frames[p][k - 1], self.kf_frames[p][k]
+            self.kf_frames[p, k] = s.nearest(self._time(k))
+            f0, f1 = self.kf_frames[p, k - 1], self.kf_frames[p, k]
             self.roots[p, k] = self.roots[p, k - 1] + priors[p].trans[f1] - priors[p].trans[f0]
             self.sensors[p, k] = self.roots[p, k] + priors[p].sensor_offsets[f1]
-        rows = self.rows.take_before(self.kf_t[k] + self._half())
+        rows = self.rows.take_before(self._time(k) + self._half())
         graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
                                                self.anchors, self.cfg)
         self.isam.update(graph, values)
@@ -263,7 +266,7 @@ class GroupTracker:
         """Copy the current solution of every keyframe root (and sensor) into the arrays."""
         values = values if values is not None else self.isam.calculateEstimate()
         for p in range(len(self.ids)):
-            for k in range(len(self.kf_t)):
+            for k in range(self.kf_count):
                 self.roots[p, k] = values.atPoint3(keys.root(p, k))
 
 
