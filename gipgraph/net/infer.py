@@ -22,7 +22,12 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pt"
 
 @lru_cache(maxsize=4)
 def load_estimator(path: str | None = None):
-    """(model in eval mode, checkpoint dict) from a `gipgraph train` checkpoint."""
+    """(model in eval mode, checkpoint dict) from a `gipgraph train` checkpoint, kept per path."""
+    return read_estimator(path)
+
+
+def read_estimator(path: str | None = None):
+    """`load_estimator` without the cache: read the file every time (for code that rewrites it)."""
     import torch
 
     from gipgraph.net.model import NetConfig, PoseEstimator

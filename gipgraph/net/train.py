@@ -76,12 +76,10 @@ def recalibrate(path: str) -> dict[str, float]:
     from gipgraph.body import load_body_model
     from gipgraph.io.atomic import atomic_path
     from gipgraph.net.data import procedural_sequences
-    from gipgraph.net.model import NetConfig, PoseEstimator
+    from gipgraph.net.infer import read_estimator
 
-    ck = torch.load(path, map_location="cpu", weights_only=False)
+    model, ck = read_estimator(path)
     cfg = TrainConfig(**ck["train_config"])
-    model = PoseEstimator(NetConfig(**ck["net_config"]))
-    model.load_state_dict(ck["model"])
     val_seqs = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, load_body_model())
     ck["sigma_scale"] = sigma_scales(model, val_seqs, cfg.window)
     with atomic_path(path) as tmp:
