@@ -99,7 +99,8 @@ def _on_clock(track: Track, t: np.ndarray) -> Track:
     return Track(t, track.pose[idx], track.trans[idx], track.betas)
 
 
-def _mean(values) -> float | None:
+def mean_of(values) -> float | None:
+    """Mean of the values that are not None (metrics that could not be computed); None if none are."""
     vals = [v for v in values if v is not None]
     return float(np.mean(vals)) if vals else None
 
@@ -124,12 +125,12 @@ def evaluate(pred: dict[str, Track], truth: dict[str, Track], body, fps: float,
         m["rmse_cm"], m["mae_cm"] = float(np.sqrt(np.mean(err**2)) * 100), float(err.mean() * 100)
         rel = (p.trans - pred[first].trans) - (t.trans - truth[first].trans)
         m["rel_rmse_cm"] = None if i == first else float(np.sqrt(np.mean(np.sum(rel**2, axis=1))) * 100)
-        m["dist_err_cm"] = {str(s): _mean(dist_error_at(pred[a], pred[b], truth[a], truth[b], s)
+        m["dist_err_cm"] = {str(s): mean_of(dist_error_at(pred[a], pred[b], truth[a], truth[b], s)
                                           for a, b in combinations(ids, 2) if i in (a, b))
                             for s in DIST_SECONDS}
         people[i] = m
     keys = [k for k in people[first] if k != "dist_err_cm"]
-    mean = {k: _mean(people[i][k] for i in ids) for k in keys}
-    mean["dist_err_cm"] = {str(s): _mean(dist_error_at(pred[a], pred[b], truth[a], truth[b], s)
+    mean = {k: mean_of(people[i][k] for i in ids) for k in keys}
+    mean["dist_err_cm"] = {str(s): mean_of(dist_error_at(pred[a], pred[b], truth[a], truth[b], s)
                                          for a, b in combinations(ids, 2)) for s in DIST_SECONDS}
     return {"people": people, "mean": mean}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.graph.config import load_solver_config
-from gipgraph.metrics import Track, evaluate
+from gipgraph.metrics import Track, evaluate, mean_of
 from gipgraph.pipeline import Method, make_priors, solve
 
 
@@ -25,8 +25,7 @@ def _metrics(session, method: Method, body, cfg) -> dict:
     pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
     truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
     out = evaluate(pred, truth, body, 60.0, with_pose=False)
-    dist = [v for v in out["mean"]["dist_err_cm"].values() if v is not None]
-    return {"rel_rmse_cm": out["mean"]["rel_rmse_cm"], "dist_err_cm": float(np.mean(dist)) if dist else None,
+    return {"rel_rmse_cm": out["mean"]["rel_rmse_cm"], "dist_err_cm": mean_of(out["mean"]["dist_err_cm"].values()),
             "dist_by_s": out["mean"]["dist_err_cm"],
             "pair12_cm": out["people"][session.people[1].id]["rel_rmse_cm"], "graph_s": report.stats.get("graph_s")}
 
@@ -61,13 +60,9 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list],
     for noise in ("gipdb", "gipdb_outliers"):
         for m in (Method.GRAPH, Method.LBFGS):
             runs = acc[(m, noise)]
-            horizons.append([noise, m.value] + [_mean_of(r["dist_by_s"][h] for r in runs) for h in runs[0]["dist_by_s"]])
+            horizons.append([noise, m.value] + [mean_of(r["dist_by_s"][h] for r in runs) for h in runs[0]["dist_by_s"]])
     return rows, horizons
 
-
-def _mean_of(values) -> float | None:
-    vals = [v for v in values if v is not None]
-    return float(np.mean(vals)) if vals else None
 
 
 def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) -> list[list]:
