@@ -79,26 +79,17 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
                 cfg: SolverConfig) -> tuple[Problem, gtsam.Values, int, float]:
     """LM from `start`: (problem, solution, LM iterations, seconds spent building the graph)."""
     t = time.perf_counter()
-    if not (cfg.convex_start and cfg.between.kernel != "huber"):
-        problem = build_problem(priors, ranges, start, anchors, cfg)
-        build_s = time.perf_counter() - t
-        result, iterations = optimise(problem, cfg)
-        return problem, result, iterations, build_s
-    # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
-    # the drift. A Huber solve first pulls every range in; the robust one then starts where the
-    # ranges agree, on the same graph with only the kernel changed.
-    convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
-                                 relative_error_tol=cfg.convex_tol)
-    if cfg.convex_thin > 1:  # the Huber start on a subset of the between-person factors, then all of them
-        problem = build_problem(priors, ranges, start, anchors, cfg)
-        build_s = time.perf_counter() - t
+    problem = build_problem(priors, ranges, start, anchors, cfg)
+    build_s = time.perf_counter() - t
+    first = 0
+    if cfg.convex_start and cfg.between.kernel != "huber":
+        # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
+        # the drift. A Huber solve first pulls every range in (on every convex_thin-th
+        # between-person factor); the robust one then starts where the ranges agree, on all of them.
+        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
+                                     relative_error_tol=cfg.convex_tol)
         result, first = optimise(reweighted(problem, convex, problem.initial, cfg.convex_thin), convex)
         problem = dataclasses.replace(problem, initial=result)
-    else:
-        problem = build_problem(priors, ranges, start, anchors, convex)
-        build_s = time.perf_counter() - t
-        result, first = optimise(problem, convex)
-        problem = reweighted(problem, cfg, result)
     result, second = optimise(problem, cfg)
     return problem, result, first + second, build_s
 
