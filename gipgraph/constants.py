@@ -27,6 +27,10 @@ FOOT_JOINTS: tuple[int, int] = (10, 11)  # l_foot, r_foot: the contact points
 SIP_JOINTS: tuple[int, ...] = (1, 2, 16, 17)
 IGNORED_JOINTS: tuple[int, ...] = (0, 7, 8, 10, 11, 20, 21, 22, 23)
 
+# Owner of a UWB column (/uwb/sensors) that is not a tracked person's sensor.
+ANCHOR = -1  # a fixed anchor
+UNTRACKED = -2  # a person outside the tracked ids
+
 GRAVITY = np.array([0.0, 0.0, -9.81])
 WORKING_FPS = 60.0
 

@@ -53,10 +53,9 @@ def make_priors(session, kind: str, seed: int, body, source: object, weights: st
     raise FileFormatError(source, "--prior", f"{kind!r}: expected oracle, network or mean")
 
 
-def _anchors(session) -> tuple[list[str], np.ndarray]:
-    """The session's anchor names and their positions (A, 3)."""
-    names = list(session.anchors)
-    return names, np.array([session.anchors[a] for a in names], dtype=np.float64).reshape(-1, 3)
+def _anchors(session) -> np.ndarray:
+    """The session's anchor positions (A, 3), in /anchors order (the order of `Session.columns`)."""
+    return np.array(list(session.anchors.values()), dtype=np.float64).reshape(-1, 3)
 
 
 def _none(priors, session, source) -> list[np.ndarray]:
@@ -77,14 +76,14 @@ def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
     from gipgraph.graph.tracker import track_session
 
     ids = [p.id for p in priors]
-    anchor_names, anchors = _anchors(session)
+    anchors = _anchors(session)
     t0 = time.perf_counter()
     covs: list = [None] * len(priors)
     stats: dict = {}
     if method == Method.NONE:
         trans = _none(priors, session, source)
     else:
-        ranges = resolve_ranges(session, ids, anchor_names, source)
+        ranges = resolve_ranges(session, ids, source)
         stats["ranges_used"] = int(len(ranges))
         if method in (Method.GRAPH, Method.ISAM2):
             run = solve_graph if method == Method.GRAPH else track_session
@@ -125,7 +124,6 @@ def _replay(session, body, cfg: SolverConfig, weights: str | None, hop: int, cov
     from gipgraph.constants import WORKING_FPS
     from gipgraph.graph.ranges import resolve_ranges
     from gipgraph.graph.tracker import GroupTracker
-    from gipgraph.net.data import same_person_rows
     from gipgraph.net.infer import imu_rate
     from gipgraph.net.live import LivePriors
     from gipgraph.priors import stack_frames
@@ -136,10 +134,10 @@ def _replay(session, body, cfg: SolverConfig, weights: str | None, hop: int, cov
             raise FileFormatError(source, f"/people/{person.id}/imu/t", f"{rate:.1f} Hz: --live runs the network at "
                                   f"{WORKING_FPS:g} Hz only (without --live, other rates are resampled)")
     ids = list(session.ids)
-    anchor_names, anchors = _anchors(session)
-    ranges = resolve_ranges(session, ids, anchor_names, source)
+    anchors = _anchors(session)
+    ranges = resolve_ranges(session, ids, source)
     ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
-    own = [np.stack(same_person_rows(session, k), axis=1) for k in range(len(ids))]
+    own = [np.stack(session.own_ranges(k), axis=1) for k in range(len(ids))]
     live, tracker = LivePriors(ids, body, weights, hop), GroupTracker(ids, cfg, anchors)
     emitted: list[list] = [[] for _ in ids]
     fed, own_fed, r_fed, network_s = [0] * len(ids), [0] * len(ids), 0, 0.0

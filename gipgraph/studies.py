@@ -111,7 +111,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     import time
 
     from gipgraph.body import load_body_model
-    from gipgraph.net.data import person_features, same_person_rows
+    from gipgraph.net.data import person_features
     from gipgraph.net.features import targets
     from gipgraph.net.infer import context_window, load_estimator, mean_pose_priors, network_priors, predict
     from gipgraph.rotations import aa_to_matrix
@@ -137,7 +137,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
             for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
                 add(f"{name}.{k}", m[k])
         for k, person in enumerate(session.people):
-            x, ori = person_features(person, same_person_rows(session, k))
+            x, ori = person_features(person, session.own_ranges(k))
             out = {key: v[0] for key, v in predict(model, x[None], context_window(ck)).items()}
             st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
             y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)

@@ -24,7 +24,8 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
         source = generate_scene(scene_people, duration, seed, room_m=room)
     session, rows = simulate_session(source, model, seed)
     write_session(session, out)
-    same = (rows.a // 6) == (rows.b // 6)
+    owner = session.columns().owner
+    same = owner[rows.a] == owner[rows.b]
     err = rows.d - rows.d_true
     rms = lambda m: float(np.sqrt(np.mean(err[m] ** 2)) * 100) if m.any() else None
     return table(["session", "people", "frames", "ranges", "same RMSE cm", "between RMSE cm", "NLOS %"],

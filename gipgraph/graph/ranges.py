@@ -6,11 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gipgraph.constants import SENSOR_NAMES
+from gipgraph.constants import ANCHOR
 from gipgraph.geometry import interp_rows
 from gipgraph.io.errors import FileFormatError
-
-ANCHOR = -1  # person index of an anchor end
 
 
 @dataclass
@@ -43,23 +41,17 @@ class Ranges:
         return len(self.t)
 
 
-def resolve_ranges(session, ids: list[str], anchor_names: list[str], source: object = "<session>") -> Ranges:
-    """Rows touching only the tracked people (and anchors); anchor ends are put in column b."""
-    column = {}
-    for i, name in enumerate(session.uwb.sensors):
-        owner, _, s = name.partition("/")
-        if owner == "anchor":
-            column[i] = (ANCHOR, anchor_names.index(s))
-        elif owner in ids:
-            column[i] = (ids.index(owner), SENSOR_NAMES.index(s))
+def resolve_ranges(session, ids: list[str], source: object = "<session>") -> Ranges:
+    """Rows touching only the tracked people (and anchors), ends resolved by column name
+    (`Session.columns`); anchor ends are put in column b. Anchor indices follow /anchors."""
+    oa, ja, ob, jb = session.columns(ids).rows(session.uwb)
     u = session.uwb
-    keep = np.array([int(a) in column and int(b) in column for a, b in zip(u.a, u.b)], dtype=bool) if len(u.t) else np.zeros(0, bool)
-    a, b = u.a[keep], u.b[keep]
-    ends_a = np.array([column[int(x)] for x in a]).reshape(-1, 2)
-    ends_b = np.array([column[int(x)] for x in b]).reshape(-1, 2)
-    swap = ends_a[:, 0] == ANCHOR
-    ends_a[swap], ends_b[swap] = ends_b[swap].copy(), ends_a[swap].copy()
-    r = Ranges(u.t[keep].astype(np.float64), ends_a[:, 0], ends_a[:, 1], ends_b[:, 0], ends_b[:, 1], u.d[keep].astype(np.float64))
+    keep = (oa >= ANCHOR) & (ob >= ANCHOR) & ~((oa == ANCHOR) & (ob == ANCHOR))
+    oa, ja, ob, jb = oa[keep], ja[keep], ob[keep], jb[keep]
+    swap = oa == ANCHOR
+    oa[swap], ob[swap] = ob[swap], ANCHOR
+    ja[swap], jb[swap] = jb[swap], ja[swap]
+    r = Ranges(u.t[keep].astype(np.float64), oa, ja, ob, jb, u.d[keep].astype(np.float64))
     _check_connected(r, ids, source)
     return r
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.constants import SENSOR_NAMES
+from gipgraph.constants import ANCHOR, SENSOR_NAMES, UNTRACKED
 from gipgraph.io.atomic import atomic_path
 from gipgraph.io.errors import FileFormatError, open_h5
 
@@ -44,6 +44,19 @@ class UwbTable:
     sensors: list[str] = field(default_factory=list)  # "<person id>/<sensor>" or "anchor/<name>"
 
 
+@dataclass(frozen=True)
+class UwbColumns:
+    """What each /uwb/sensors column is, resolved by name (the table may list its columns in
+    any order and interleave anchors): the one place that maps a column to its owner."""
+
+    owner: np.ndarray  # (G,) int: index into the tracked ids, ANCHOR or UNTRACKED
+    index: np.ndarray  # (G,) int: sensor column (SENSOR_NAMES order), or anchor index (/anchors order)
+
+    def rows(self, uwb: "UwbTable") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(owner a, index a, owner b, index b), one entry per range row."""
+        return self.owner[uwb.a], self.index[uwb.a], self.owner[uwb.b], self.index[uwb.b]
+
+
 @dataclass
 class Session:
     people: list[PersonData]
@@ -59,6 +72,26 @@ class Session:
     @property
     def ids(self) -> list[str]:
         return [p.id for p in self.people]
+
+    def columns(self, ids: list[str] | None = None) -> UwbColumns:
+        """Owner and index of every /uwb/sensors column; owners index `ids` (default: all people)."""
+        ids = self.ids if ids is None else list(ids)
+        anchors = list(self.anchors)
+        owner = np.full(len(self.uwb.sensors), UNTRACKED, dtype=np.int64)
+        index = np.zeros(len(self.uwb.sensors), dtype=np.int64)
+        for i, name in enumerate(self.uwb.sensors):
+            who, _, what = name.partition("/")
+            if who == "anchor" and what in anchors:
+                owner[i], index[i] = ANCHOR, anchors.index(what)
+            elif who in ids and what in SENSOR_NAMES:
+                owner[i], index[i] = ids.index(who), SENSOR_NAMES.index(what)
+        return UwbColumns(owner, index)
+
+    def own_ranges(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Person k's same-person ranges: (t, sensor a, sensor b, d (float64))."""
+        oa, ja, ob, jb = self.columns().rows(self.uwb)
+        m = (oa == k) & (ob == k)
+        return self.uwb.t[m], ja[m], jb[m], self.uwb.d[m].astype(np.float64)
 
 
 # --- validation --------------------------------------------------------------------------

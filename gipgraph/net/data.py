@@ -32,13 +32,6 @@ def person_features(person, uwb_rows, n_sensors: int = 6):
     return inputs(ori, person.acc.astype(np.float64), dist, mask), ori
 
 
-def same_person_rows(session, index: int):
-    u = session.uwb
-    p_a, p_b = u.a // 6, u.b // 6
-    m = (p_a == index) & (p_b == index)
-    return u.t[m], u.a[m] % 6, u.b[m] % 6, u.d[m].astype(np.float64)
-
-
 def sequences_from_motions(motions, seed: int, body) -> list[Sequence]:
     from gipgraph.synth import load_noise, simulate_session
 
@@ -46,7 +39,7 @@ def sequences_from_motions(motions, seed: int, body) -> list[Sequence]:
     session, _ = simulate_session(motions, load_noise(NOISES[rng.integers(len(NOISES))]), seed, body=body)
     out = []
     for k, (m, person) in enumerate(zip(motions, session.people)):
-        x, ori = person_features(person, same_person_rows(session, k))
+        x, ori = person_features(person, session.own_ranges(k))
         n = len(person.t)
         st = body.forward_np(m.pose[:n], m.trans[:n], m.betas, mesh=False)
         local = aa_to_matrix(m.pose[:n])

@@ -148,12 +148,12 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
     (WORKING_FPS, 60 Hz) are resampled to it for the network and its outputs interpolated back
     to the person's own clock (GIP-DB records at 104 Hz)."""
     from gipgraph.constants import WORKING_FPS
-    from gipgraph.net.data import person_features, same_person_rows
+    from gipgraph.net.data import person_features
     from gipgraph.rotations import quat_to_matrix
 
     model, ck = load_estimator(weights)
     streams = [_at_rate(person, WORKING_FPS) for person in session.people]
-    feats = [person_features(stream, same_person_rows(session, k))[0] for k, stream in enumerate(streams)]
+    feats = [person_features(stream, session.own_ranges(k))[0] for k, stream in enumerate(streams)]
     n = max(len(x) for x in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
     batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x in feats])
@@ -169,13 +169,13 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
 def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
     """The honest pose baseline: the training set's mean pose under the pelvis IMU's orientation,
     standing still (zero velocity), sensor offsets from that pose."""
-    from gipgraph.net.data import person_features, same_person_rows
+    from gipgraph.net.data import person_features
     from gipgraph.net.features import rot_to_6d
 
     _, ck = load_estimator(weights)
     priors = []
     for k, person in enumerate(session.people):
-        _, ori = person_features(person, same_person_rows(session, k))
+        _, ori = person_features(person, session.own_ranges(k))
         n = len(person.t)
         mean = np.broadcast_to(rot_to_6d(ck["mean_pose"][1:]).reshape(1, -1), (n, 138))
         pose = matrix_to_aa(np.concatenate([ori[:, 5][:, None], _local_rotations(mean)], axis=1))

@@ -40,7 +40,7 @@ def test_offset_track_follows_a_drifting_prior(gipdb_session, body):
     priors = copy.deepcopy(make_priors(session, "oracle", 0, body, "s"))
     drift = np.outer(priors[1].t - priors[1].t[0], [0.1, -0.05, 0.0])  # 1.3 m off after 12 s
     priors[1].trans = priors[1].trans + drift
-    ranges = resolve_ranges(session, session.ids, [], "s")
+    ranges = resolve_ranges(session, session.ids, "s")
     cfg = load_solver_config().offsets
     start = initial_offsets(priors, ranges, np.zeros((0, 3)), cfg)
     centres, track = offset_track(priors, ranges, np.zeros((0, 3)), cfg, start)
@@ -63,7 +63,7 @@ def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
 
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, [], "s")
+    ranges = resolve_ranges(session, session.ids, "s")
     start = [p.truth.trans for p in session.people]
     cfg = load_solver_config()
     every = build_problem(priors, ranges, start, np.zeros((0, 3)), cfg)
@@ -100,11 +100,12 @@ def test_a_person_without_ranges_is_named(gipdb_session):
     import copy
 
     session = copy.deepcopy(gipdb_session[0])
-    keep = np.array([(session.uwb.a[i] // 6) == (session.uwb.b[i] // 6) for i in range(len(session.uwb.t))])
+    owner = session.columns().owner
+    keep = owner[session.uwb.a] == owner[session.uwb.b]
     for f in ("t", "a", "b", "d"):
         setattr(session.uwb, f, getattr(session.uwb, f)[keep])
     with pytest.raises(FileFormatError, match="person 'p1' has no ranges to another person"):
-        resolve_ranges(session, session.ids, [], "s.h5")
+        resolve_ranges(session, session.ids, "s.h5")
 
 
 def test_oracle_prior_drifts_like_an_inertial_estimator(gipdb_session, body):

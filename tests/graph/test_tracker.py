@@ -29,7 +29,7 @@ def test_isam2_tracks_as_well_as_it_should(gipdb_session, body):
 def test_tracker_answers_nan_until_warm_then_every_frame(gipdb_session, body):
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, [], "s")
+    ranges = resolve_ranges(session, session.ids, "s")
     tracker = GroupTracker(session.ids, load_solver_config())
     seen, r0 = [], 0
     for i, t in enumerate(priors[0].t[:400]):
@@ -57,7 +57,7 @@ def test_tracker_refuses_time_going_backwards(gipdb_session, body):
 def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, [], "s")
+    ranges = resolve_ranges(session, session.ids, "s")
     late = ~(ranges.between & (ranges.t < priors[0].t[0] + 7.0))  # no between-person ranges for 7 s
     ranges = ranges.select(late)
     tracker = GroupTracker(session.ids, load_solver_config())

@@ -4,7 +4,6 @@ import pytest
 from gipgraph.graph.config import load_solver_config
 from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.graph.tracker import GroupTracker
-from gipgraph.net.data import same_person_rows
 from gipgraph.net.infer import network_priors
 from gipgraph.net.live import LivePriors
 
@@ -14,8 +13,8 @@ def test_live_network_and_tracker_end_to_end(gipdb_session, body):
     offline = network_priors(session, body)
     live = LivePriors(session.ids, body, hop=10)
     tracker = GroupTracker(session.ids, load_solver_config())
-    ranges = resolve_ranges(session, session.ids, [], "s")
-    own = [np.stack(same_person_rows(session, k), axis=1) for k in range(len(session.people))]
+    ranges = resolve_ranges(session, session.ids, "s")
+    own = [np.stack(session.own_ranges(k), axis=1) for k in range(len(session.people))]
     clock = session.people[0].t
     got, r0, answers = [[] for _ in session.people], 0, []
     for i, t in enumerate(clock):

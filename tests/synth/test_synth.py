@@ -57,8 +57,9 @@ def test_every_pair_is_scheduled_at_the_rate(scene, body):
 
 
 def test_gipdb_range_errors_match_the_paper(gipdb_session):
-    _, rows = gipdb_session
-    same = rows.a // 6 == rows.b // 6
+    session, rows = gipdb_session
+    owner = session.columns().owner
+    same = owner[rows.a] == owner[rows.b]
     err = rows.d.astype(float) - rows.d_true
     assert np.sqrt(np.mean(err[same] ** 2)) == pytest.approx(0.05, abs=0.01)
     assert np.sqrt(np.mean(err[~same] ** 2)) == pytest.approx(0.15, abs=0.03)
@@ -129,8 +130,9 @@ def test_max_range_and_dropouts(scene, body, rng):
 
 def test_outlier_rows_are_lengthened_within_bounds(scene, body):
     _, plain = simulate_session(scene, load_noise("gipdb"), 3, body=body)
-    _, dirty = simulate_session(scene, load_noise("gipdb_outliers"), 3, body=body)
-    between = dirty.a // 6 != dirty.b // 6
+    session, dirty = simulate_session(scene, load_noise("gipdb_outliers"), 3, body=body)
+    owner = session.columns().owner
+    between = owner[dirty.a] != owner[dirty.b]
     assert dirty.outlier[between].mean() == pytest.approx(0.2, abs=0.01)
     assert not dirty.outlier[~between].any() and not plain.outlier.any()
     # same seed, same rows: only the outliers differ, by 0.3-2 m
