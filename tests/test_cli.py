@@ -116,3 +116,26 @@ def test_studies_run_end_to_end(which, capsys):
     assert main(["study", which, "--seeds", "4", "--duration", "8"]) == 0
     out = capsys.readouterr().out
     assert "graph" in out and "lbfgs" in out
+
+
+def test_simulate_places_each_motion(tmp_path, body, capsys):
+    from gipgraph.io.session import read_session
+    from gipgraph.motion import generate_scene, save_amass
+
+    files = []
+    for k, m in enumerate(generate_scene(2, 3.0, seed=4, body=body)):
+        files.append(str(tmp_path / f"m{k}.npz"))
+        save_amass(m, files[-1])
+    out = tmp_path / "placed.h5"
+    args = ["simulate", "--motion", files[0], "--motion", files[1], "-o", str(out)]
+    assert main(args + ["--place", "0,0,0", "--place", "2.5,-1,90"]) == 0
+    s = read_session(out)
+    pelvis = [body.forward_np(p.truth.pose[:1], p.truth.trans[:1], p.truth.betas, mesh=False).joints[0, 0]
+              for p in s.people]
+    np.testing.assert_allclose(pelvis[0][:2], [0.0, 0.0], atol=1e-4)
+    np.testing.assert_allclose(pelvis[1][:2], [2.5, -1.0], atol=1e-4)
+    capsys.readouterr()
+    assert main(args + ["--place", "0,0,0"]) == 2
+    assert "--place: given 1 times for 2 --motion files" in capsys.readouterr().err
+    assert main(args + ["--place", "0,0,0", "--place", "1,x,3"]) == 2
+    assert "'1,x,3' is not X,Y,YAW_DEG" in capsys.readouterr().err

@@ -11,15 +11,43 @@ from gipgraph.cli.tables import table
 from gipgraph.constants import WORKING_FPS
 
 
+def parse_placements(places: list[str], n_motions: int) -> list[tuple[float, float, float]]:
+    """`--place X,Y,YAW_DEG` values, one per --motion."""
+    from gipgraph.motion.amass import MotionFileError
+
+    if len(places) != n_motions:
+        raise MotionFileError(f"--place: given {len(places)} times for {n_motions} --motion files; give one per motion")
+    out = []
+    for text in places:
+        parts = text.split(",")
+        try:
+            x, y, yaw = (float(v) for v in parts)
+        except ValueError:
+            raise MotionFileError(f"--place: {text!r} is not X,Y,YAW_DEG (three numbers)") from None
+        if not all(np.isfinite([x, y, yaw])):
+            raise MotionFileError(f"--place: {text!r} holds NaN or inf")
+        out.append((x, y, yaw))
+    return out
+
+
 def simulate(motions: list[str], scene_people: int, duration: float, noise: str, seed: int,
-             out: str, room: float) -> str:
+             out: str, room: float, places: list[str] | None = None) -> str:
+    from gipgraph.body import load_body_model
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene, load_amass
+    from gipgraph.motion.amass import MotionFileError
+    from gipgraph.motion.augment import place
     from gipgraph.synth import load_noise, simulate_session
 
     model = load_noise(noise)
+    if places and not motions:
+        raise MotionFileError("--place: places --motion files; a procedural --scene places its people itself")
     if motions:
         source = [load_amass(m) for m in motions]
+        if places:
+            body = load_body_model()
+            source = [place(m, x, y, yaw, body.rest_joints(m.betas)[0])
+                      for m, (x, y, yaw) in zip(source, parse_placements(places, len(source)))]
     else:
         source = generate_scene(scene_people, duration, seed, room_m=room)
     session, rows = simulate_session(source, model, seed)
@@ -131,30 +159,56 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     return summary
 
 
-def study(which: str, seeds: list[int], duration: float, counts: list[int], weights: str | None = None) -> str:
+def _pm(cell) -> str:
+    """A (mean, std) cell as 'mean +- std'."""
+    mean, std = cell
+    return "-" if mean is None else f"{mean:.2f} +- {std:.2f}"
+
+
+def study(which: str, seeds: list[int], duration: float, counts: list[int], weights: str | None = None,
+          motion: str | None = None) -> str:
     from gipgraph import studies
 
+    if which == "network" and motion:
+        clips, pairs = studies.real_motion_study(motion, seeds, weights)
+        head = ["clip", "split", "sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm",
+                "offsets in 1 sigma", "velocity in 1 sigma"]
+        rows = [r[:2] + [_pm(c) for c in r[2:]] for r in clips]
+        val = [r for r in clips if r[1] == "validation"]
+        if val:
+            rows.append(["mean", "validation"] + [_pm((float(np.mean([r[i][0] for r in val])),
+                                                       float(np.mean([r[i][1] for r in val])))) for i in range(2, len(head))])
+        pair = table(["validation pair, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm"],
+                     [[r[0], _pm(r[1]), _pm(r[2])] for r in pairs])
+        return (f"real clips of {motion}, gipdb noise, seeds {seeds} (mean +- std over seeds; the validation "
+                f"mean row averages the clips' means and stds)\n{table(head, rows)}\n\n{pair}")
     if which == "network":
         r = studies.network_study(seeds, weights, duration)
         keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")
-        pose = table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "mean")])
+        pose = table(["prior"] + list(keys), [[n] + [_pm(r[f"{n}.{k}"]) for k in keys] for n in ("network", "mean")])
         solver = table(["prior", "graph rel_rmse cm", "isam2 rel_rmse cm", "isam2 online cm", "lbfgs rel_rmse cm"],
-                       [[n, r[f"{n}.graph.rel_rmse_cm"], r[f"{n}.isam2.rel_rmse_cm"], r[f"{n}.isam2.online_cm"],
-                         r[f"{n}.lbfgs.rel_rmse_cm"]] for n in ("network", "oracle")])
+                       [[n] + [_pm(r[f"{n}.{m}"]) for m in ("graph.rel_rmse_cm", "isam2.rel_rmse_cm", "isam2.online_cm",
+                                                            "lbfgs.rel_rmse_cm")] for n in ("network", "oracle")])
         cal = table(["quantity", "inside 1 sigma", "inside 2 sigma"],
                     [["sensor offsets", *r["off_cal"]], ["root velocity", *r["vel_cal"]], ["Gaussian", 0.683, 0.954]], digits=3)
         return (f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise\n{pose}\n\n{cal}\n\n"
-                f"{solver}\nnetwork inference, 2 people: {r['network_s']:.3f} s")
+                f"{solver}\nnetwork inference, 2 people: {_pm(r['network_s'])} s")
+    if which == "overconfident":
+        rows = studies.overconfident_study(seeds, duration)
+        return (f"oracle prior with 3x the velocity noise and drift, 2 people x {duration:g} s, seeds {seeds}, gipdb noise\n"
+                + table(["sigmas the prior states", "prior check", "graph rel_rmse cm"], [[a, b, _pm(c)] for a, b, c in rows]))
     if which == "outliers":
         rows, horizons = studies.outlier_study(seeds, duration)
         head = ["method", "rel_rmse gipdb", "rel_rmse +20% outliers", "growth %", "Dist Err gipdb", "Dist Err +outliers"]
-        title = f"2 people x {duration:g} s, seeds {seeds}, oracle prior; cm, Dist Err = mean over 4-20 s"
+        title = (f"2 people x {duration:g} s, seeds {seeds}, oracle prior; cm (mean +- std over seeds), "
+                 "Dist Err = mean over 4-20 s")
         by_s = table(["noise", "method", "Dist Err 4 s", "8 s", "12 s", "16 s", "20 s"], horizons)
+        rows = [[r[0], _pm(r[1]), _pm(r[2]), r[3], _pm(r[4]), _pm(r[5])] for r in rows]
         return title + "\n" + table(head, rows) + "\n\n" + by_s
     else:
-        rows = studies.people_study(counts, seeds, duration)
+        rows = [[r[0]] + [_pm(c) for c in r[1:]] for r in studies.people_study(counts, seeds, duration)]
         head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]
-        title = f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm"
+        title = f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm (mean +- std over seeds)"
     return title + "\n" + table(head, rows)
 
 
@@ -168,12 +222,14 @@ def train_network(args) -> str:
         scale = recalibrate(args.output)
         return f"{args.output}: sigma temperature offsets {scale['off']:.3f}, velocity {scale['vel']:.3f}"
     cfg = TrainConfig(steps=args.steps, batch=args.batch, train_scenes=args.scenes, scene_s=args.scene_seconds,
-                      seed=args.seed, checkpoint_every=args.every)
+                      seed=args.seed, checkpoint_every=args.every, repertoire=args.repertoire,
+                      clips=args.clips or "", clip_variants=args.clip_variants, mount=not args.no_mount)
     hist = train(args.output, cfg, NetConfig(backbone=args.backbone, hidden=args.hidden), args.amass, args.resume)
     if args.export:
         from gipgraph.net.train import export_weights
 
         export_weights(args.output, args.export)
-    rows = [[s, tr, va] for s, tr, va in zip(hist["step"], hist["train"], hist["val"])]
+    real = hist.get("val_real") or [None] * len(hist["step"])
+    rows = [list(r) for r in zip(hist["step"], hist["train"], hist["val"], real)]
     return (f"{args.output}: data {hist['data_s']:.0f} s, training {hist['train_s']:.0f} s\n"
-            + table(["step", "train loss", "val loss"], rows, digits=3))
+            + table(["step", "train loss", "val loss", "real val loss"], rows, digits=3))

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gipgraph.constants import EVALUATION_SEEDS
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gipgraph", description=__doc__.splitlines()[0])
@@ -16,6 +18,9 @@ def _parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="synthesise a session file from motion")
     s.add_argument("--motion", action="append", default=[], help="AMASS-style .npz, once per person")
+    s.add_argument("--place", action="append", default=[], metavar="X,Y,YAW_DEG",
+                   help="once per --motion, in order: move that person's start to (X, Y) m on the floor "
+                        "and turn the motion by YAW_DEG about the vertical (default: the file's placement)")
     s.add_argument("--scene", type=int, default=2, help="people in a procedural scene (when no --motion)")
     s.add_argument("--duration", type=float, default=30.0, help="seconds of procedural motion")
     s.add_argument("--room", type=float, default=10.0, help="side of the procedural room, metres")
@@ -46,11 +51,14 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--repeat", type=int, default=3, help="runs per cell (the fastest is reported)")
 
     y = sub.add_parser("study", help="tables behind the claims: outliers, people (solver), network (pose net)")
-    y.add_argument("which", choices=["outliers", "people", "network"])
+    y.add_argument("which", choices=["outliers", "people", "network", "overconfident"])
     y.add_argument("--weights", default=None, help="network checkpoint (study network)")
-    y.add_argument("--seeds", default="0,1,2")
+    y.add_argument("--seeds", default=",".join(str(s) for s in EVALUATION_SEEDS),
+                   help="scene seeds (default: the ten evaluation seeds, disjoint from training)")
     y.add_argument("--duration", type=float, default=30.0)
     y.add_argument("--counts", default="2,3,4,6", help="people per scene (study people)")
+    y.add_argument("--motion", default=None, metavar="DIR",
+                   help="study network on the real clips of DIR instead: per clip pose errors, pair scenes' rel_rmse")
 
     t = sub.add_parser("train", help="train the per-person pose network (CPU is fine)")
     t.add_argument("-o", "--output", required=True, help="checkpoint path (written every --every steps)")
@@ -62,6 +70,13 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--hidden", type=int, default=256)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--every", type=int, default=250, help="checkpoint and validation interval")
+    t.add_argument("--repertoire", default="full", choices=["full", "locomotion"],
+                   help="procedural motion of the training scenes (default full: whole-body activities too)")
+    t.add_argument("--clips", default=None,
+                   help="folder of real AMASS-style clips to add, augmented (its validation clips, "
+                        "gipgraph.motion.clips.VALIDATION_CLIPS, are kept out)")
+    t.add_argument("--clip-variants", type=int, default=8, help="augmented copies of each training clip")
+    t.add_argument("--no-mount", action="store_true", help="sensors exactly on the model's points (no random placement)")
     t.add_argument("--amass", default=None, help="folder of AMASS-style .npz files to train on instead")
     t.add_argument("--resume", action="store_true")
     t.add_argument("--export", default=None, help="also write the weights alone (no optimiser state) here")
@@ -85,7 +100,7 @@ def _run(args: argparse.Namespace) -> str:
     configure_torch()
     if args.command == "simulate":
         return commands.simulate(args.motion, args.scene, args.duration, args.noise, args.seed,
-                                 args.output, args.room)
+                                 args.output, args.room, args.place)
     if args.command == "solve":
         return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
                                    args.config, args.seed, covariance=not args.no_cov, weights=args.weights,
@@ -97,7 +112,7 @@ def _run(args: argparse.Namespace) -> str:
                          args.methods.split(","), args.seed, args.repeat)
     if args.command == "study":
         return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
-                              [int(x) for x in args.counts.split(",")], args.weights)
+                              [int(x) for x in args.counts.split(",")], args.weights, args.motion)
     if args.command == "train":
         return commands.train_network(args)
     if args.command == "eval":
