@@ -34,12 +34,32 @@ class Behaviour(IntEnum):
     APPROACH = 7
     CIRCLE = 8
     SIDE_BY_SIDE = 9
+    # The full repertoire adds these (whole-body activities, see `activities.py`).
+    CROUCH = 10
+    BEND = 11
+    KICK = 12
+    PUNCH = 13
+    DANCE = 14
+    SPIN = 15
+    JUMP = 16
+    FLOOR = 17
+    SPRINT = 18
 
 
-STATIONARY = {Behaviour.TURN, Behaviour.STAND_TALK, Behaviour.STRETCH, Behaviour.JOG_IN_PLACE, Behaviour.WAVE}
+STATIONARY = {Behaviour.TURN, Behaviour.STAND_TALK, Behaviour.STRETCH, Behaviour.JOG_IN_PLACE, Behaviour.WAVE,
+              Behaviour.CROUCH, Behaviour.BEND, Behaviour.KICK, Behaviour.PUNCH, Behaviour.DANCE, Behaviour.SPIN,
+              Behaviour.JUMP}
 INTERACTIVE = {Behaviour.APPROACH, Behaviour.CIRCLE, Behaviour.SIDE_BY_SIDE, Behaviour.STAND_TALK}
-# Relative frequency of each behaviour when a new segment starts.
-BEHAVIOUR_WEIGHTS = np.array([0.26, 0.10, 0.06, 0.12, 0.05, 0.05, 0.05, 0.12, 0.09, 0.10])
+# Relative frequency of each behaviour when a new segment starts, per repertoire. `locomotion`
+# is the original generator (walking, talking, meeting: the evaluation scenes); `full` adds
+# whole-body activities for training. Zero weights at the end keep `locomotion` draw-for-draw
+# identical to the generator before the full repertoire existed.
+REPERTOIRES = {
+    "locomotion": np.array([0.26, 0.10, 0.06, 0.12, 0.05, 0.05, 0.05, 0.12, 0.09, 0.10] + [0.0] * 9),
+    "full": np.array([0.14, 0.05, 0.04, 0.05, 0.03, 0.03, 0.03, 0.05, 0.04, 0.04,
+                      0.06, 0.06, 0.05, 0.05, 0.06, 0.04, 0.05, 0.06, 0.03]),
+}
+BEHAVIOUR_WEIGHTS = REPERTOIRES["locomotion"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +91,8 @@ class _Agent:
     turn_rate: float = 0.0
     circle_dir: float = 1.0
     side: float = 1.0
+    facing: float = 0.0  # body heading minus path heading (sideways or backwards steps)
+    weights: np.ndarray = None  # the repertoire's behaviour weights
 
 
 def _wrap(a: float) -> float:
@@ -89,7 +111,7 @@ class _Room:
 
 
 def _pick_behaviour(agent: _Agent, index: int, n_people: int, rng: np.random.Generator) -> None:
-    w = BEHAVIOUR_WEIGHTS.copy()
+    w = agent.weights.copy()
     if n_people < 2:
         w[[Behaviour.APPROACH, Behaviour.CIRCLE, Behaviour.SIDE_BY_SIDE]] = 0.0
     agent.behaviour = Behaviour(rng.choice(len(w), p=w / w.sum()))
@@ -102,6 +124,16 @@ def _pick_behaviour(agent: _Agent, index: int, n_people: int, rng: np.random.Gen
     if agent.behaviour == Behaviour.TURN:
         agent.left_s = rng.uniform(1.5, 3.0)
         agent.turn_rate = rng.choice([-1.0, 1.0]) * rng.uniform(0.6, 1.4)
+    if agent.weights[Behaviour.CROUCH:].sum() > 0:  # the full repertoire only (keeps `locomotion` draws)
+        agent.facing = 0.0
+        if agent.behaviour == Behaviour.WALK and rng.uniform() < 0.35:
+            agent.facing = float(rng.choice([np.pi / 2, -np.pi / 2, np.pi]))  # side or back steps
+            agent.left_s = rng.uniform(1.5, 4.0)
+        if agent.behaviour == Behaviour.SPIN:
+            agent.left_s = rng.uniform(1.0, 3.0)
+            agent.turn_rate = rng.choice([-1.0, 1.0]) * rng.uniform(3.0, 7.0)
+        if agent.behaviour == Behaviour.FLOOR:
+            agent.left_s = rng.uniform(4.0, 9.0)
 
 
 def _desired(agent: _Agent, agents: list[_Agent], room: _Room, rng: np.random.Generator) -> tuple[float, float]:
@@ -119,8 +151,17 @@ def _desired(agent: _Agent, agents: list[_Agent], room: _Room, rng: np.random.Ge
         speed, heading = 0.0, agent.heading + agent.turn_rate * 0.5
     elif b == Behaviour.STAND_TALK:
         speed, heading = 0.0, face_partner if partner is not None else agent.heading
-    elif b in (Behaviour.STRETCH, Behaviour.JOG_IN_PLACE, Behaviour.WAVE):
+    elif b in (Behaviour.STRETCH, Behaviour.JOG_IN_PLACE, Behaviour.WAVE, Behaviour.CROUCH, Behaviour.BEND,
+               Behaviour.KICK, Behaviour.PUNCH, Behaviour.DANCE, Behaviour.JUMP):
         speed, heading = 0.0, agent.heading
+    elif b == Behaviour.SPIN:
+        speed, heading = 0.0, agent.heading + agent.turn_rate * 0.5
+    elif b == Behaviour.FLOOR:  # lying still or crawling slowly
+        agent.turn_rate = float(np.clip(agent.turn_rate + rng.normal(0, 0.02), -0.5, 0.5))
+        speed, heading = (0.3 if agent.circle_dir > 0 else 0.0), agent.heading + agent.turn_rate * 0.5
+    elif b == Behaviour.SPRINT:
+        agent.turn_rate = float(np.clip(agent.turn_rate + rng.normal(0, 0.01), -0.3, 0.3))
+        speed, heading = st.jog_speed * 1.7, agent.heading + agent.turn_rate * 0.5
     elif b == Behaviour.APPROACH:
         speed, heading = (st.walk_speed if dist > 1.3 else 0.0), face_partner
         if dist <= 1.3:
@@ -145,8 +186,8 @@ def _desired(agent: _Agent, agents: list[_Agent], room: _Room, rng: np.random.Ge
 
 
 def _simulate_paths(n_people: int, n_frames: int, fps: float, room_m: float,
-                    styles: list[PersonStyle], rng: np.random.Generator):
-    """Per person: position (T, 2), heading (T,), speed (T,), behaviour (T,)."""
+                    styles: list[PersonStyle], rng: np.random.Generator, weights: np.ndarray = BEHAVIOUR_WEIGHTS):
+    """Per person: position (T, 2), heading (T,), speed (T,), behaviour (T,), facing offset (T,)."""
     room = _Room(room_m)
     agents = []
     for k in range(n_people):
@@ -154,11 +195,12 @@ def _simulate_paths(n_people: int, n_frames: int, fps: float, room_m: float,
             pos = rng.uniform(-room.half + 0.5, room.half - 0.5, size=2)
             if all(np.linalg.norm(pos - a.pos) > 0.8 for a in agents):
                 break
-        agents.append(_Agent(pos=pos, heading=rng.uniform(-np.pi, np.pi), speed=0.0, style=styles[k]))
+        agents.append(_Agent(pos=pos, heading=rng.uniform(-np.pi, np.pi), speed=0.0, style=styles[k], weights=weights))
     out_pos = np.zeros((n_people, n_frames, 2))
     out_head = np.zeros((n_people, n_frames))
     out_speed = np.zeros((n_people, n_frames))
     out_beh = np.zeros((n_people, n_frames), dtype=np.int64)
+    out_face = np.zeros((n_people, n_frames))
     dt = 1.0 / fps
     for t in range(n_frames):
         for k, a in enumerate(agents):
@@ -166,7 +208,7 @@ def _simulate_paths(n_people: int, n_frames: int, fps: float, room_m: float,
                 _pick_behaviour(a, k, n_people, rng)
             a.left_s -= dt
             speed, heading = _desired(a, agents, room, rng)
-            max_turn = (2.5 if a.speed < 0.5 else 1.6) * dt
+            max_turn = (8.0 if a.behaviour == Behaviour.SPIN else 2.5 if a.speed < 0.5 else 1.6) * dt
             a.heading = _wrap(a.heading + np.clip(_wrap(heading - a.heading), -max_turn, max_turn))
             a.speed += float(np.clip(speed - a.speed, -2.0 * dt, 1.5 * dt))
             vel = a.speed * np.array([np.cos(a.heading), np.sin(a.heading)])
@@ -177,7 +219,8 @@ def _simulate_paths(n_people: int, n_frames: int, fps: float, room_m: float,
                     vel += (0.7 - d) * 3.0 * gap / max(d, 1e-6)
             a.pos = a.pos + vel * dt
             out_pos[k, t], out_head[k, t], out_speed[k, t], out_beh[k, t] = a.pos, a.heading, a.speed, a.behaviour
-    return out_pos, out_head, out_speed, out_beh
+            out_face[k, t] = a.facing
+    return out_pos, out_head, out_speed, out_beh, out_face
 
 
 def _smooth_weight(mask: np.ndarray, fps: float, ramp_s: float = 0.5) -> np.ndarray:
@@ -266,32 +309,52 @@ def _synthesise_pose(heading: np.ndarray, speed: np.ndarray, beh: np.ndarray, st
     return pose
 
 
-def _grounded_trans(pose: np.ndarray, pos_xy: np.ndarray, betas: np.ndarray, body) -> np.ndarray:
-    """Root translation putting the pelvis at pos_xy and the lowest foot joint on the floor."""
+# Height of each joint above the body's surface beneath it (m): foot joints sit ~5 cm above the
+# sole, the torso's joints ~10 cm above the back or belly (whole-body grounding, lying down).
+_CLEARANCE = np.full(24, 0.10)
+_CLEARANCE[[7, 8, 10, 11, 4, 5, 20, 21, 22, 23, 18, 19]] = 0.05
+
+
+def _grounded_trans(pose: np.ndarray, pos_xy: np.ndarray, betas: np.ndarray, body,
+                    whole_body: bool = False) -> np.ndarray:
+    """Root translation putting the pelvis at pos_xy and the lowest foot joint on the floor
+    (whole_body: the lowest point of any joint, for kneeling, lying and crawling)."""
     rest_pelvis = body.rest_joints(betas)[0]
     joints = body.forward_np(pose, None, betas, mesh=False).joints
-    foot_z = joints[:, [7, 8, 10, 11], 2].min(axis=1)
     trans = np.zeros((len(pose), 3))
     trans[:, :2] = pos_xy - rest_pelvis[:2]
-    trans[:, 2] = 0.05 - foot_z  # foot joints sit ~5 cm above the sole
+    if whole_body:
+        trans[:, 2] = np.max(_CLEARANCE - joints[:, :, 2], axis=1)
+    else:
+        trans[:, 2] = 0.05 - joints[:, [7, 8, 10, 11], 2].min(axis=1)
     return trans
 
 
 def generate_scene(n_people: int, duration_s: float, seed: int, room_m: float = 10.0,
-                   fps: float = WORKING_FPS, body=None) -> list[Motion]:
-    """Motions of n_people sharing one room, all on the same clock."""
+                   fps: float = WORKING_FPS, body=None, repertoire: str = "locomotion") -> list[Motion]:
+    """Motions of n_people sharing one room, all on the same clock. `repertoire`: "locomotion"
+    (walk, jog, turn, talk, meet: the evaluation scenes) or "full" (plus crouch, bend and twist,
+    kicks, punches, dance, spins, jumps, lying and crawling, side/back steps, sprints)."""
     from gipgraph.body import load_body_model
+    from gipgraph.motion.activities import add_activities
 
     if n_people < 1 or duration_s <= 0:
         raise ValueError(f"need n_people >= 1 and duration_s > 0, got {n_people}, {duration_s}")
+    if repertoire not in REPERTOIRES:
+        raise ValueError(f"repertoire {repertoire!r}: expected one of {', '.join(REPERTOIRES)}")
     body = body or load_body_model()
     rng = np.random.default_rng(seed)
     styles = [PersonStyle.draw(rng) for _ in range(n_people)]
     n = int(round(duration_s * fps))
-    pos, heading, speed, beh = _simulate_paths(n_people, n, fps, room_m, styles, rng)
+    full = repertoire != "locomotion"
+    pos, heading, speed, beh, facing = _simulate_paths(n_people, n, fps, room_m, styles, rng, REPERTOIRES[repertoire])
     motions = []
     for k in range(n_people):
-        pose = _synthesise_pose(heading[k], speed[k], beh[k], styles[k], fps, rng)
-        trans = _grounded_trans(pose, pos[k], styles[k].betas, body)
+        pose = _synthesise_pose(heading[k] + facing[k], speed[k], beh[k], styles[k], fps, rng)
+        lift = np.zeros(n)
+        if full:
+            pose, lift = add_activities(pose, beh[k], speed[k], fps, rng)
+        trans = _grounded_trans(pose, pos[k], styles[k].betas, body, whole_body=full)
+        trans[:, 2] += lift
         motions.append(Motion(pose, trans, styles[k].betas, fps, name=f"p{k + 1}"))
     return motions

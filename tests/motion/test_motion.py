@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from gipgraph.motion import Motion, MotionFileError, generate_scene, load_amass, save_amass
-from gipgraph.motion.procedural import Behaviour, _simulate_paths, PersonStyle
+from gipgraph.motion.procedural import REPERTOIRES, Behaviour, PersonStyle, _simulate_paths
 
 
 def test_amass_roundtrip_and_resample(tmp_path, rng):
@@ -59,11 +59,31 @@ def test_people_stand_on_the_floor_and_move_plausibly(body, scene):
         assert 1.2 < st.joints[:, 15, 2].mean() - foot.mean() < 1.8  # head joint 1.2-1.8 m above the feet
 
 
-def test_agents_use_every_behaviour_over_many_seeds():
+@pytest.mark.parametrize("repertoire", ["locomotion", "full"])
+def test_agents_use_every_behaviour_of_their_repertoire(repertoire):
     rng = np.random.default_rng(1)
     seen = set()
     for _ in range(6):
         styles = [PersonStyle.draw(rng) for _ in range(3)]
-        *_, beh = _simulate_paths(3, 60 * 30, 60.0, 10.0, styles, rng)
+        _, _, _, beh, _ = _simulate_paths(3, 60 * 30, 60.0, 10.0, styles, rng, REPERTOIRES[repertoire])
         seen |= set(np.unique(beh).tolist())
-    assert seen == {int(b) for b in Behaviour}
+    assert seen == {int(b) for b in Behaviour if REPERTOIRES[repertoire][b] > 0}
+
+
+def test_full_repertoire_stays_on_the_floor_and_reaches_it(body):
+    from gipgraph.motion.procedural import Behaviour
+
+    lowest, heads = [], []
+    for seed in (1, 2, 3):
+        for m in generate_scene(2, 40.0, seed=seed, body=body, repertoire="full"):
+            j = body.forward_np(m.pose, m.trans, m.betas, mesh=False).joints
+            assert np.isfinite(j).all()
+            lowest.append(j[:, :, 2].min(axis=1))
+            heads.append(j[:, 15, 2])
+    low, head = np.concatenate(lowest), np.concatenate(heads)
+    assert low.min() > 0.049  # nothing below the floor (foot joints sit 5 cm above the sole)
+    assert np.mean(low < 0.051) > 0.8  # on the floor except in flight
+    assert head.min() < 0.5 and head.max() > 1.5  # lying down and standing both happen
+    with pytest.raises(ValueError, match="repertoire"):
+        generate_scene(1, 1.0, seed=0, body=body, repertoire="ballet")
+    assert Behaviour.FLOOR in set(Behaviour)
