@@ -37,6 +37,19 @@ class OffsetSearchConfig:
 
 
 @dataclass(frozen=True)
+class PriorCheckConfig:
+    """Per-person, per-window prior noise scales from the residuals (graph/prior_check.py)."""
+
+    rounds: int = 3  # re-solves with the scaled sigmas (0: off)
+    window_s: float = 2.0  # one scale per person, prior kind and window of this length
+    max_scale: float = 10.0  # a prior is never trusted less than 1/max_scale of what it says
+
+    def __post_init__(self) -> None:
+        if self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1:
+            raise ValueError("prior_check needs rounds >= 0, window_s > 0 and max_scale >= 1")
+
+
+@dataclass(frozen=True)
 class SolverConfig:
     keyframe_hz: float = 5.0
     range_reduce: str = "median"  # "median": one factor per pair and keyframe (its range_quantile); "none": every row
@@ -70,6 +83,7 @@ class SolverConfig:
     warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
+    prior_check: PriorCheckConfig = field(default_factory=PriorCheckConfig)
 
     def __post_init__(self) -> None:
         if self.keyframe_hz <= 0:

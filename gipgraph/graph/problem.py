@@ -45,6 +45,7 @@ class Problem:
     base: gtsam.NonlinearFactorGraph
     base_ranges: list[tuple[int, float, float]]
     between: tuple[np.ndarray, np.ndarray, np.ndarray]
+    sensor_points: np.ndarray  # (M, 3) person, keyframe, sensor of every sensor variable
 
 
 def make_keyframes(priors, hz: float) -> Keyframes:
@@ -142,17 +143,31 @@ def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, 
     return robust
 
 
-def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, first: int = 1) -> None:
+def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The displacement priors of one person between consecutive keyframes (frames (K,)):
+    (displacements (K-1, 3), sigmas (K-1,)). disp_sigma[n] is the sigma of the displacement
+    into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k]; the sigma grows by
+    drift_fraction of the distance, plus 1 mm."""
+    disp = np.diff(prior.trans[frames], axis=0)
+    cum = np.concatenate([[0.0], np.cumsum(prior.disp_sigma**2)])
+    var = cum[frames[1:] + 1] - cum[frames[:-1] + 1]
+    return disp, np.sqrt(np.maximum(var, 0.0)) + cfg.drift_fraction * np.linalg.norm(disp, axis=1) + 1e-3
+
+
+def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, first: int = 1,
+                scales: list | None = None) -> None:
     """Motion priors into keyframes first..K-1: displacement and contacts on each step k-1 -> k,
-    the second difference on each triple ending at k."""
+    the second difference on each triple ending at k. scales: per person (offset, displacement)
+    sigma scales per keyframe (`prior_check`), or None."""
     contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
     for p, prior in enumerate(priors):
         f = kf.frames[p]
+        disp, sigma = motion_terms(prior, f, cfg)
+        if scales is not None:
+            sigma = sigma * scales[p][1][1:]
         for k in range(max(first, 1), len(f)):
-            disp = prior.trans[f[k]] - prior.trans[f[k - 1]]
-            # disp_sigma[n] is the sigma of the displacement into frame n: frames f[k-1]+1 .. f[k]
-            sigma = np.sqrt(np.sum(prior.disp_sigma[f[k - 1] + 1:f[k] + 1] ** 2)) + cfg.drift_fraction * np.linalg.norm(disp) + 1e-3
-            graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp, fnoise.isotropic(3, sigma)))
+            graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp[k - 1],
+                                         fnoise.isotropic(3, float(sigma[k - 1]))))
             for foot in range(2):
                 if prior.contacts[f[k - 1]:f[k] + 1, foot].all():
                     graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[k - 1], foot],
@@ -169,11 +184,12 @@ def _sensor_points(rows: np.ndarray) -> np.ndarray:
     return np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
 
 
-def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray) -> None:
+def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray, scales: list | None = None) -> None:
     for p, kk, j in needed.tolist():
         frame = kf.frames[p][kk]
+        sigma = float(priors[p].offset_sigma[frame, j]) * (1.0 if scales is None else float(scales[p][0][kk]))
         graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), priors[p].sensor_offsets[frame, j],
-                               fnoise.isotropic(3, float(priors[p].offset_sigma[frame, j]))))
+                               fnoise.isotropic(3, sigma)))
 
 
 def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.ndarray, sensors0: np.ndarray,
@@ -199,9 +215,10 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
 
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
-                  keyframe_hz: float | None = None) -> Problem:
+                  keyframe_hz: float | None = None, scales: list | None = None) -> Problem:
     """The whole graph, keyframes at keyframe_hz (default cfg's), initial values from `start`:
-    per person, the trans (N, 3) in the shared frame on the prior's frames."""
+    per person, the trans (N, 3) in the shared frame on the prior's frames. scales: per person
+    (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
     roots0, sensors0 = _initial_points(priors, start, kf)
     use = _usable(ranges, cfg)
@@ -214,8 +231,8 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     between = (rows[:, 0] != rows[:, 2]) & (rows[:, 2] != ANCHOR)
     robust = _add_ranges(graph, rows[~between], dists[~between], counts[~between], cfg)
     needed = _sensor_points(rows)
-    _add_offsets(graph, priors, kf, needed)
-    _add_motion(graph, priors, kf, roots0, cfg)
+    _add_offsets(graph, priors, kf, needed, scales)
+    _add_motion(graph, priors, kf, roots0, cfg, scales=scales)
     if len(anchors):
         for a, pos in enumerate(anchors):
             graph.add(anchor_prior(keys.anchor(a), pos))
@@ -233,7 +250,7 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     base.push_back(graph)
     between_rows = (rows[between], dists[between], counts[between])
     robust += _add_ranges(graph, *between_rows, cfg)
-    return Problem(graph, initial, kf, robust, int(use.sum()), base, base_ranges, between_rows)
+    return Problem(graph, initial, kf, robust, int(use.sum()), base, base_ranges, between_rows, needed)
 
 
 def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values, thin: int = 1) -> Problem:

@@ -12,7 +12,8 @@ import numpy as np
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
-from gipgraph.graph.problem import Problem, build_problem, reweighted
+from gipgraph.graph.prior_check import prior_scales
+from gipgraph.graph.problem import Problem, build_problem, motion_terms, reweighted
 from gipgraph.graph.ranges import Ranges
 
 
@@ -75,13 +76,10 @@ def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
     return [_to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
-def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray,
-                cfg: SolverConfig) -> tuple[Problem, gtsam.Values, int, float]:
-    """LM from `start`: (problem, solution, LM iterations, seconds spent building the graph)."""
-    t = time.perf_counter()
-    problem = build_problem(priors, ranges, start, anchors, cfg)
-    build_s = time.perf_counter() - t
-    first = 0
+def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:
+    """LM on the problem from its initial values: (solution, iterations, the convex stage's
+    solution: every range pulls there, none is rejected; the solution itself without that stage)."""
+    first, result = 0, None
     if cfg.convex_start and cfg.between.kernel != "huber":
         # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
         # the drift. A Huber solve first pulls every range in (on every convex_thin-th
@@ -90,8 +88,34 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
                                      relative_error_tol=cfg.convex_tol)
         result, first = optimise(reweighted(problem, convex, problem.initial, cfg.convex_thin), convex)
         problem = dataclasses.replace(problem, initial=result)
-    result, second = optimise(problem, cfg)
-    return problem, result, first + second, build_s
+    final, second = optimise(problem, cfg)
+    return final, first + second, final if result is None else result
+
+
+def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray,
+                cfg: SolverConfig) -> tuple[Problem, gtsam.Values, int, float]:
+    """LM from `start`, then up to `cfg.prior_check.rounds` re-solves with each person's prior
+    sigmas scaled per window by how far the ranges pulled the solution from them
+    (graph/prior_check.py), each from the last solution:
+    (problem, solution, LM iterations, seconds spent building graphs)."""
+    t = time.perf_counter()
+    problem = build_problem(priors, ranges, start, anchors, cfg)
+    build_s = time.perf_counter() - t
+    result, iterations, convex = _robust_solve(problem, cfg)
+    check = cfg.prior_check
+    for _ in range(check.rounds):
+        terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
+        # Residuals where the ranges all pull (the convex stage): at the robust solution a wrong
+        # prior has already rejected the ranges that contradict it, and looks right.
+        scales = prior_scales(priors, problem, convex, terms, check.window_s, check.max_scale)
+        if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales):
+            break
+        t = time.perf_counter()
+        problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales)
+        build_s += time.perf_counter() - t
+        result, more, convex = _robust_solve(problem, cfg)
+        iterations += more
+    return problem, result, iterations, build_s
 
 
 def start_positions(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig) -> tuple[list[np.ndarray], np.ndarray]:

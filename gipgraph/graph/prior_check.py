@@ -1,0 +1,80 @@
+"""Check each person's prior against the ranges: per-window noise scales from residuals.
+
+A prior that is wrong where its sigmas say it is right (a network far from its training data,
+an inertial velocity that drifts faster than it claims) makes the graph trust it over the
+ranges, which then look like outliers. After a solve, the prior factors' whitened residuals
+tell how far off each person's prior was in each window of `window_s`: with chi2 the mean
+squared whitened residual per degree of freedom of that person's offset priors (or
+displacement priors) in the window, the window's sigmas are scaled by
+
+    scale = clip(sqrt(chi2), 1, max_scale)
+
+(variance component estimation, one component per person, window and prior kind), and the
+problem is solved again with the scaled sigmas, `rounds` times. Honest sigmas give chi2 <= 1
+(residuals at the solution are smaller than the errors), so a right prior keeps its weight;
+only a prior the ranges contradict loses it. Scales never go below 1: the check only ever
+trusts a prior less than it says.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gtsam
+import numpy as np
+
+from gipgraph.graph import keys
+
+
+def _points(values: gtsam.Values, key_list: list[int]) -> np.ndarray:
+    return np.array([values.atPoint3(k) for k in key_list]).reshape(-1, 3)
+
+
+def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windows: int, max_scale: float) -> np.ndarray:
+    """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale); windows without factors: 1."""
+    num = np.bincount(window, weights=chi2, minlength=n_windows)
+    den = np.bincount(window, weights=dof, minlength=n_windows)
+    ratio = np.where(den > 0, num / np.maximum(den, 1e-12), 1.0)
+    return np.clip(np.sqrt(ratio), 1.0, max_scale)
+
+
+def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, window_s: float,
+                 max_scale: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per person: (offset scale (K,), displacement scale (K,)) at each keyframe, from the
+    residuals of that person's prior factors at `result`.
+
+    motion_sigmas(prior, frames) -> (displacements (K-1, 3), sigmas (K-1,)): the displacement
+    priors exactly as the problem holds them (problem.motion_terms).
+    """
+    kf = problem.keyframes
+    n_k = len(kf.t)
+    dt = (kf.t[1] - kf.t[0]) if n_k > 1 else 1.0
+    window = np.minimum((np.arange(n_k) * dt / window_s).astype(np.int64), 10**9)
+    n_w = int(window.max()) + 1
+    needed = problem.sensor_points  # (M, 3) person, keyframe, sensor
+    out = []
+    for p, prior in enumerate(priors):
+        f = kf.frames[p]
+        roots = _points(result, [keys.root(p, k) for k in range(n_k)])  # (K, 3)
+        mine = needed[needed[:, 0] == p]
+        sens = _points(result, [keys.sensor(p, int(k), int(j)) for _, k, j in mine])  # (m, 3)
+        off = prior.sensor_offsets[f[mine[:, 1]], mine[:, 2]]  # (m, 3)
+        sig = prior.offset_sigma[f[mine[:, 1]], mine[:, 2]]  # (m,)
+        chi_off = np.sum((sens - roots[mine[:, 1]] - off) ** 2, axis=1) / sig**2
+        off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, max_scale)
+        disp, dsig = motion_sigmas(prior, f)
+        chi_disp = np.sum((np.diff(roots, axis=0) - disp) ** 2, axis=1) / dsig**2
+        disp_scale = _window_scale(chi_disp, np.full(len(disp), 3.0), window[1:], n_w, max_scale)
+        out.append((off_scale[window], disp_scale[window]))
+    return out
+
+
+def scaled_priors(priors, kf, scales: list[tuple[np.ndarray, np.ndarray]]) -> list:
+    """Copies of the priors with their offset and displacement sigmas scaled, each frame by the
+    scale of its nearest keyframe."""
+    out = []
+    for p, (prior, (off_s, disp_s)) in enumerate(zip(priors, scales)):
+        nearest = np.clip(np.rint(np.interp(prior.t, kf.t, np.arange(len(kf.t)))).astype(np.int64), 0, len(kf.t) - 1)
+        out.append(dataclasses.replace(prior, offset_sigma=prior.offset_sigma * off_s[nearest][:, None],
+                                       disp_sigma=prior.disp_sigma * disp_s[nearest]))
+    return out
