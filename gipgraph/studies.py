@@ -15,6 +15,7 @@ import numpy as np
 from gipgraph.graph.config import load_solver_config
 from gipgraph.metrics import Track, evaluate, mean_of
 from gipgraph.pipeline import Method, make_priors, solve
+from gipgraph.priors import PriorNoise
 
 
 def _metrics(session, method: Method, body, cfg) -> dict:
@@ -39,8 +40,9 @@ def _sessions(n_people: int, duration: float, seed: int, noises: list[str], body
 
 
 def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list], list[list]]:
-    """Rows: method, rel_rmse and Dist Err without / with outliers, growth in %; and per noise and
-    method, Dist Err at each horizon (4, 8, 12, 16, 20 s), means over seeds."""
+    """Rows: method, rel_rmse and Dist Err without / with outliers ((mean, std) over seeds), growth
+    of the mean in %; and per noise and method, Dist Err at each horizon (4, 8, 12, 16, 20 s),
+    means over seeds."""
     from gipgraph.body import load_body_model
 
     body, cfg = load_body_model(), load_solver_config()
@@ -51,11 +53,11 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list],
                 acc[(m, noise)].append(_metrics(session, m, body, cfg))
     rows = []
     for m in (Method.GRAPH, Method.LBFGS):
-        clean = np.mean([x["rel_rmse_cm"] for x in acc[(m, "gipdb")]])
-        dirty = np.mean([x["rel_rmse_cm"] for x in acc[(m, "gipdb_outliers")]])
-        d0 = np.mean([x["dist_err_cm"] for x in acc[(m, "gipdb")]])
-        d1 = np.mean([x["dist_err_cm"] for x in acc[(m, "gipdb_outliers")]])
-        rows.append([m.value, float(clean), float(dirty), float(100 * (dirty / clean - 1)), float(d0), float(d1)])
+        clean = _mean_std(x["rel_rmse_cm"] for x in acc[(m, "gipdb")])
+        dirty = _mean_std(x["rel_rmse_cm"] for x in acc[(m, "gipdb_outliers")])
+        d0 = _mean_std(x["dist_err_cm"] for x in acc[(m, "gipdb")])
+        d1 = _mean_std(x["dist_err_cm"] for x in acc[(m, "gipdb_outliers")])
+        rows.append([m.value, clean, dirty, float(100 * (dirty[0] / clean[0] - 1)), d0, d1])
     horizons = []
     for noise in ("gipdb", "gipdb_outliers"):
         for m in (Method.GRAPH, Method.LBFGS):
@@ -66,7 +68,8 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list],
 
 
 def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) -> list[list]:
-    """Rows: people, person 2's rel_rmse against person 1, mean rel_rmse, mean Dist Err, graph seconds.
+    """Rows: people, then (mean, std) over seeds of person 2's rel_rmse against person 1, mean
+    rel_rmse, mean Dist Err, graph seconds.
 
     Per seed one scene of max(counts) people; each row tracks its first n, so the first two
     people are the same in every row and only the company changes.
@@ -84,7 +87,7 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
             session = copy.copy(scene)
             session.people = scene.people[:n]
             runs.append(_metrics(session, Method.GRAPH, body, cfg))
-        rows.append([n] + [float(np.mean([r[k] for r in runs])) for k in ("pair12_cm", "rel_rmse_cm", "dist_err_cm", "graph_s")])
+        rows.append([n] + [_mean_std(r[k] for r in runs) for k in ("pair12_cm", "rel_rmse_cm", "dist_err_cm", "graph_s")])
     return rows
 
 
@@ -107,7 +110,8 @@ def _calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
 def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0) -> dict:
     """Held-out procedural sessions (2 people, gipdb): pose metrics of the network and of the
     mean-pose baseline, calibration of the predicted sigmas, inference time, and the solver's
-    rel_rmse with network / oracle priors (graph, isam2 smoothed and live, lbfgs, on identical priors)."""
+    rel_rmse with network / oracle priors (graph, isam2 smoothed and live, lbfgs, on identical priors).
+    Scalars are (mean, std) over seeds; the calibration fractions are means."""
     import time
 
     from gipgraph.body import load_body_model
@@ -150,4 +154,112 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
                 add(f"{prior_name}.{method.value}.rel_rmse_cm", evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
                 if method == Method.ISAM2:
                     add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(report.stats["online_trans"], session))
-    return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else float(np.mean(v))) for k, v in acc.items()}
+    return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else _mean_std(v)) for k, v in acc.items()}
+
+
+def prior_calibration(prior, person, body) -> dict[str, float]:
+    """Fractions of a prior's errors inside 1 sigma, per axis (Gaussian: 0.683): sensor offsets
+    (sensor minus trans, world) against offset_sigma, and the per-frame root displacement
+    against disp_sigma; what the graph is told against what the truth says."""
+    tr = person.truth
+    idx = np.clip(np.searchsorted(tr.t, prior.t), 0, len(tr.t) - 1)
+    trans = tr.trans[idx].astype(np.float64)
+    st = body.forward_np(tr.pose[idx].astype(np.float64), trans, tr.betas.astype(np.float64), mesh=False)
+    off_err = prior.sensor_offsets - (st.sensors - trans[:, None])  # (N, 6, 3)
+    disp_err = np.diff(prior.trans, axis=0) - np.diff(trans, axis=0)  # (N-1, 3)
+    return {"off_1sigma": float(np.mean(np.abs(off_err) <= prior.offset_sigma[:, :, None])),
+            "vel_1sigma": float(np.mean(np.abs(disp_err) <= prior.disp_sigma[1:, None]))}
+
+
+def _mean_std(values) -> tuple[float | None, float | None]:
+    vals = [v for v in values if v is not None]
+    return (float(np.mean(vals)), float(np.std(vals))) if vals else (None, None)
+
+
+def _pair_placements(rng: np.random.Generator) -> list[tuple[float, float, float]]:
+    """First person at the origin, the second 1.5 - 3 m away in a random direction; random headings."""
+    gap, bearing = rng.uniform(1.5, 3.0), rng.uniform(-np.pi, np.pi)
+    return [(0.0, 0.0, float(rng.uniform(-180, 180))),
+            (float(gap * np.cos(bearing)), float(gap * np.sin(bearing)), float(rng.uniform(-180, 180)))]
+
+
+def real_motion_study(folder: str, seeds: list[int], weights: str | None = None, noise: str = "gipdb",
+                      pair_s: float = 12.0) -> tuple[list[list], list[list]]:
+    """Real clips through the network, and pair scenes of them through the graph.
+
+    Per clip of `folder` (its split: validation or train, `motion.clips`), per seed: one
+    person simulated with `noise`, the network prior's pose errors and calibration. Per pair of
+    validation clips, per seed: both clips played to pair_s (short ones forwards and
+    backwards), placed 1.5 - 3 m apart with random headings, solved by the graph with the
+    network and with the oracle prior. Returns (clip rows, pair rows) of (mean, std) cells.
+    """
+    from itertools import combinations
+
+    from gipgraph.body import load_body_model
+    from gipgraph.motion import load_amass
+    from gipgraph.motion.augment import extend_to, place
+    from gipgraph.motion.clips import VALIDATION_CLIPS, split_clips
+    from gipgraph.synth import load_noise, simulate_session
+
+    body, cfg, model = load_body_model(), load_solver_config(), load_noise(noise)
+    fit, val = split_clips(folder)
+    keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm")
+    clip_rows = []
+    for f in val + fit:
+        motion = load_amass(f)
+        runs = []
+        for seed in seeds:
+            session, _ = simulate_session([motion], model, seed, body=body)
+            prior = make_priors(session, "network", seed, body, "<study>", weights)[0]
+            p = session.people[0]
+            m = evaluate({p.id: Track(prior.t, prior.pose, prior.trans)},
+                         {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas)}, body, 60.0)["mean"]
+            runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, p, body)})
+        split = "validation" if f.stem in VALIDATION_CLIPS else "train"
+        clip_rows.append([f.stem, split] + [_mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])
+    pair_rows = []
+    clips = {f.stem: extend_to(load_amass(f), int(pair_s * 60)) for f in val}
+    for a, b in combinations(sorted(clips), 2):
+        rel = {"network": [], "oracle": []}
+        for seed in seeds:
+            places = _pair_placements(np.random.default_rng(seed))
+            motions = [place(m, x, y, yaw, body.rest_joints(m.betas)[0])
+                       for m, (x, y, yaw) in zip((clips[a], clips[b]), places)]
+            session, _ = simulate_session(motions, model, seed, body=body)
+            truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
+            for kind in rel:
+                priors = make_priors(session, kind, seed, body, "<study>", weights)
+                report = solve(session, priors, Method.GRAPH, cfg, covariance=False)
+                pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
+                rel[kind].append(evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+        pair_rows.append([f"{a} + {b}", _mean_std(rel["network"]), _mean_std(rel["oracle"])])
+    return clip_rows, pair_rows
+
+
+def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float = 3.0) -> list[list]:
+    """The oracle prior made `drift` times noisier in velocity (white noise, scale drift and its
+    random walk), once with the sigmas it then states (honest) and once with the original
+    oracle's sigmas (overconfident by that factor), solved by the graph with and without the
+    prior check. Rows: sigmas, prior check, rel_rmse (mean, std) over seeds, in cm."""
+    import dataclasses
+
+    from gipgraph.body import load_body_model
+    from gipgraph.priors import oracle_priors
+
+    body, cfg = load_body_model(), load_solver_config()
+    noisy = PriorNoise(vel_white=PriorNoise.vel_white * drift, scale_drift=PriorNoise.scale_drift * drift,
+                       drift_walk=PriorNoise.drift_walk * drift)
+    off = dataclasses.replace(cfg, prior_check=dataclasses.replace(cfg.prior_check, rounds=0))
+    rel: dict[tuple[str, str], list] = {}
+    for seed in seeds:
+        session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
+        truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
+        honest = oracle_priors(session, noisy, seed, body)
+        claimed = [dataclasses.replace(p, disp_sigma=p.disp_sigma / drift) for p in honest]
+        for sig_name, priors in (("original (1x)", claimed), (f"honest ({drift:g}x)", honest)):
+            for check_name, c in (("on", cfg), ("off", off)):
+                report = solve(session, priors, Method.GRAPH, c, covariance=False)
+                pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
+                rel.setdefault((sig_name, check_name), []).append(
+                    evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+    return [[s, c, _mean_std(v)] for (s, c), v in rel.items()]

@@ -1,6 +1,7 @@
 """`gipgraph demo`: a built-in two-person scene, simulated, solved, evaluated and plotted.
 
-Runs on the generated stand-in body model (not SMPL): the shipped network prior with the batch
+The scene is procedural seed DEMO_SEED, an evaluation seed (no network trained on it). Runs on
+the generated stand-in body model (not SMPL): the shipped network prior with the batch
 graph, the online tracker (iSAM2) and the paper's L-BFGS, and the oracle prior with the graph and alone.
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from gipgraph.cli import commands
+from gipgraph.constants import DEMO_SEED
 
 
 RUNS = (("network", "graph"), ("network", "isam2"), ("network", "lbfgs"), ("oracle", "graph"), ("oracle", "none"))
@@ -20,7 +22,7 @@ def run_demo(out_dir: str) -> str:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     session, lines, results = str(out / "session.h5"), [], []
-    lines.append(commands.simulate([], 2, 30.0, "gipdb", 7, session, 10.0))
+    lines.append(commands.simulate([], 2, 30.0, "gipdb", DEMO_SEED, session, 10.0))
     for prior, method in RUNS:
         if prior == "network" and not DEFAULT_WEIGHTS.is_file():
             lines.append(f"(no shipped network weights at {DEFAULT_WEIGHTS}: skipping --prior network)")

@@ -32,28 +32,75 @@ def person_features(person, uwb_rows, n_sensors: int = 6):
     return inputs(ori, person.acc.astype(np.float64), dist, mask), ori
 
 
-def sequences_from_motions(motions, seed: int, body) -> list[Sequence]:
+# Sensor-to-bone placement drawn per person and scene (synth.mount): rotation std in degrees,
+# shift std in metres per axis. Targets follow the mounted sensors: offsets and velocity are in
+# the mounted pelvis sensor's frame, as inference reads them (net/infer.to_prior).
+MOUNT_ROT_DEG, MOUNT_OFFSET_M = 5.0, 0.015
+
+
+def sequences_from_motions(motions, seed: int, body, mount: bool = False) -> list[Sequence]:
     from gipgraph.synth import load_noise, simulate_session
+    from gipgraph.synth.mount import SensorMount, mounted
 
     rng = np.random.default_rng(seed)
-    session, _ = simulate_session(motions, load_noise(NOISES[rng.integers(len(NOISES))]), seed, body=body)
+    noise = load_noise(NOISES[rng.integers(len(NOISES))])
+    mounts = [SensorMount.draw(rng, MOUNT_ROT_DEG, MOUNT_OFFSET_M) for _ in motions] if mount else None
+    session, _ = simulate_session(motions, noise, seed, body=body, mounts=mounts)
     out = []
     for k, (m, person) in enumerate(zip(motions, session.people)):
         x, ori = person_features(person, session.own_ranges(k))
         n = len(person.t)
         st = body.forward_np(m.pose[:n], m.trans[:n], m.betas, mesh=False)
+        rots, pts = (st.sensor_rots, st.sensors) if mounts is None else mounted(mounts[k], st.sensor_rots, st.sensors)
         local = aa_to_matrix(m.pose[:n])
-        out.append(Sequence(x, targets(st.sensor_rots[:, 5], st.joints, st.sensors, local, m.fps), local))
+        out.append(Sequence(x, targets(rots[:, 5], st.joints, pts, local, m.fps), local))
     return out
 
 
-def procedural_sequences(n_scenes: int, seed: int, duration: float, body) -> list[Sequence]:
+def procedural_sequences(n_scenes: int, seed: int, duration: float, body, repertoire: str = "locomotion",
+                         mount: bool = False) -> list[Sequence]:
     from gipgraph.motion import generate_scene
 
     out = []
     for s in range(n_scenes):
         scene_seed = seed * 100_003 + s
-        out += sequences_from_motions(generate_scene(2, duration, scene_seed, body=body), scene_seed, body)
+        motions = generate_scene(2, duration, scene_seed, body=body, repertoire=repertoire)
+        out += sequences_from_motions(motions, scene_seed, body, mount)
+    return out
+
+
+def augmented(motion, rng: np.random.Generator, body, min_s: float = 12.0):
+    """One random variant of a motion: mirrored or not, played 0.6 - 1.6x as fast, turned to a
+    random heading at a random place, a random body shape, at least min_s long (short clips are
+    played forwards and backwards)."""
+    from gipgraph.motion.augment import extend_to, mirror, place, time_warp
+    from gipgraph.motion.procedural import PersonStyle
+    from gipgraph.motion.types import Motion
+
+    m = time_warp(motion, float(rng.uniform(0.6, 1.6)))
+    if rng.uniform() < 0.5:
+        m = mirror(m, body.rest_joints(m.betas)[0])
+    m = extend_to(m, int(min_s * m.fps))
+    betas = PersonStyle.draw(rng).betas
+    # Another shape puts the body's lowest point elsewhere: one vertical shift (the median over
+    # frames, so jumps stay jumps) keeps it where the recorded shape had it.
+    low = lambda b: body.forward_np(m.pose, m.trans, b, mesh=False).joints[:, :, 2].min(axis=1)  # noqa: E731
+    shift = float(np.median(low(m.betas) - low(betas)))
+    m = Motion(m.pose, m.trans + np.array([0.0, 0.0, shift]), betas, m.fps, m.name)
+    x, y = rng.uniform(-3, 3, size=2)
+    return place(m, float(x), float(y), float(rng.uniform(-180, 180)), body.rest_joints(betas)[0])
+
+
+def clip_sequences(files: list, n_variants: int, seed: int, body, mount: bool = False) -> list[Sequence]:
+    """n_variants augmented copies (see `augmented`) of every motion file, one person each."""
+    from gipgraph.motion import load_amass
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for f in files:
+        motion = load_amass(f)
+        for _ in range(n_variants):
+            out += sequences_from_motions([augmented(motion, rng, body)], int(rng.integers(2**31)), body, mount)
     return out
 
 

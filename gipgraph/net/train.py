@@ -26,6 +26,10 @@ class TrainConfig:
     scene_s: float = 30.0
     seed: int = 0
     checkpoint_every: int = 250
+    repertoire: str = "full"  # procedural repertoire of the training scenes (motion.procedural)
+    clips: str = ""  # folder of real AMASS-style clips; its VALIDATION_CLIPS are never trained on
+    clip_variants: int = 8  # augmented copies of each training clip (net.data.augmented)
+    mount: bool = True  # random sensor-to-bone placement per person (net.data.MOUNT_ROT_DEG, MOUNT_OFFSET_M)
 
 
 def _batch(seqs, cfg: TrainConfig, rng: np.random.Generator):
@@ -68,6 +72,34 @@ def sigma_scales(model, seqs, window: int | None) -> dict[str, float]:
     return {k: float(np.sqrt(total / max(count, 1))) for k, (total, count) in sums.items()}
 
 
+def training_data(cfg: TrainConfig, body) -> tuple[list, list, list]:
+    """(train, validation, real validation) sequences of a run.
+
+    Train: procedural scenes of `cfg.repertoire` plus augmented copies of the training clips,
+    sensors mounted at random (`cfg.mount`).
+    Validation (the curve, and the sigma temperature): procedural scenes of other seeds plus
+    other augmented copies of the training clips. Real validation: the VALIDATION_CLIPS as
+    recorded, for the reported curve only (nothing is selected or calibrated on it).
+    """
+    from gipgraph.motion.clips import split_clips
+    from gipgraph.net.data import clip_sequences, procedural_sequences, sequences_from_motions
+
+    train = procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body, cfg.repertoire, cfg.mount)
+    val = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, body, cfg.repertoire, cfg.mount)
+    real_val: list = []
+    if cfg.clips:
+        from gipgraph.motion import load_amass
+        from gipgraph.motion.augment import extend_to
+
+        fit, held = split_clips(cfg.clips)
+        train += clip_sequences(fit, cfg.clip_variants, cfg.seed, body, cfg.mount)
+        val += clip_sequences(fit, 1, cfg.seed + 10_000, body, cfg.mount)
+        for i, f in enumerate(held):
+            m = load_amass(f)
+            real_val += sequences_from_motions([extend_to(m, cfg.window + 1)], cfg.seed + 20_000 + i, body)
+    return train, val, real_val
+
+
 def recalibrate(path: str) -> dict[str, float]:
     """Recompute a checkpoint's `sigma_scale` on its own validation split (the scenes training
     validated on) and write it back, atomically. Returns the new scales."""
@@ -75,12 +107,11 @@ def recalibrate(path: str) -> dict[str, float]:
 
     from gipgraph.body import load_body_model
     from gipgraph.io.atomic import atomic_path
-    from gipgraph.net.data import procedural_sequences
     from gipgraph.net.infer import read_estimator
 
     model, ck = read_estimator(path)
     cfg = TrainConfig(**ck["train_config"])
-    val_seqs = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, load_body_model())
+    _, val_seqs, _ = training_data(cfg, load_body_model())
     ck["sigma_scale"] = sigma_scales(model, val_seqs, cfg.window)
     with atomic_path(path) as tmp:
         torch.save(ck, tmp)
@@ -108,21 +139,22 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
 
     from gipgraph.body import load_body_model
     from gipgraph.io.atomic import atomic_path
-    from gipgraph.net.data import amass_sequences, procedural_sequences
+    from gipgraph.net.data import amass_sequences
     from gipgraph.net.model import NetConfig, PoseEstimator, loss_terms
 
     torch.manual_seed(cfg.seed)
     body = load_body_model()
     t0 = time.perf_counter()
-    train_seqs = amass_sequences(amass, cfg.seed, body) if amass else procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body)
-    val_seqs = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, body)
+    train_seqs, val_seqs, real_val = training_data(cfg, body)
+    if amass:
+        train_seqs = amass_sequences(amass, cfg.seed, body)
     data_s = time.perf_counter() - t0
     net_cfg = net_cfg or NetConfig()
     model = PoseEstimator(net_cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.33)
     rng = np.random.default_rng(cfg.seed)
-    history = {"step": [], "train": [], "val": [], "data_s": data_s, "train_s": 0.0}
+    history = {"step": [], "train": [], "val": [], "val_real": [], "data_s": data_s, "train_s": 0.0}
     start = 0
     if resume and Path(out).is_file():
         ck = torch.load(out, weights_only=False)
@@ -147,16 +179,24 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
             history["step"].append(step + 1)
             history["train"].append(running)
             history["val"].append(_validate(model, val_seqs, cfg))
+            history.setdefault("val_real", []).append(_validate(model, real_val, cfg) if real_val else None)
             history["train_s"] += time.perf_counter() - t1
             t1 = time.perf_counter()
             ck = {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "step": step + 1,
                   "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "history": history,
                   "net_config": asdict(net_cfg), "train_config": asdict(cfg), "mean_pose": mean,
                   "sigma_scale": sigma_scales(model, val_seqs, cfg.window),
-                  "data": f"amass:{amass}" if amass else f"procedural:{cfg.train_scenes}x{cfg.scene_s:g}s x2 people, seed {cfg.seed}"}
+                  "data": f"amass:{amass}" if amass else _describe(cfg, len(train_seqs))}
             with atomic_path(out) as tmp:
                 torch.save(ck, tmp)
     return history
+
+
+def _describe(cfg: TrainConfig, n_seqs: int) -> str:
+    text = f"procedural ({cfg.repertoire}): {cfg.train_scenes}x{cfg.scene_s:g}s x2 people, seed {cfg.seed}"
+    if cfg.clips:
+        text += f"; clips of {cfg.clips} but its validation clips, {cfg.clip_variants} augmented copies each"
+    return text + f"; {n_seqs} sequences"
 
 
 RELEASE_KEYS = ("model", "net_config", "train_config", "mean_pose", "history", "data", "step", "sigma_scale")

@@ -8,6 +8,7 @@ from gipgraph.constants import SENSOR_NAMES
 from gipgraph.io.session import PersonData, Session, Truth, UwbTable
 from gipgraph.motion.types import Motion
 from gipgraph.synth.imu import synthesize_imu
+from gipgraph.synth.mount import mounted
 from gipgraph.synth.noise import NoiseModel
 from gipgraph.synth.uwb import RangeRows, synthesize_ranges
 
@@ -21,8 +22,9 @@ def common_length(motions: list[Motion]) -> int:
 
 
 def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=None,
-                     ids: list[str] | None = None) -> tuple[Session, RangeRows]:
-    """Session of all motions (cut to their common length), plus the range rows with truth/NLOS flags."""
+                     ids: list[str] | None = None, mounts: list | None = None) -> tuple[Session, RangeRows]:
+    """Session of all motions (cut to their common length), plus the range rows with truth/NLOS flags.
+    mounts: per person a `synth.mount.SensorMount` (how the sensors sit on the bones), or None: ideal."""
     from gipgraph.body import load_body_model
 
     if not motions:
@@ -34,12 +36,13 @@ def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=N
     ids = ids or [f"p{k + 1}" for k in range(len(motions))]
     t = np.arange(n) / fps
     people, points, joints = [], [], []
-    for pid, m in zip(ids, motions):
+    for k, (pid, m) in enumerate(zip(ids, motions)):
         st = body.forward_np(m.pose[:n], m.trans[:n], m.betas, mesh=False)
-        ori, acc = synthesize_imu(st.sensor_rots, st.sensors, fps, noise.imu, rng)
+        rots, pts = (st.sensor_rots, st.sensors) if mounts is None else mounted(mounts[k], st.sensor_rots, st.sensors)
+        ori, acc = synthesize_imu(rots, pts, fps, noise.imu, rng)
         truth = Truth(t.copy(), m.pose[:n], m.trans[:n], m.betas)
         people.append(PersonData(pid, t.copy(), ori, acc, truth))
-        points.append(st.sensors)
+        points.append(pts)
         joints.append(st.joints)
     rows = synthesize_ranges(np.concatenate(points, axis=1), np.stack(joints, axis=1), fps, noise.uwb, rng)
     sensors = [f"{pid}/{s}" for pid in ids for s in SENSOR_NAMES]
