@@ -13,6 +13,18 @@ BODY_CAPSULES: tuple[tuple[int, int, float], ...] = (
 )
 
 
+# Height of each SMPL joint above the body's surface beneath it (m): foot, hand and knee joints
+# sit ~5 cm above the sole or skin, the torso's and head's ~10 cm above the back or belly.
+JOINT_CLEARANCE_M = np.full(24, 0.10)
+JOINT_CLEARANCE_M[[4, 5, 7, 8, 10, 11, 18, 19, 20, 21, 22, 23]] = 0.05
+
+
+def floor_height(joints: np.ndarray) -> np.ndarray:
+    """(..., 24, 3) joints relative to the root translation -> (...,) height of the root above
+    the floor that the body rests on (its lowest point, by JOINT_CLEARANCE_M)."""
+    return np.max(JOINT_CLEARANCE_M - joints[..., 2], axis=-1)
+
+
 def interp_rows(points: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """Linear interpolation of points (T, G, 3) at fractional frame indices (K,), one column each (K,)."""
     f = np.clip(frame, 0.0, len(points) - 1.0)

@@ -13,6 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from gipgraph.constants import FOOT_JOINTS
+from gipgraph.geometry import floor_height
 
 
 @dataclass
@@ -26,11 +27,16 @@ class PersonPrior:
     disp_sigma: np.ndarray  # (N,) metres, per-frame sigma of the root displacement into frame n
     contacts: np.ndarray  # (N, 2) bool, left/right foot on the ground
     foot_offsets: np.ndarray  # (N, 2, 3) foot minus root, world frame
+    floor_height: np.ndarray  # (N,) root height above the floor the body rests on (geometry.floor_height)
 
     @property
     def sensors(self) -> np.ndarray:
         """(N, 6, 3) prior sensor positions in the person's own frame."""
         return self.trans[:, None] + self.sensor_offsets
+
+    def frame_arrays(self) -> dict[str, np.ndarray]:
+        """The per-frame arrays by field name (PRIOR_FIELDS), all (N, ...)."""
+        return {k: getattr(self, k) for k in PRIOR_FIELDS}
 
 
 @dataclass
@@ -45,21 +51,22 @@ class PriorFrame:
     disp_sigma: float  # sigma of the root displacement into this frame
     contacts: np.ndarray  # (2,) bool
     foot_offsets: np.ndarray  # (2, 3)
+    floor_height: float  # root height above the floor
 
     @classmethod
     def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
-        return cls(float(prior.t[i]), prior.pose[i], prior.trans[i], prior.sensor_offsets[i], prior.offset_sigma[i],
-                   float(prior.disp_sigma[i]), prior.contacts[i], prior.foot_offsets[i])
+        return cls(**{k: (float(v[i]) if np.ndim(v) == 1 else v[i]) for k, v in prior.frame_arrays().items()})
 
 
-PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets")
+PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets",
+                "floor_height")
 
 
 def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:
     """PriorFrames of one person -> one PersonPrior (its trans shifted to start at 0)."""
     d = {k: np.stack([np.asarray(getattr(f, k)) for f in frames]) for k in PRIOR_FIELDS}
-    return PersonPrior(pid, d["t"], d["pose"], d["trans"] - d["trans"][0], d["sensor_offsets"], d["offset_sigma"],
-                       d["disp_sigma"], d["contacts"].astype(bool), d["foot_offsets"])
+    d["trans"], d["contacts"] = d["trans"] - d["trans"][0], d["contacts"].astype(bool)
+    return PersonPrior(pid, **d)
 
 
 @dataclass(frozen=True)
@@ -93,7 +100,8 @@ def oracle_prior(pid: str, t: np.ndarray, pose: np.ndarray, trans: np.ndarray, b
     fps = 1.0 / float(np.median(np.diff(t)))
     st = body.forward_np(pose, trans, betas, mesh=False)
     root = st.joints[:, 0]
-    offsets = st.sensors - root[:, None] + _ar1((n, 6, 3), noise.offset_sigma, noise.offset_tau_s, fps, rng)
+    offset_noise = _ar1((n, 6, 3), noise.offset_sigma, noise.offset_tau_s, fps, rng)
+    offsets = st.sensors - root[:, None] + offset_noise
     feet = st.joints[:, list(FOOT_JOINTS)]
     foot_offsets = feet - root[:, None] + _ar1((n, 2, 3), noise.offset_sigma, noise.offset_tau_s, fps, rng)
     vel = np.gradient(root, t, axis=0)
@@ -108,11 +116,14 @@ def oracle_prior(pid: str, t: np.ndarray, pose: np.ndarray, trans: np.ndarray, b
     contacts = (foot_speed < noise.contact_speed) ^ (rng.uniform(size=(n, 2)) < noise.contact_flip)
     root_to_trans = trans - root  # constant for a given shape; keeps SMPL's trans convention
     prior_trans = np.cumsum(disp, axis=0)
+    # the height above the floor errs with the pelvis sensor's height (no extra draw: the
+    # oracle's other noise stays what it was before it had a floor height)
+    height = floor_height(st.joints - trans[:, None]) + offset_noise[:, 5, 2]
     return PersonPrior(
         id=pid, t=t, pose=pose, trans=prior_trans,
         sensor_offsets=offsets - root_to_trans[:, None], offset_sigma=np.full((n, 6), noise.offset_sigma),
         disp_sigma=np.full(n, noise.vel_white / fps), contacts=contacts,
-        foot_offsets=foot_offsets - root_to_trans[:, None],
+        foot_offsets=foot_offsets - root_to_trans[:, None], floor_height=height,
     )
 
 

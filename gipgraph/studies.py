@@ -117,7 +117,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     from gipgraph.body import load_body_model
     from gipgraph.net.data import person_features
     from gipgraph.net.features import targets
-    from gipgraph.net.infer import context_window, load_estimator, mean_pose_priors, network_priors, predict
+    from gipgraph.net.infer import context_window, estimate, load_estimator, mean_pose_priors, network_priors
     from gipgraph.rotations import aa_to_matrix
 
     body, cfg = load_body_model(), load_solver_config()
@@ -142,7 +142,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
                 add(f"{name}.{k}", m[k])
         for k, person in enumerate(session.people):
             x, ori = person_features(person, session.own_ranges(k))
-            out = {key: v[0] for key, v in predict(model, x[None], context_window(ck)).items()}
+            out = {key: v[0] for key, v in estimate(model, ck, x[None], context_window(ck)).items()}
             st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
             y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)
             add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))
@@ -176,6 +176,13 @@ def _mean_std(values) -> tuple[float | None, float | None]:
     return (float(np.mean(vals)), float(np.std(vals))) if vals else (None, None)
 
 
+def _group_placements(n: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
+    """n people on a circle of radius 1.2 - 2 m (neighbours 1.5 - 3 m apart for 4), random headings."""
+    radius, turn = rng.uniform(1.2, 2.0), rng.uniform(0, 2 * np.pi)
+    return [(float(radius * np.cos(turn + 2 * np.pi * k / n)), float(radius * np.sin(turn + 2 * np.pi * k / n)),
+             float(rng.uniform(-180, 180))) for k in range(n)]
+
+
 def _pair_placements(rng: np.random.Generator) -> list[tuple[float, float, float]]:
     """First person at the origin, the second 1.5 - 3 m away in a random direction; random headings."""
     gap, bearing = rng.uniform(1.5, 3.0), rng.uniform(-np.pi, np.pi)
@@ -191,7 +198,9 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     person simulated with `noise`, the network prior's pose errors and calibration. Per pair of
     validation clips, per seed: both clips played to pair_s (short ones forwards and
     backwards), placed 1.5 - 3 m apart with random headings, solved by the graph with the
-    network and with the oracle prior. Returns (clip rows, pair rows) of (mean, std) cells.
+    network and with the oracle prior; and all validation clips in one scene (on a circle,
+    neighbours 1.5 - 3 m apart for four), also by the online tracker. Returns (clip rows, scene
+    rows: name, network graph, oracle graph, network isam2 (None for pairs)) of (mean, std) cells.
     """
     from itertools import combinations
 
@@ -217,22 +226,29 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
             runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, p, body)})
         split = "validation" if f.stem in VALIDATION_CLIPS else "train"
         clip_rows.append([f.stem, split] + [_mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])
-    pair_rows = []
     clips = {f.stem: extend_to(load_amass(f), int(pair_s * 60)) for f in val}
+
+    def scene_rel(names, places, seed, runs):
+        motions = [place(clips[n], x, y, yaw, body.rest_joints(clips[n].betas)[0]) for n, (x, y, yaw) in zip(names, places)]
+        session, _ = simulate_session(motions, model, seed, body=body)
+        truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
+        out = []
+        for kind, method in runs:
+            report = solve(session, make_priors(session, kind, seed, body, "<study>", weights), method, cfg, covariance=False)
+            pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
+            out.append(evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+        return out
+
+    pair_rows = []
+    runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH)]
     for a, b in combinations(sorted(clips), 2):
-        rel = {"network": [], "oracle": []}
-        for seed in seeds:
-            places = _pair_placements(np.random.default_rng(seed))
-            motions = [place(m, x, y, yaw, body.rest_joints(m.betas)[0])
-                       for m, (x, y, yaw) in zip((clips[a], clips[b]), places)]
-            session, _ = simulate_session(motions, model, seed, body=body)
-            truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
-            for kind in rel:
-                priors = make_priors(session, kind, seed, body, "<study>", weights)
-                report = solve(session, priors, Method.GRAPH, cfg, covariance=False)
-                pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
-                rel[kind].append(evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
-        pair_rows.append([f"{a} + {b}", _mean_std(rel["network"]), _mean_std(rel["oracle"])])
+        rel = [scene_rel((a, b), _pair_placements(np.random.default_rng(seed)), seed, runs) for seed in seeds]
+        pair_rows.append([f"{a} + {b}"] + [_mean_std(r[i] for r in rel) for i in range(len(runs))] + [(None, None)])
+    if len(clips) > 2:  # everybody at once: the batch solve against the online tracker
+        runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH), ("network", Method.ISAM2)]
+        names = sorted(clips)
+        rel = [scene_rel(names, _group_placements(len(names), np.random.default_rng(seed)), seed, runs) for seed in seeds]
+        pair_rows.append([" + ".join(names)] + [_mean_std(r[i] for r in rel) for i in range(len(runs))])
     return clip_rows, pair_rows
 
 

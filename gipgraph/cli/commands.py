@@ -178,8 +178,8 @@ def study(which: str, seeds: list[int], duration: float, counts: list[int], weig
         if val:
             rows.append(["mean", "validation"] + [_pm((float(np.mean([r[i][0] for r in val])),
                                                        float(np.mean([r[i][1] for r in val])))) for i in range(2, len(head))])
-        pair = table(["validation pair, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm"],
-                     [[r[0], _pm(r[1]), _pm(r[2])] for r in pairs])
+        pair = table(["validation scene, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm",
+                      "network isam2 rel_rmse cm"], [[r[0]] + [_pm(c) for c in r[1:]] for r in pairs])
         return (f"real clips of {motion}, gipdb noise, seeds {seeds} (mean +- std over seeds; the validation "
                 f"mean row averages the clips' means and stds)\n{table(head, rows)}\n\n{pair}")
     if which == "network":

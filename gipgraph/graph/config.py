@@ -70,6 +70,10 @@ class SolverConfig:
     anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
     accel_sigma: float = 0.05  # m, second difference of roots between keyframes
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
+    # Each root's height above one shared floor, from its prior's pose (factors/floor.py), Huber
+    # beyond 1.345 sigma; 0 switches the floor off. An inertial prior's vertical drift is what
+    # horizontal ranges see worst.
+    floor_sigma: float = 0.05
     drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and
@@ -88,6 +92,8 @@ class SolverConfig:
     def __post_init__(self) -> None:
         if self.keyframe_hz <= 0:
             raise ValueError("keyframe_hz must be > 0")
+        if self.floor_sigma < 0:
+            raise ValueError("floor_sigma must be >= 0 (0: no floor)")
         if not 0.0 <= self.range_quantile <= 1.0:
             raise ValueError("range_quantile must be in [0, 1]")
         if self.convex_thin < 1:

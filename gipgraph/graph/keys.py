@@ -26,6 +26,11 @@ def sensor_array(person: np.ndarray, keyframe: np.ndarray, j: np.ndarray) -> lis
     return ((np.uint64(ord("s")) << np.uint64(56)) | idx).tolist()
 
 
+def floor() -> int:
+    """The shared floor (its height: factors/floor.py)."""
+    return gtsam.symbol("f", 0)
+
+
 def anchor(index: int) -> int:
     return gtsam.symbol("a", index)
 
@@ -39,4 +44,6 @@ def describe(key: int) -> str:
         return f"root[person {p}, keyframe {rest}]"
     if ch == "s":
         return f"sensor[person {p}, keyframe {rest >> 3}, {rest & 7}]"
+    if ch == "f":
+        return "floor"
     return f"anchor[{idx}]"

@@ -19,6 +19,7 @@ import gtsam
 import numpy as np
 
 from factors import noise as fnoise
+from factors.floor import floor_anchor, floor_factor, floor_noise
 from factors.priors import contact_prior, displacement_prior, gauge, offset_prior
 from factors.range import anchor_prior, sensor_range
 from factors.smoothness import second_difference
@@ -178,6 +179,22 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
                                             cfg.accel_sigma, (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k])))
 
 
+def _add_floor(graph, priors, kf: Keyframes, cfg: SolverConfig, first: int = 0) -> None:
+    """Every root of keyframes first.. at its prior's height above the shared floor."""
+    if cfg.floor_sigma <= 0:
+        return
+    noise = floor_noise(cfg.floor_sigma)
+    for p, prior in enumerate(priors):
+        for k in range(first, len(kf.frames[p])):
+            graph.add(floor_factor(keys.floor(), keys.root(p, k), float(prior.floor_height[kf.frames[p][k]]), noise))
+
+
+def initial_floor(priors, kf: Keyframes, roots0: np.ndarray) -> np.ndarray:
+    """Start of the floor variable: (0, 0, median over everybody's keyframes of root z - height)."""
+    below = [roots0[p, :, 2] - prior.floor_height[kf.frames[p]] for p, prior in enumerate(priors)]
+    return np.array([0.0, 0.0, float(np.median(np.concatenate(below)))])
+
+
 def _sensor_points(rows: np.ndarray) -> np.ndarray:
     """(M, 3) distinct (person, keyframe, sensor) that the reduced rows touch."""
     ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])
@@ -207,6 +224,7 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
     needed = _sensor_points(rows)
     _add_offsets(graph, priors, kf, needed)
     _add_motion(graph, priors, kf, roots0, cfg, first=k)
+    _add_floor(graph, priors, kf, cfg, first=k)
     for p in range(len(priors)):
         values.insert(keys.root(p, k), roots0[p, k])
     for p, kk_, j in needed.tolist():
@@ -233,6 +251,10 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     needed = _sensor_points(rows)
     _add_offsets(graph, priors, kf, needed, scales)
     _add_motion(graph, priors, kf, roots0, cfg, scales=scales)
+    _add_floor(graph, priors, kf, cfg)
+    if cfg.floor_sigma > 0:
+        floor0 = initial_floor(priors, kf, roots0)
+        graph.add(floor_anchor(keys.floor(), floor0))
     if len(anchors):
         for a, pos in enumerate(anchors):
             graph.add(anchor_prior(keys.anchor(a), pos))
@@ -246,6 +268,8 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         initial.insert(keys.sensor(p, kk, j), sensors0[p, kk, j])
     for a, pos in enumerate(anchors):
         initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
+    if cfg.floor_sigma > 0:
+        initial.insert(keys.floor(), floor0)
     base, base_ranges = gtsam.NonlinearFactorGraph(), list(robust)
     base.push_back(graph)
     between_rows = (rows[between], dists[between], counts[between])

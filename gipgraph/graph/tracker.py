@@ -54,9 +54,7 @@ class _Stream:
         self.n += 1
 
     def prior(self) -> PersonPrior:
-        d = {k: v[: self.n] for k, v in self.data.items()}
-        return PersonPrior(self.pid, d["t"], d["pose"], d["trans"], d["sensor_offsets"], d["offset_sigma"],
-                           d["disp_sigma"], d["contacts"], d["foot_offsets"])
+        return PersonPrior(self.pid, **{k: v[: self.n] for k, v in self.data.items()})
 
     def nearest(self, t: float) -> int:
         ts = self.data["t"][: self.n]

@@ -19,6 +19,7 @@ from enum import IntEnum
 import numpy as np
 
 from gipgraph.constants import WORKING_FPS
+from gipgraph.geometry import floor_height
 from gipgraph.motion.types import Motion
 from gipgraph.rotations import matrix_to_aa, rot_z
 
@@ -309,12 +310,6 @@ def _synthesise_pose(heading: np.ndarray, speed: np.ndarray, beh: np.ndarray, st
     return pose
 
 
-# Height of each joint above the body's surface beneath it (m): foot joints sit ~5 cm above the
-# sole, the torso's joints ~10 cm above the back or belly (whole-body grounding, lying down).
-_CLEARANCE = np.full(24, 0.10)
-_CLEARANCE[[7, 8, 10, 11, 4, 5, 20, 21, 22, 23, 18, 19]] = 0.05
-
-
 def _grounded_trans(pose: np.ndarray, pos_xy: np.ndarray, betas: np.ndarray, body,
                     whole_body: bool = False) -> np.ndarray:
     """Root translation putting the pelvis at pos_xy and the lowest foot joint on the floor
@@ -324,7 +319,7 @@ def _grounded_trans(pose: np.ndarray, pos_xy: np.ndarray, betas: np.ndarray, bod
     trans = np.zeros((len(pose), 3))
     trans[:, :2] = pos_xy - rest_pelvis[:2]
     if whole_body:
-        trans[:, 2] = np.max(_CLEARANCE - joints[:, :, 2], axis=1)
+        trans[:, 2] = floor_height(joints)
     else:
         trans[:, 2] = 0.05 - joints[:, [7, 8, 10, 11], 2].min(axis=1)
     return trans

@@ -62,4 +62,6 @@ def targets(root_rot: np.ndarray, joints: np.ndarray, sensors: np.ndarray, local
     vel = np.einsum("nji,nj->ni", root_rot, np.gradient(root, 1.0 / fps, axis=0))
     feet = np.linalg.norm(np.gradient(joints[:, [10, 11]], 1.0 / fps, axis=0), axis=2)
     return {"off": off.astype(np.float32), "rot": rot_to_6d(local_rots[:, 1:]).reshape(len(root), N_ROT).astype(np.float32),
-            "vel": vel.astype(np.float32), "contact": (feet < contact_speed).astype(np.float32)}
+            "vel": vel.astype(np.float32), "contact": (feet < contact_speed).astype(np.float32),
+            # not predicted: the pelvis frame per frame, to score the velocity as world displacement
+            "root_rot": root_rot.reshape(len(root), 9).astype(np.float32)}

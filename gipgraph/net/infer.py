@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from gipgraph.constants import FOOT_JOINTS
+from gipgraph.geometry import floor_height
 from gipgraph.priors import PersonPrior
 from gipgraph.rotations import matrix_to_aa
 
@@ -83,6 +84,23 @@ def predict(model, x: np.ndarray, window: int | None = None) -> dict[str, np.nda
     return merged
 
 
+def mirror_averaged(ck: dict) -> bool:
+    """Whether a checkpoint is run on each input and its mirror image (net/mirror.py): those
+    trained on mirror-augmented data (`TrainConfig.mirror_tta`, default since the real-motion
+    work; older checkpoints lack the key and run plainly)."""
+    return bool((ck.get("train_config") or {}).get("mirror_tta", False))
+
+
+def estimate(model, ck: dict, x: np.ndarray, window: int | None = None) -> dict[str, np.ndarray]:
+    """The checkpoint's outputs for x (P, N, 96): `predict`, or its mirror average where the
+    checkpoint asks for it (`mirror_averaged`)."""
+    if mirror_averaged(ck):
+        from gipgraph.net.mirror import predict_mirrored
+
+        return predict_mirrored(model, x, window)
+    return predict(model, x, window)
+
+
 def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
     import torch
 
@@ -108,8 +126,9 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
     trans = np.cumsum(vel * dt[:, None], axis=0)
     trans -= trans[0]
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out["vel_logvar"]).mean(axis=1)) * dt
-    feet = body.joints_np(pose)[:, list(FOOT_JOINTS)]  # foot minus root translation, world
-    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0, feet)
+    joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
+    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0,
+                       joints[:, list(FOOT_JOINTS)], floor_height(joints))
 
 
 def imu_rate(t: np.ndarray, default: float) -> float:
@@ -157,7 +176,7 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
     n = max(len(x) for x in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
     batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x in feats])
-    out = predict(model, batch, context_window(ck))
+    out = estimate(model, ck, batch, context_window(ck))
     priors = []
     for k, (person, stream, x) in enumerate(zip(session.people, streams, feats)):
         own = _to_clock({key: v[k, :len(x)] for key, v in out.items()}, stream.t, person.t)

@@ -19,7 +19,7 @@ import numpy as np
 
 from gipgraph.constants import WORKING_FPS
 from gipgraph.net.features import dense_distances, inputs
-from gipgraph.net.infer import context_window, load_estimator, predict, to_prior
+from gipgraph.net.infer import context_window, estimate, load_estimator, to_prior
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
@@ -112,7 +112,7 @@ class LivePriors:
             spans.append((lo, hi))
         width = max(x.shape[0] for x, _ in feats)
         batch = np.stack([np.pad(x, ((0, width - len(x)), (0, 0))) for x, _ in feats])
-        raw = predict(self.model, batch)
+        raw = estimate(self.model, self.ck, batch)
         emitted = []
         for k, (p, (x, ori), (lo, hi)) in enumerate(zip(self.people, feats, spans)):
             n = len(x)

@@ -84,16 +84,40 @@ def gaussian_nll(mu: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor) -
     return 0.5 * (logvar + (target - mu) ** 2 * torch.exp(-logvar)).mean()
 
 
+# Frames over which the predicted velocity is also scored as a displacement in the world frame
+# (TransPose's accumulated-velocity loss, here rotated by the pelvis frame per frame): drift over
+# a second is what the graph's displacement priors carry, and per-frame NLL lets hard frames go.
+DISPLACEMENT_WINDOWS = (10, 30)
+
+
+def displacement_loss(vel: torch.Tensor, target: torch.Tensor, root_rot: torch.Tensor, fps: float = 60.0) -> torch.Tensor:
+    """MSE of world displacements over DISPLACEMENT_WINDOWS frames: vel, target (B, L, 3) in the
+    pelvis frame, root_rot (B, L, 9) the pelvis frame (row-major 3x3, pelvis to world)."""
+    r = root_rot.reshape(root_rot.shape[:2] + (3, 3))  # (B, L, 3, 3)
+    err = torch.einsum("blij,blj->bli", r, vel - target) / fps  # (B, L, 3) world displacement error per frame
+    cum = torch.cumsum(err, dim=1)  # (B, L, 3)
+    total = vel.new_zeros(())
+    for n in DISPLACEMENT_WINDOWS:
+        if cum.shape[1] > n:
+            total = total + ((cum[:, n:] - cum[:, :-n]) ** 2).sum(-1).mean()
+    return total
+
+
 def loss_terms(out: dict[str, torch.Tensor], tgt: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """The training losses; their sum is optimised."""
+    """The training losses; their sum is optimised. Targets without `root_rot` (older data)
+    skip the displacement term."""
     mse = nn.functional.mse_loss
-    return {
+    terms = {
         "off_nll": gaussian_nll(out["off"], out["off_logvar"], tgt["off"]),
         "off_mse": mse(out["off_j"], tgt["off"]) + mse(out["off_g"], tgt["off"]),
         "rot": mse(out["rot"], tgt["rot"]) * 10.0,
         "vel_nll": gaussian_nll(out["vel"], out["vel_logvar"], tgt["vel"]),
         "contact": nn.functional.binary_cross_entropy_with_logits(out["contact"], tgt["contact"]),
     }
+    if "root_rot" in tgt:
+        terms["vel_mse"] = mse(out["vel"], tgt["vel"])
+        terms["disp"] = displacement_loss(out["vel"], tgt["vel"], tgt["root_rot"]) * 10.0
+    return terms
 
 
 def six_d_to_matrix(x: torch.Tensor) -> torch.Tensor:

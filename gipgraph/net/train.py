@@ -30,6 +30,7 @@ class TrainConfig:
     clips: str = ""  # folder of real AMASS-style clips; its VALIDATION_CLIPS are never trained on
     clip_variants: int = 8  # augmented copies of each training clip (net.data.augmented)
     mount: bool = True  # random sensor-to-bone placement per person (net.data.MOUNT_ROT_DEG, MOUNT_OFFSET_M)
+    mirror_tta: bool = True  # inference averages each input with its mirror image (net/mirror.py)
 
 
 def _batch(seqs, cfg: TrainConfig, rng: np.random.Generator):
@@ -54,16 +55,17 @@ def mean_pose(seqs) -> np.ndarray:
     return (u * fix[:, None, :]) @ vt
 
 
-def sigma_scales(model, seqs, window: int | None) -> dict[str, float]:
+def sigma_scales(model, seqs, window: int | None, mirror: bool = False) -> dict[str, float]:
     """Temperature of the predicted sigmas on held-out sequences, run as inference runs them
-    (windows of the training length): RMS of error / sigma, per quantity. Multiplying the
-    sigmas by it makes them calibrated on that data (1 when they already are)."""
-    from gipgraph.net.infer import predict
+    (windows of the training length, mirror-averaged with `mirror`): RMS of error / sigma, per
+    quantity. Multiplying the sigmas by it makes them calibrated on that data (1 when they
+    already are)."""
+    from gipgraph.net.infer import estimate
 
     model.eval()
     sums = {"off": [0.0, 0], "vel": [0.0, 0]}
     for s in seqs:
-        out = predict(model, s.x[None], window)
+        out = estimate(model, {"train_config": {"mirror_tta": mirror}}, s.x[None], window)
         for k in sums:
             z2 = (out[k][0] - s.y[k]) ** 2 / np.exp(out[f"{k}_logvar"][0])
             sums[k][0] += float(z2.sum())
@@ -112,7 +114,7 @@ def recalibrate(path: str) -> dict[str, float]:
     model, ck = read_estimator(path)
     cfg = TrainConfig(**ck["train_config"])
     _, val_seqs, _ = training_data(cfg, load_body_model())
-    ck["sigma_scale"] = sigma_scales(model, val_seqs, cfg.window)
+    ck["sigma_scale"] = sigma_scales(model, val_seqs, cfg.window, cfg.mirror_tta)
     with atomic_path(path) as tmp:
         torch.save(ck, tmp)
     return ck["sigma_scale"]
@@ -185,7 +187,7 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
             ck = {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "step": step + 1,
                   "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "history": history,
                   "net_config": asdict(net_cfg), "train_config": asdict(cfg), "mean_pose": mean,
-                  "sigma_scale": sigma_scales(model, val_seqs, cfg.window),
+                  "sigma_scale": sigma_scales(model, val_seqs, cfg.window, cfg.mirror_tta),
                   "data": f"amass:{amass}" if amass else _describe(cfg, len(train_seqs))}
             with atomic_path(out) as tmp:
                 torch.save(ck, tmp)

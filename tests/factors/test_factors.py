@@ -84,3 +84,21 @@ def test_second_difference_is_exact_away_from_its_linearisation_point(rng):
         assert f.error(_values(x)) == pytest.approx(0.5 * np.sum((r / 0.05) ** 2), rel=1e-9)
     exact = [x0[0], x0[1], 2 * x0[1] - x0[0] + accel]
     assert f.error(_values(exact)) == pytest.approx(0.0, abs=1e-18)
+
+
+def test_floor_factor_holds_the_height_only(rng):
+    from factors.floor import floor_anchor, floor_factor, floor_noise
+
+    floor, root = np.array([0.3, -0.2, 0.1]), rng.normal(size=3)
+    f = floor_factor(X(0), X(1), root[2] - floor[2], floor_noise(0.05))
+    np.testing.assert_allclose(f.unwhitenedError(_values([floor, root])), [root[0] - 0.3, root[1] + 0.2, 0.0], atol=1e-12)
+    num = _numeric_jacobians(f, [floor, root + 0.1])
+    np.testing.assert_allclose(num[0], -np.eye(3), atol=1e-6)
+    np.testing.assert_allclose(num[1], np.eye(3), atol=1e-6)
+    # a horizontal move costs (next to) nothing, a vertical one costs as its sigma says
+    moved = f.error(_values([floor, root + np.array([5.0, -5.0, 0.0])]))
+    lifted = f.error(_values([floor, root + np.array([0.0, 0.0, 0.05])]))
+    assert moved < 1e-4 and lifted == pytest.approx(0.5, rel=0.05)
+    pin = floor_anchor(X(0), floor)
+    assert pin.error(_values([floor + np.array([0.0, 0.0, 3.0])])) < 1e-5
+    assert pin.error(_values([floor + np.array([0.01, 0.0, 0.0])])) > 10
