@@ -1,0 +1,35 @@
+import numpy as np
+import pytest
+
+from gipgraph.motion.clips import VALIDATION_CLIPS, split_clips
+
+
+@pytest.fixture(scope="module")
+def clip_dir(tmp_path_factory, body):
+    from gipgraph.motion import generate_scene, save_amass
+
+    folder = tmp_path_factory.mktemp("clips")
+    for name, m in zip((VALIDATION_CLIPS[0], VALIDATION_CLIPS[1], "walk"), generate_scene(3, 4.0, seed=8, body=body)):
+        save_amass(m, folder / f"{name}.npz")
+    return folder
+
+
+def test_validation_clips_are_split_off(clip_dir):
+    train, val = split_clips(clip_dir)
+    assert [f.stem for f in train] == ["walk"] and sorted(f.stem for f in val) == sorted(VALIDATION_CLIPS[:2])
+    with pytest.raises(FileNotFoundError):
+        split_clips(clip_dir / "nothing")
+
+
+def test_real_motion_study_reports_every_clip_and_pair(clip_dir):
+    from gipgraph.studies import real_motion_study
+
+    clips, scenes = real_motion_study(str(clip_dir), [20001], pair_s=6.0)
+    assert [r[0] for r in clips][-1] == "walk" and [r[1] for r in clips] == ["validation", "validation", "train"]
+    for row in clips:
+        sip, angle = row[2][0], row[3][0]
+        assert 0 < angle < 90 and 0 < sip < 120
+        assert 0 <= row[6][0] <= 1 and 0 <= row[7][0] <= 1  # calibration fractions
+    (name, net, oracle, online), = scenes  # two validation clips: one pair, no group scene
+    assert "+" in name and online == (None, None)
+    assert oracle[0] < 30 and np.isfinite(net[0])
