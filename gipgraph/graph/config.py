@@ -43,10 +43,14 @@ class PriorCheckConfig:
     rounds: int = 3  # re-solves with the scaled sigmas (0: off)
     window_s: float = 2.0  # one scale per person, prior kind and window of this length
     max_scale: float = 10.0  # a prior is never trusted less than 1/max_scale of what it says
+    # A window is rescaled only where its chi2 exceeds this quantile for its degrees of freedom:
+    # 4 oracle people x 30 s re-solved in most scenes without it (graph 1.3 -> 2.4 s) for chance
+    # excursions of a few percent above 1.
+    significance: float = 0.99
 
     def __post_init__(self) -> None:
-        if self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1:
-            raise ValueError("prior_check needs rounds >= 0, window_s > 0 and max_scale >= 1")
+        if self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1 or not 0 < self.significance < 1:
+            raise ValueError("prior_check needs rounds >= 0, window_s > 0, max_scale >= 1 and significance in (0, 1)")
 
 
 @dataclass(frozen=True)
@@ -72,8 +76,10 @@ class SolverConfig:
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
     # Each root's height above one shared floor, from its prior's pose (factors/floor.py), Huber
     # beyond 1.345 sigma; 0 switches the floor off. An inertial prior's vertical drift is what
-    # horizontal ranges see worst.
-    floor_sigma: float = 0.05
+    # horizontal ranges see worst. Chosen on development seeds only (procedural 30001-30010,
+    # network prior: rel_rmse 9.54 / 8.25 / 8.02 cm at 0.05 / 0.1 / 0.2; pairs of real training
+    # clips, seeds 30001-30003: 16.6 / 16.5 / 16.4 cm).
+    floor_sigma: float = 0.1
     drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and

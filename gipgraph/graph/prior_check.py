@@ -7,13 +7,13 @@ tell how far off each person's prior was in each window of `window_s`: with chi2
 squared whitened residual per degree of freedom of that person's offset priors (or
 displacement priors) in the window, the window's sigmas are scaled by
 
-    scale = clip(sqrt(chi2), 1, max_scale)
+    scale = clip(sqrt(chi2), 1, max_scale)    where chi2 fails a chi-square test at `significance`
 
 (variance component estimation, one component per person, window and prior kind), and the
-problem is solved again with the scaled sigmas, `rounds` times. Honest sigmas give chi2 <= 1
-(residuals at the solution are smaller than the errors), so a right prior keeps its weight;
-only a prior the ranges contradict loses it. Scales never go below 1: the check only ever
-trusts a prior less than it says.
+problem is solved again with the scaled sigmas, up to `rounds` times. Honest sigmas give chi2
+near or below 1 (residuals at the solution are smaller than the errors) and pass the test, so a
+right prior keeps its weight and costs no re-solve; only a prior the ranges contradict loses it.
+Scales never go below 1: the check only ever trusts a prior less than it says.
 """
 
 from __future__ import annotations
@@ -30,16 +30,22 @@ def _points(values: gtsam.Values, key_list: list[int]) -> np.ndarray:
     return np.array([values.atPoint3(k) for k in key_list]).reshape(-1, 3)
 
 
-def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windows: int, max_scale: float) -> np.ndarray:
-    """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale); windows without factors: 1."""
+def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windows: int, max_scale: float,
+                  significance: float) -> np.ndarray:
+    """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale) where that chi2 exceeds its
+    `significance` quantile for the window's degrees of freedom (a prior as good as it says
+    passes this test in all but 1 - significance of its windows), else 1."""
+    from scipy.stats import chi2 as chi2_dist
+
     num = np.bincount(window, weights=chi2, minlength=n_windows)
     den = np.bincount(window, weights=dof, minlength=n_windows)
     ratio = np.where(den > 0, num / np.maximum(den, 1e-12), 1.0)
-    return np.clip(np.sqrt(ratio), 1.0, max_scale)
+    limit = np.where(den > 0, chi2_dist.ppf(significance, np.maximum(den, 1.0)) / np.maximum(den, 1.0), np.inf)
+    return np.where(ratio > limit, np.clip(np.sqrt(ratio), 1.0, max_scale), 1.0)
 
 
 def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, window_s: float,
-                 max_scale: float) -> list[tuple[np.ndarray, np.ndarray]]:
+                 max_scale: float, significance: float = 0.99) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per person: (offset scale (K,), displacement scale (K,)) at each keyframe, from the
     residuals of that person's prior factors at `result`.
 
@@ -61,10 +67,10 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, window_s:
         off = prior.sensor_offsets[f[mine[:, 1]], mine[:, 2]]  # (m, 3)
         sig = prior.offset_sigma[f[mine[:, 1]], mine[:, 2]]  # (m,)
         chi_off = np.sum((sens - roots[mine[:, 1]] - off) ** 2, axis=1) / sig**2
-        off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, max_scale)
+        off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, max_scale, significance)
         disp, dsig = motion_sigmas(prior, f)
         chi_disp = np.sum((np.diff(roots, axis=0) - disp) ** 2, axis=1) / dsig**2
-        disp_scale = _window_scale(chi_disp, np.full(len(disp), 3.0), window[1:], n_w, max_scale)
+        disp_scale = _window_scale(chi_disp, np.full(len(disp), 3.0), window[1:], n_w, max_scale, significance)
         out.append((off_scale[window], disp_scale[window]))
     return out
 

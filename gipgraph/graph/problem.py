@@ -251,7 +251,6 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     needed = _sensor_points(rows)
     _add_offsets(graph, priors, kf, needed, scales)
     _add_motion(graph, priors, kf, roots0, cfg, scales=scales)
-    _add_floor(graph, priors, kf, cfg)
     if cfg.floor_sigma > 0:
         floor0 = initial_floor(priors, kf, roots0)
         graph.add(floor_anchor(keys.floor(), floor0))
@@ -274,6 +273,10 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     base.push_back(graph)
     between_rows = (rows[between], dists[between], counts[between])
     robust += _add_ranges(graph, *between_rows, cfg)
+    # The floor joins after the convex (Huber) stage, which solves `base` plus thinned ranges: a
+    # start metres off escapes through the vertical, which the floor would close (a 4-person
+    # scene from real clips ended 6 m off with the floor in that stage, 0.3 m without it).
+    _add_floor(graph, priors, kf, cfg)
     return Problem(graph, initial, kf, robust, int(use.sum()), base, base_ranges, between_rows, needed)
 
 
