@@ -17,10 +17,12 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from factors.noise import HUBER_K
+
 FREE = 1e3  # m: the sigma of an axis a factor says nothing about
 
 
-def floor_noise(sigma: float, huber_k: float = 1.345) -> gtsam.noiseModel.Base:
+def floor_noise(sigma: float, huber_k: float = HUBER_K) -> gtsam.noiseModel.Base:
     base = gtsam.noiseModel.Diagonal.Sigmas(np.array([FREE, FREE, float(sigma)]))
     return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(float(huber_k)), base)
 

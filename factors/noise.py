@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import gtsam
 
+HUBER_K = 1.345  # Huber's threshold in sigmas: 95 % efficiency on Gaussian residuals
+
 M_ESTIMATORS = {
     "huber": gtsam.noiseModel.mEstimator.Huber.Create,
     "cauchy": gtsam.noiseModel.mEstimator.Cauchy.Create,

@@ -139,3 +139,9 @@ def test_simulate_places_each_motion(tmp_path, body, capsys):
     assert "--place: given 1 times for 2 --motion files" in capsys.readouterr().err
     assert main(args + ["--place", "0,0,0", "--place", "1,x,3"]) == 2
     assert "'1,x,3' is not X,Y,YAW_DEG" in capsys.readouterr().err
+
+
+def test_simulate_a_full_repertoire_scene(tmp_path, capsys):
+    out = tmp_path / "full.h5"
+    assert main(["simulate", "--scene", "2", "--duration", "3", "--seed", "30001", "--repertoire", "full", "-o", str(out)]) == 0
+    assert out.is_file() and "full.h5" in capsys.readouterr().out

@@ -31,7 +31,7 @@ def parse_placements(places: list[str], n_motions: int) -> list[tuple[float, flo
 
 
 def simulate(motions: list[str], scene_people: int, duration: float, noise: str, seed: int,
-             out: str, room: float, places: list[str] | None = None) -> str:
+             out: str, room: float, places: list[str] | None = None, repertoire: str = "locomotion") -> str:
     from gipgraph.body import load_body_model
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene, load_amass
@@ -49,7 +49,7 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
             source = [place(m, x, y, yaw, body.rest_joints(m.betas)[0])
                       for m, (x, y, yaw) in zip(source, parse_placements(places, len(source)))]
     else:
-        source = generate_scene(scene_people, duration, seed, room_m=room)
+        source = generate_scene(scene_people, duration, seed, room_m=room, repertoire=repertoire)
     session, rows = simulate_session(source, model, seed)
     write_session(session, out)
     owner = session.columns().owner

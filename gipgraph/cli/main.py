@@ -24,6 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--scene", type=int, default=2, help="people in a procedural scene (when no --motion)")
     s.add_argument("--duration", type=float, default=30.0, help="seconds of procedural motion")
     s.add_argument("--room", type=float, default=10.0, help="side of the procedural room, metres")
+    s.add_argument("--repertoire", default="locomotion", choices=["locomotion", "full"],
+                   help="procedural motion: locomotion (walk, talk, meet; default) or full (whole-body activities too)")
     s.add_argument("--noise", default="gipdb", help="clean | gipdb | FILE.toml")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("-o", "--output", required=True)
@@ -100,7 +102,7 @@ def _run(args: argparse.Namespace) -> str:
     configure_torch()
     if args.command == "simulate":
         return commands.simulate(args.motion, args.scene, args.duration, args.noise, args.seed,
-                                 args.output, args.room, args.place)
+                                 args.output, args.room, args.place, args.repertoire)
     if args.command == "solve":
         return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
                                    args.config, args.seed, covariance=not args.no_cov, weights=args.weights,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from factors.noise import HUBER_K
 from gipgraph.config import load_toml
 
 DEFAULT_PATH = Path(__file__).resolve().parents[2] / "configs" / "solver.toml"
@@ -15,7 +16,7 @@ KERNELS = ("none", "huber", "cauchy", "geman_mcclure", "tukey")
 class RangeNoiseConfig:
     sigma: float = 0.1  # m
     kernel: str = "huber"
-    k: float = 1.345  # kernel parameter, in sigmas
+    k: float = HUBER_K  # kernel parameter, in sigmas
 
     def __post_init__(self) -> None:
         if self.kernel not in KERNELS:
@@ -69,7 +70,7 @@ class SolverConfig:
     # 3 seeds): auto took 4 people x 30 s from 1.89 to 1.29 s and 6 people from 4.41 to 2.76 s, but
     # mean rel_rmse rose 5.71 -> 6.20 and 4.71 -> 5.38 cm; the default keeps every pair.
     between_stride: int = 1
-    same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", 1.345))
+    same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", HUBER_K))
     between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "geman_mcclure", 1.0))
     anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
     accel_sigma: float = 0.05  # m, second difference of roots between keyframes

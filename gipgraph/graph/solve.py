@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
+from factors.noise import HUBER_K
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
@@ -84,7 +85,7 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, in
         # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
         # the drift. A Huber solve first pulls every range in (on every convex_thin-th
         # between-person factor); the robust one then starts where the ranges agree, on all of them.
-        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=1.345),
+        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=HUBER_K),
                                      relative_error_tol=cfg.convex_tol)
         result, first = optimise(reweighted(problem, convex, problem.initial, cfg.convex_thin), convex)
         problem = dataclasses.replace(problem, initial=result)

@@ -24,6 +24,7 @@ from typing import Sequence
 import gtsam
 import numpy as np
 
+from factors.noise import HUBER_K
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import UnplacedPersonError
@@ -102,7 +103,7 @@ class GroupTracker:
         # `online_kernel` replaces the between-person kernel (Huber: 6.5 cm rel_rmse where
         # Geman-McClure gave 7.7, 4 people x 30 s).
         kernel = cfg.online_kernel
-        k = 1.345 if kernel == "huber" else cfg.between.k
+        k = HUBER_K if kernel == "huber" else cfg.between.k
         self.cfg = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel=kernel, k=k))
         self.anchors = np.zeros((0, 3)) if anchors is None else np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
         self.streams = [_Stream(i) for i in self.ids]
