@@ -33,3 +33,12 @@ def test_real_motion_study_reports_every_clip_and_pair(clip_dir):
     (name, net, oracle, online), = scenes  # two validation clips: one pair, no group scene
     assert "+" in name and online == (None, None)
     assert oracle[0] < 30 and np.isfinite(net[0])
+
+
+def test_overconfident_study_compares_both_sigmas_with_and_without_the_check():
+    from gipgraph.studies import overconfident_study
+
+    rows = overconfident_study([20001], duration=8.0)
+    assert [(r[0], r[1]) for r in rows] == [("original (1x)", "on"), ("original (1x)", "off"),
+                                            ("honest (3x)", "on"), ("honest (3x)", "off")]
+    assert all(0 < r[2][0] < 100 and r[2][1] == 0.0 for r in rows)  # one seed: no spread
