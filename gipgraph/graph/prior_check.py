@@ -18,8 +18,6 @@ Scales never go below 1: the check only ever trusts a prior less than it says.
 
 from __future__ import annotations
 
-import dataclasses
-
 import gtsam
 import numpy as np
 
@@ -55,7 +53,7 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, window_s:
     kf = problem.keyframes
     n_k = len(kf.t)
     dt = (kf.t[1] - kf.t[0]) if n_k > 1 else 1.0
-    window = np.minimum((np.arange(n_k) * dt / window_s).astype(np.int64), 10**9)
+    window = (np.arange(n_k) * dt / window_s).astype(np.int64)
     n_w = int(window.max()) + 1
     needed = problem.sensor_points  # (M, 3) person, keyframe, sensor
     out = []
@@ -74,13 +72,3 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, window_s:
         out.append((off_scale[window], disp_scale[window]))
     return out
 
-
-def scaled_priors(priors, kf, scales: list[tuple[np.ndarray, np.ndarray]]) -> list:
-    """Copies of the priors with their offset and displacement sigmas scaled, each frame by the
-    scale of its nearest keyframe."""
-    out = []
-    for p, (prior, (off_s, disp_s)) in enumerate(zip(priors, scales)):
-        nearest = np.clip(np.rint(np.interp(prior.t, kf.t, np.arange(len(kf.t)))).astype(np.int64), 0, len(kf.t) - 1)
-        out.append(dataclasses.replace(prior, offset_sigma=prior.offset_sigma * off_s[nearest][:, None],
-                                       disp_sigma=prior.disp_sigma * disp_s[nearest]))
-    return out

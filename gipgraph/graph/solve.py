@@ -104,8 +104,8 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     build_s = time.perf_counter() - t
     result, iterations, convex = _robust_solve(problem, cfg)
     check = cfg.prior_check
+    terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
     for _ in range(check.rounds):
-        terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
         # Residuals where the ranges all pull (the convex stage): at the robust solution a wrong
         # prior has already rejected the ranges that contradict it, and looks right.
         scales = prior_scales(priors, problem, convex, terms, check.window_s, check.max_scale, check.significance)
