@@ -21,15 +21,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from gipgraph.motion.procedural import Behaviour, _euler, _smooth_weight
 from gipgraph.rotations import aa_to_matrix, matrix_to_aa
 
-# Behaviour ids (procedural.Behaviour): kept as ints here to avoid an import cycle.
-CROUCH, BEND, KICK, PUNCH, DANCE, SPIN, JUMP, FLOOR, SPRINT = range(10, 19)
-
-
-def _ramp(mask: np.ndarray, fps: float, ramp_s: float) -> np.ndarray:
-    n = max(1, int(ramp_s * fps))
-    return np.clip(np.convolve(mask.astype(float), np.ones(n) / n, mode="same"), 0.0, 1.0)
+CROUCH, BEND, KICK, PUNCH, DANCE, SPIN, JUMP, FLOOR, SPRINT = (
+    Behaviour.CROUCH, Behaviour.BEND, Behaviour.KICK, Behaviour.PUNCH, Behaviour.DANCE, Behaviour.SPIN,
+    Behaviour.JUMP, Behaviour.FLOOR, Behaviour.SPRINT)
 
 
 def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -59,12 +56,6 @@ def _pulses(mask: np.ndarray, fps: float, rng: np.random.Generator, dur: tuple, 
     return out * mask
 
 
-def _euler(x, y, z, n: int) -> np.ndarray:
-    from gipgraph.motion.procedural import _euler as euler
-
-    return euler(x, y, z, n)
-
-
 def _blend(pose: np.ndarray, joint: int, target: np.ndarray, w: np.ndarray) -> None:
     """pose[:, joint] moved towards target (T, 3) axis-angle by weight w (T,)."""
     pose[:, joint] = (1 - w[:, None]) * pose[:, joint] + w[:, None] * target
@@ -77,7 +68,7 @@ def add_activities(pose: np.ndarray, beh: np.ndarray, speed: np.ndarray, fps: fl
     n = len(pose)
     t = np.arange(n) / fps
     zero = np.zeros(n)
-    w = {b: _ramp(beh == b, fps, 1.5 if b == FLOOR else 0.5) for b in range(CROUCH, SPRINT + 1)}
+    w = {b: _smooth_weight(beh == b, fps, 1.5 if b == FLOOR else 0.5) for b in range(CROUCH, SPRINT + 1)}
 
     # CROUCH: squat (both legs) or kneel (one shin on the floor), depth per segment.
     depth = _per_segment(beh == CROUCH, lambda: rng.uniform(0.3, 1.0))
