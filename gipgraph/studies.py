@@ -117,7 +117,8 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     from gipgraph.body import load_body_model
     from gipgraph.net.data import person_features
     from gipgraph.net.features import targets
-    from gipgraph.net.infer import context_window, estimate, load_estimator, mean_pose_priors, network_priors
+    from gipgraph.net.infer import (context_window, estimate, load_estimator, mean_pose_priors, mirror_averaged,
+                                    network_priors)
     from gipgraph.rotations import aa_to_matrix
 
     body, cfg = load_body_model(), load_solver_config()
@@ -142,7 +143,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
                 add(f"{name}.{k}", m[k])
         for k, person in enumerate(session.people):
             x, ori = person_features(person, session.own_ranges(k))
-            out = {key: v[0] for key, v in estimate(model, ck, x[None], context_window(ck)).items()}
+            out = {key: v[0] for key, v in estimate(model, x[None], context_window(ck), mirror_averaged(ck)).items()}
             st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
             y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)
             add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))

@@ -91,10 +91,10 @@ def mirror_averaged(ck: dict) -> bool:
     return bool((ck.get("train_config") or {}).get("mirror_tta", False))
 
 
-def estimate(model, ck: dict, x: np.ndarray, window: int | None = None) -> dict[str, np.ndarray]:
-    """The checkpoint's outputs for x (P, N, 96): `predict`, or its mirror average where the
-    checkpoint asks for it (`mirror_averaged`)."""
-    if mirror_averaged(ck):
+def estimate(model, x: np.ndarray, window: int | None = None, mirror: bool = False) -> dict[str, np.ndarray]:
+    """Outputs for x (P, N, 96): `predict`, or with `mirror` (a checkpoint's `mirror_averaged`)
+    the average over x and its mirror image (net/mirror.py)."""
+    if mirror:
         from gipgraph.net.mirror import predict_mirrored
 
         return predict_mirrored(model, x, window)
@@ -176,7 +176,7 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
     n = max(len(x) for x in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
     batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x in feats])
-    out = estimate(model, ck, batch, context_window(ck))
+    out = estimate(model, batch, context_window(ck), mirror_averaged(ck))
     priors = []
     for k, (person, stream, x) in enumerate(zip(session.people, streams, feats)):
         own = _to_clock({key: v[k, :len(x)] for key, v in out.items()}, stream.t, person.t)

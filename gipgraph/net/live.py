@@ -19,7 +19,7 @@ import numpy as np
 
 from gipgraph.constants import WORKING_FPS
 from gipgraph.net.features import dense_distances, inputs
-from gipgraph.net.infer import context_window, estimate, load_estimator, to_prior
+from gipgraph.net.infer import context_window, estimate, load_estimator, mirror_averaged, to_prior
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
@@ -43,6 +43,7 @@ class LivePriors:
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
+        self.mirror = mirror_averaged(self.ck)
         if not 0 < hop <= self.window // 2:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
         self.hop, self.body = hop, body
@@ -112,7 +113,7 @@ class LivePriors:
             spans.append((lo, hi))
         width = max(x.shape[0] for x, _ in feats)
         batch = np.stack([np.pad(x, ((0, width - len(x)), (0, 0))) for x, _ in feats])
-        raw = estimate(self.model, self.ck, batch)
+        raw = estimate(self.model, batch, mirror=self.mirror)
         emitted = []
         for k, (p, (x, ori), (lo, hi)) in enumerate(zip(self.people, feats, spans)):
             n = len(x)

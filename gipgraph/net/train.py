@@ -65,7 +65,7 @@ def sigma_scales(model, seqs, window: int | None, mirror: bool = False) -> dict[
     model.eval()
     sums = {"off": [0.0, 0], "vel": [0.0, 0]}
     for s in seqs:
-        out = estimate(model, {"train_config": {"mirror_tta": mirror}}, s.x[None], window)
+        out = estimate(model, s.x[None], window, mirror)
         for k in sums:
             z2 = (out[k][0] - s.y[k]) ** 2 / np.exp(out[f"{k}_logvar"][0])
             sums[k][0] += float(z2.sum())
