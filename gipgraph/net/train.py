@@ -74,19 +74,20 @@ def sigma_scales(model, seqs, window: int | None, mirror: bool = False) -> dict[
     return {k: float(np.sqrt(total / max(count, 1))) for k, (total, count) in sums.items()}
 
 
-def training_data(cfg: TrainConfig, body) -> tuple[list, list, list]:
+def training_data(cfg: TrainConfig, body, amass: str | None = None) -> tuple[list, list, list]:
     """(train, validation, real validation) sequences of a run.
 
     Train: procedural scenes of `cfg.repertoire` plus augmented copies of the training clips,
-    sensors mounted at random (`cfg.mount`).
+    sensors mounted at random (`cfg.mount`); or, with `amass`, that folder's files instead.
     Validation (the curve, and the sigma temperature): procedural scenes of other seeds plus
     other augmented copies of the training clips. Real validation: the VALIDATION_CLIPS as
     recorded, for the reported curve only (nothing is selected or calibrated on it).
     """
     from gipgraph.motion.clips import split_clips
-    from gipgraph.net.data import clip_sequences, procedural_sequences, sequences_from_motions
+    from gipgraph.net.data import amass_sequences, clip_sequences, procedural_sequences, sequences_from_motions
 
-    train = procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body, cfg.repertoire, cfg.mount)
+    train = amass_sequences(amass, cfg.seed, body) if amass else \
+        procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body, cfg.repertoire, cfg.mount)
     val = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, body, cfg.repertoire, cfg.mount)
     real_val: list = []
     if cfg.clips:
@@ -94,7 +95,8 @@ def training_data(cfg: TrainConfig, body) -> tuple[list, list, list]:
         from gipgraph.motion.augment import extend_to
 
         fit, held = split_clips(cfg.clips)
-        train += clip_sequences(fit, cfg.clip_variants, cfg.seed, body, cfg.mount)
+        if not amass:
+            train += clip_sequences(fit, cfg.clip_variants, cfg.seed, body, cfg.mount)
         val += clip_sequences(fit, 1, cfg.seed + 10_000, body, cfg.mount)
         for i, f in enumerate(held):
             m = load_amass(f)
@@ -141,15 +143,12 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
 
     from gipgraph.body import load_body_model
     from gipgraph.io.atomic import atomic_path
-    from gipgraph.net.data import amass_sequences
     from gipgraph.net.model import NetConfig, PoseEstimator, loss_terms
 
     torch.manual_seed(cfg.seed)
     body = load_body_model()
     t0 = time.perf_counter()
-    train_seqs, val_seqs, real_val = training_data(cfg, body)
-    if amass:
-        train_seqs = amass_sequences(amass, cfg.seed, body)
+    train_seqs, val_seqs, real_val = training_data(cfg, body, amass)
     data_s = time.perf_counter() - t0
     net_cfg = net_cfg or NetConfig()
     model = PoseEstimator(net_cfg)
