@@ -28,6 +28,17 @@ class Track:
     betas: np.ndarray = field(default_factory=lambda: np.zeros(10))
 
 
+def tracks(people) -> dict[str, "Track"]:
+    """Estimates as tracks by person id: anything with id, t, pose, trans (a result's people, priors)."""
+    return {p.id: Track(p.t, p.pose, p.trans) for p in people}
+
+
+def truth_tracks(session) -> dict[str, "Track"]:
+    """The ground truth of every person of a session that has one, by person id."""
+    return {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people
+            if p.truth is not None}
+
+
 def pose_errors(pose_p: np.ndarray, pose_t: np.ndarray, betas: np.ndarray, body, fps: float) -> dict[str, float]:
     """SIP/angle (deg), joint/vertex (cm), jitter (km/s^3), as PIP's evaluator computes them.
 

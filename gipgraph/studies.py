@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.graph.config import load_solver_config
-from gipgraph.metrics import Track, evaluate, mean_of
+from gipgraph.metrics import evaluate, mean_of, tracks, truth_tracks
 from gipgraph.pipeline import Method, make_priors, solve
 from gipgraph.priors import PriorNoise
 
@@ -23,12 +23,16 @@ def _metrics(session, method: Method, body, cfg) -> dict:
     pair12_cm, person 2's rel_rmse against person 1."""
     priors = make_priors(session, "oracle", 0, body, "<study>")
     report = solve(session, priors, method, cfg, covariance=False)
-    pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
-    truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
-    out = evaluate(pred, truth, body, 60.0, with_pose=False)
+    out = evaluate(tracks(report.result.people), truth_tracks(session), body, 60.0, with_pose=False)
     return {"rel_rmse_cm": out["mean"]["rel_rmse_cm"], "dist_err_cm": mean_of(out["mean"]["dist_err_cm"].values()),
             "dist_by_s": out["mean"]["dist_err_cm"],
             "pair12_cm": out["people"][session.people[1].id]["rel_rmse_cm"], "graph_s": report.stats.get("graph_s")}
+
+
+def _rel_rmse_cm(session, priors, method: Method, cfg, body) -> float:
+    """The mean rel_rmse (cm) of one solve of the session with these priors."""
+    report = solve(session, priors, method, cfg, covariance=False)
+    return evaluate(tracks(report.result.people), truth_tracks(session), body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"]
 
 
 def _sessions(n_people: int, duration: float, seed: int, noises: list[str], body, room_m: float):
@@ -131,14 +135,13 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
 
     for seed in seeds:
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
-        truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
+        truth = truth_tracks(session)
         model.eval()  # drops the cached S4 kernels: each timing includes computing them
         t = time.perf_counter()
         net = network_priors(session, body, weights)
         add("network_s", time.perf_counter() - t)
         for name, priors in (("network", net), ("mean", mean_pose_priors(session, body, weights))):
-            pred = {p.id: Track(p.t, p.pose, p.trans) for p in priors}
-            m = evaluate(pred, truth, body, 60.0)["mean"]
+            m = evaluate(tracks(priors), truth, body, 60.0)["mean"]
             for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
                 add(f"{name}.{k}", m[k])
         for k, person in enumerate(session.people):
@@ -151,8 +154,8 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
         for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body, "<study>"))):
             for method in (Method.GRAPH, Method.ISAM2, Method.LBFGS):
                 report = solve(session, priors, method, cfg, covariance=False)
-                pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
-                add(f"{prior_name}.{method.value}.rel_rmse_cm", evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+                add(f"{prior_name}.{method.value}.rel_rmse_cm",
+                    evaluate(tracks(report.result.people), truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
                 if method == Method.ISAM2:
                     add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(report.stats["online_trans"], session))
     return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else _mean_std(v)) for k, v in acc.items()}
@@ -168,8 +171,8 @@ def prior_calibration(prior, person, body) -> dict[str, float]:
     st = body.forward_np(tr.pose[idx].astype(np.float64), trans, tr.betas.astype(np.float64), mesh=False)
     off_err = prior.sensor_offsets - (st.sensors - trans[:, None])  # (N, 6, 3)
     disp_err = np.diff(prior.trans, axis=0) - np.diff(trans, axis=0)  # (N-1, 3)
-    return {"off_1sigma": float(np.mean(np.abs(off_err) <= prior.offset_sigma[:, :, None])),
-            "vel_1sigma": float(np.mean(np.abs(disp_err) <= prior.disp_sigma[1:, None]))}
+    return {"off_1sigma": _calibration(off_err, prior.offset_sigma[:, :, None])[0],
+            "vel_1sigma": _calibration(disp_err, prior.disp_sigma[1:, None])[0]}
 
 
 def _mean_std(values) -> tuple[float | None, float | None]:
@@ -221,10 +224,8 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
         for seed in seeds:
             session, _ = simulate_session([motion], model, seed, body=body)
             prior = make_priors(session, "network", seed, body, "<study>", weights)[0]
-            p = session.people[0]
-            m = evaluate({p.id: Track(prior.t, prior.pose, prior.trans)},
-                         {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas)}, body, 60.0)["mean"]
-            runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, p, body)})
+            m = evaluate(tracks([prior]), truth_tracks(session), body, 60.0)["mean"]
+            runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, session.people[0], body)})
         split = "validation" if f.stem in VALIDATION_CLIPS else "train"
         clip_rows.append([f.stem, split] + [_mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])
     clips = {f.stem: extend_to(load_amass(f), int(pair_s * 60)) for f in val}
@@ -232,13 +233,8 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     def scene_rel(names, places, seed, runs):
         motions = [place(clips[n], x, y, yaw, body.rest_joints(clips[n].betas)[0]) for n, (x, y, yaw) in zip(names, places)]
         session, _ = simulate_session(motions, model, seed, body=body)
-        truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
-        out = []
-        for kind, method in runs:
-            report = solve(session, make_priors(session, kind, seed, body, "<study>", weights), method, cfg, covariance=False)
-            pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
-            out.append(evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
-        return out
+        return [_rel_rmse_cm(session, make_priors(session, kind, seed, body, "<study>", weights), method, cfg, body)
+                for kind, method in runs]
 
     pair_rows = []
     runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH)]
@@ -270,13 +266,9 @@ def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float =
     rel: dict[tuple[str, str], list] = {}
     for seed in seeds:
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
-        truth = {p.id: Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas) for p in session.people}
         honest = oracle_priors(session, noisy, seed, body)
         claimed = [dataclasses.replace(p, disp_sigma=p.disp_sigma / drift) for p in honest]
         for sig_name, priors in (("original (1x)", claimed), (f"honest ({drift:g}x)", honest)):
             for check_name, c in (("on", cfg), ("off", off)):
-                report = solve(session, priors, Method.GRAPH, c, covariance=False)
-                pred = {p.id: Track(p.t, p.pose, p.trans) for p in report.result.people}
-                rel.setdefault((sig_name, check_name), []).append(
-                    evaluate(pred, truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+                rel.setdefault((sig_name, check_name), []).append(_rel_rmse_cm(session, priors, Method.GRAPH, c, body))
     return [[s, c, _mean_std(v)] for (s, c), v in rel.items()]

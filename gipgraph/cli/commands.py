@@ -61,27 +61,16 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
                    float(rows.nlos.mean() * 100) if len(rows.t) else None]])
 
 
-def truth_tracks(session) -> dict:
-    from gipgraph.metrics import Track
-
-    tracks = {}
-    for p in session.people:
-        if p.truth is None:
-            continue
-        tracks[p.id] = Track(p.truth.t, p.truth.pose, p.truth.trans, p.truth.betas)
-    return tracks
-
-
 def evaluate_files(result_path: str, truth_path: str, json_path: str | None) -> str:
     from gipgraph.body import load_body_model
     from gipgraph.io.errors import FileFormatError
     from gipgraph.io.result import read_result
     from gipgraph.io.session import read_session
-    from gipgraph.metrics import Track, evaluate
+    from gipgraph.metrics import evaluate, tracks, truth_tracks
 
     result = read_result(result_path)
     truth = truth_tracks(read_session(truth_path))
-    pred = {p.id: Track(p.t, p.pose, p.trans) for p in result.people}
+    pred = tracks(result.people)
     missing = [pid for pid in pred if pid not in truth]
     if missing:
         raise FileFormatError(truth_path, f"/people/{missing[0]}/truth", "missing: cannot evaluate this person")
