@@ -144,8 +144,8 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
             m = evaluate(tracks(priors), truth, body, 60.0)["mean"]
             for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
                 add(f"{name}.{k}", m[k])
-        for k, person in enumerate(session.people):
-            x, ori = person_features(person, session.own_ranges(k))
+        for person, own in zip(session.people, session.own_ranges()):
+            x, ori = person_features(person, own)
             out = {key: v[0] for key, v in estimate(model, x[None], context_window(ck), mirror_averaged(ck)).items()}
             st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
             y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)

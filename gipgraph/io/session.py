@@ -87,11 +87,15 @@ class Session:
                 owner[i], index[i] = ids.index(who), SENSOR_NAMES.index(what)
         return UwbColumns(owner, index)
 
-    def own_ranges(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Person k's same-person ranges: (t, sensor a, sensor b, d (float64))."""
+    def own_ranges(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Every person's same-person ranges, in people order: (t, sensor a, sensor b, d (float64))."""
         oa, ja, ob, jb = self.columns().rows(self.uwb)
-        m = (oa == k) & (ob == k)
-        return self.uwb.t[m], ja[m], jb[m], self.uwb.d[m].astype(np.float64)
+        same = np.flatnonzero((oa == ob) & (oa >= 0))  # one pass over the table, then the short list
+        out = []
+        for k in range(len(self.people)):
+            m = same[oa[same] == k]
+            out.append((self.uwb.t[m], ja[m], jb[m], self.uwb.d[m].astype(np.float64)))
+        return out
 
 
 # --- validation --------------------------------------------------------------------------

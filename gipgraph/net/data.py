@@ -47,8 +47,8 @@ def sequences_from_motions(motions, seed: int, body, mount: bool = False) -> lis
     mounts = [SensorMount.draw(rng, MOUNT_ROT_DEG, MOUNT_OFFSET_M) for _ in motions] if mount else None
     session, _ = simulate_session(motions, noise, seed, body=body, mounts=mounts)
     out = []
-    for k, (m, person) in enumerate(zip(motions, session.people)):
-        x, ori = person_features(person, session.own_ranges(k))
+    for k, (m, person, own) in enumerate(zip(motions, session.people, session.own_ranges())):
+        x, ori = person_features(person, own)
         n = len(person.t)
         st = body.forward_np(m.pose[:n], m.trans[:n], m.betas, mesh=False)
         rots, pts = (st.sensor_rots, st.sensors) if mounts is None else mounted(mounts[k], st.sensor_rots, st.sensors)

@@ -172,7 +172,7 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
 
     model, ck = load_estimator(weights)
     streams = [_at_rate(person, WORKING_FPS) for person in session.people]
-    feats = [person_features(stream, session.own_ranges(k))[0] for k, stream in enumerate(streams)]
+    feats = [person_features(stream, own)[0] for stream, own in zip(streams, session.own_ranges())]
     n = max(len(x) for x in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).
     batch = np.stack([np.pad(x, ((0, n - len(x)), (0, 0))) for x in feats])
@@ -193,8 +193,8 @@ def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPr
 
     _, ck = load_estimator(weights)
     priors = []
-    for k, person in enumerate(session.people):
-        _, ori = person_features(person, session.own_ranges(k))
+    for person, own in zip(session.people, session.own_ranges()):
+        _, ori = person_features(person, own)
         n = len(person.t)
         mean = np.broadcast_to(rot_to_6d(ck["mean_pose"][1:]).reshape(1, -1), (n, 138))
         pose = matrix_to_aa(np.concatenate([ori[:, 5][:, None], _local_rotations(mean)], axis=1))

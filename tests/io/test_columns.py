@@ -69,8 +69,8 @@ def test_columns_are_resolved_by_name(sessions):
 
 def test_a_permuted_table_gives_the_same_ranges(sessions):
     base, shuffled = sessions
-    for k in range(len(base.people)):
-        a, b = base.own_ranges(k), shuffled.own_ranges(k)
+    assert len(base.own_ranges()) == len(shuffled.own_ranges()) == len(base.people)
+    for a, b in zip(base.own_ranges(), shuffled.own_ranges()):
         key = lambda r: np.lexsort((r[3], r[2], r[1], r[0]))  # noqa: E731
         for x, y in zip((v[key(a)] for v in a), (v[key(b)] for v in b)):
             np.testing.assert_array_equal(x, y)
