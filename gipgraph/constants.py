@@ -31,7 +31,7 @@ IGNORED_JOINTS: tuple[int, ...] = (0, 7, 8, 10, 11, 20, 21, 22, 23)
 ANCHOR = -1  # a fixed anchor
 UNTRACKED = -2  # a person outside the tracked ids
 
-# Seeds. Training scenes use seed * 100_003 + s (s < train_scenes; the shipped network: 0..39)
+# Seeds. Training scenes use seed * 100_003 + s (s < train_scenes; the shipped network: 0..59)
 # and validation (seed + 10_000) * 100_003 + s; evaluation (studies, the demo, README tables)
 # uses EVALUATION_SEEDS, disjoint from both for any training seed below 199_000.
 EVALUATION_SEEDS: tuple[int, ...] = tuple(range(20_001, 20_011))
