@@ -17,7 +17,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from factors.noise import HUBER_K
+from .noise import HUBER_K
 
 FREE = 1e3  # m: the sigma of an axis a factor says nothing about
 

@@ -1,17 +1,19 @@
 """Typed configuration: frozen dataclasses filled from TOML, with unknown keys and wrong types rejected.
 
 `from_dict(cls, data, where)` builds any dataclass (nested ones too) and names the offending key
-as `where.key`; `load_toml(cls, path)` does it for a file; `to_toml(obj)` writes the resolved
+as `where.key`; `load_toml(cls, path, overrides)` does it for a file plus `--set section.key=value`
+overrides (validated the same way, errors naming the `--set`); `to_toml(obj)` writes the resolved
 config back as TOML text (stored in every result file).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 import typing
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Sequence, TypeVar
 
 T = TypeVar("T")
 
@@ -62,16 +64,45 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
         raise ConfigError(f"{where}: {exc}") from None
 
 
-def load_toml(cls: type[T], path: str | Path) -> T:
-    """Read a TOML file into dataclass `cls`; errors name the file and key."""
-    path = Path(path)
+def with_overrides(data: dict, overrides: Sequence[str]) -> dict:
+    """A copy of `data` with each `section.key=value` applied; the value is read as TOML (a
+    number, true/false, a quoted string, a list) and a bare word as a string."""
+    out = copy.deepcopy(data)
+    for text in overrides:
+        key, sep, raw = text.partition("=")
+        path = key.strip().split(".")
+        if not sep or not all(path):
+            raise ConfigError(f"--set {text!r}: expected section.key=value")
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        node = out
+        for part in path[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {text!r}: {part} is a value, not a section")
+        node[path[-1]] = value
+    return out
+
+
+def load_toml(cls: type[T], path, overrides: Sequence[str] = ()) -> T:
+    """Read a TOML file (a path, or a shipped preset's Traversable) into dataclass `cls`, then
+    apply `--set` overrides; errors name the file and key, or the override."""
+    path = path if hasattr(path, "read_text") else Path(path)
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    return from_dict(cls, data, where=str(path))
+    base = from_dict(cls, data, where=str(path))
+    if not overrides:
+        return base
+    try:
+        return from_dict(cls, with_overrides(data, overrides), where="--set")
+    except ConfigError as exc:
+        raise ConfigError(str(exc).replace("--set.", "--set ", 1)) from None
 
 
 def _toml_value(v: Any) -> str:

@@ -1,10 +1,15 @@
-"""Session -> priors -> fusion method -> result: the job behind `gipgraph solve`."""
+"""Session -> priors -> fusion method -> result: the job behind `gipgraph solve`.
+
+`solve_session` is the one entry point (CLI, batch, notebooks): it returns a complete `Result`,
+ready for `write_result`. `evaluate_result` scores a result against a session's truth.
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 
 import numpy as np
 
@@ -51,6 +56,78 @@ def make_priors(session, kind: str, seed: int, body, source: object, weights: st
     except FileFormatError as exc:
         raise FileFormatError(source, exc.field, exc.problem) from None
     raise FileFormatError(source, "--prior", f"{kind!r}: expected oracle, network or mean")
+
+
+def solve_session(session, people: int | None = None, prior: str = "network", method: str = "graph",
+                  config=None, *, seed: int = 0, covariance: bool = True, weights: str | None = None,
+                  live: bool = False, body=None) -> Result:
+    """Solve one recording: a `Session` or the path of a session file -> a complete `Result`.
+
+    people: track the first N people (default all). prior: "network" (the shipped or `weights`
+    checkpoint), "oracle" (truth + prior noise, seeded by `seed`; studies only) or "mean".
+    method: "graph" (batch), "isam2" (the online tracker replayed; `live=True` runs the network
+    live too), "lbfgs" (the paper's) or "none" (priors at the true start). config: a
+    SolverConfig, a solver TOML path, or None for configs/solver.toml. `result.timings` holds
+    total_s, network_s, graph_s and the method's numeric statistics (ranges_used, outliers, ...).
+    Errors in the input raise FileFormatError naming the file (or "<session>") and field.
+    """
+    from gipgraph.body import load_body_model
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.io.result import file_sha256
+    from gipgraph.io.session import read_session
+    from gipgraph.runtime import progress
+
+    t0 = time.perf_counter()
+    source = str(session) if isinstance(session, (str, Path)) else "<session>"
+    sha = ""
+    if isinstance(session, (str, Path)):
+        path, session = session, read_session(session)
+        sha = file_sha256(path)
+    if live and (Method(method) != Method.ISAM2 or prior != "network"):
+        raise ValueError("live=True needs method='isam2' and prior='network'")
+    cfg = config if isinstance(config, SolverConfig) else load_solver_config(config)
+    body = body or load_body_model()
+    session = select_people(session, people, source)
+    steps = progress(total=2, desc="solve", unit="step")
+    t1 = time.perf_counter()
+    if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
+        priors, rep = solve_live(session, body, cfg, weights, covariance, source)
+        network_s = rep.stats["network_s"]
+        steps.update(1)
+    else:
+        priors = make_priors(session, prior, seed, body, source, weights)
+        network_s = time.perf_counter() - t1
+        steps.update(1)
+        rep = solve(session, priors, Method(method), cfg, source, covariance=covariance)
+    steps.update(1)
+    steps.close()
+    result = rep.result
+    result.prior, result.session_sha256 = prior, sha
+    numeric = {k: v for k, v in rep.stats.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    result.timings = {**numeric, "total_s": time.perf_counter() - t0, "network_s": network_s,
+                      "graph_s": rep.stats.get("graph_s", 0.0)}
+    return result
+
+
+def evaluate_result(result, truth, body=None, with_pose: bool = True) -> dict:
+    """Metrics of a result (a `Result` or a result file's path) against the truth of a session
+    (a `Session` or its path), as `gipgraph eval --json` writes them (shared/FORMATS.md)."""
+    from gipgraph.body import load_body_model
+    from gipgraph.constants import WORKING_FPS
+    from gipgraph.io.result import read_result
+    from gipgraph.io.session import read_session
+    from gipgraph.metrics import evaluate, tracks, truth_tracks
+
+    truth_source = str(truth) if isinstance(truth, (str, Path)) else "<session>"
+    result = read_result(result) if isinstance(result, (str, Path)) else result
+    truth = truth_tracks(read_session(truth) if isinstance(truth, (str, Path)) else truth)
+    pred = tracks(result.people)
+    missing = [pid for pid in pred if pid not in truth]
+    if missing:
+        raise FileFormatError(truth_source, f"/people/{missing[0]}/truth", "missing: cannot evaluate this person")
+    t = result.people[0].t
+    fps = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else WORKING_FPS
+    return evaluate(pred, truth, body or load_body_model(), fps, with_pose)
 
 
 def _anchors(session) -> np.ndarray:

@@ -18,6 +18,10 @@ from gipgraph.geometry import floor_height
 
 @dataclass
 class PersonPrior:
+    """One person's prior over a whole sequence, in the person's own frame (trans starts at 0;
+    orientations in the shared world frame): what the network, the oracle or the mean-pose
+    baseline hands to the graph, with per-frame sigmas."""
+
     id: str
     t: np.ndarray  # (N,) seconds, the person's IMU clock
     pose: np.ndarray  # (N, 24, 3) axis-angle, world root orientation
@@ -55,6 +59,7 @@ class PriorFrame:
 
     @classmethod
     def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
+        """Frame i of a whole-sequence prior."""
         return cls(**{k: (float(v[i]) if np.ndim(v) == 1 else v[i]) for k, v in prior.frame_arrays().items()})
 
 

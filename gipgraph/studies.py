@@ -16,6 +16,7 @@ from gipgraph.graph.config import load_solver_config
 from gipgraph.metrics import evaluate, mean_of, tracks, truth_tracks
 from gipgraph.pipeline import Method, make_priors, solve
 from gipgraph.priors import PriorNoise
+from gipgraph.runtime import progress
 
 
 def _metrics(session, method: Method, body, cfg) -> dict:
@@ -51,7 +52,7 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list],
 
     body, cfg = load_body_model(), load_solver_config()
     acc = {(m, n): [] for m in (Method.GRAPH, Method.LBFGS) for n in ("gipdb", "gipdb_outliers")}
-    for seed in seeds:
+    for seed in progress(seeds, desc="study", unit="seed"):
         for noise, session in zip(("gipdb", "gipdb_outliers"), _sessions(2, duration, seed, ["gipdb", "gipdb_outliers"], body, 10.0)):
             for m in (Method.GRAPH, Method.LBFGS):
                 acc[(m, noise)].append(_metrics(session, m, body, cfg))
@@ -133,7 +134,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     def add(key, value):
         acc.setdefault(key, []).append(value)
 
-    for seed in seeds:
+    for seed in progress(seeds, desc="study", unit="seed"):
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
         truth = truth_tracks(session)
         model.eval()  # drops the cached S4 kernels: each timing includes computing them
@@ -264,7 +265,7 @@ def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float =
                        drift_walk=PriorNoise.drift_walk * drift)
     off = dataclasses.replace(cfg, prior_check=dataclasses.replace(cfg.prior_check, rounds=0))
     rel: dict[tuple[str, str], list] = {}
-    for seed in seeds:
+    for seed in progress(seeds, desc="study", unit="seed"):
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
         honest = oracle_priors(session, noisy, seed, body)
         claimed = [dataclasses.replace(p, disp_sigma=p.disp_sigma / drift) for p in honest]

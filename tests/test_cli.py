@@ -145,3 +145,83 @@ def test_simulate_a_full_repertoire_scene(tmp_path, capsys):
     out = tmp_path / "full.h5"
     assert main(["simulate", "--scene", "2", "--duration", "3", "--seed", "30001", "--repertoire", "full", "-o", str(out)]) == 0
     assert out.is_file() and "full.h5" in capsys.readouterr().out
+
+
+def test_version_help_and_module_entry(capsys):
+    import subprocess
+    import sys
+
+    import gipgraph
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == f"gipgraph {gipgraph.__version__}"
+    with pytest.raises(SystemExit):
+        main(["solve", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: graph)" in text and "session file (.h5), or a folder" in text and "-q, --quiet" in text
+    run = subprocess.run([sys.executable, "-m", "gipgraph", "--version"], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.strip() == f"gipgraph {gipgraph.__version__}"
+
+
+def test_set_overrides_are_validated_and_reach_the_result(tmp_path, session_file, capsys):
+    from gipgraph.io.result import read_result
+
+    res = tmp_path / "r.h5"
+    args = ["solve", str(session_file), "--prior", "oracle", "--no-cov", "-o", str(res)]
+    assert main(args + ["--set", "between.sigma=0.2", "--set", "keyframe_hz=4"]) == 0
+    config = read_result(res).config
+    assert "keyframe_hz = 4.0" in config and "sigma = 0.2" in config
+    for bad, needle in (("between.sigmaa=1", "--set between.sigmaa: unknown key"),
+                        ("keyframe_hz=fast", "--set keyframe_hz: expected a number"), ("nokey", "expected section.key=value")):
+        assert main(args + ["--set", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert needle in err and "\n" not in err
+    sim = tmp_path / "s.h5"
+    assert main(["simulate", "--duration", "3", "--set", "uwb.rate_hz=10", "-o", str(sim)]) == 0
+    assert main(["simulate", "--duration", "3", "--set", "uwb.rate=10", "-o", str(sim)]) == 2
+    assert "--set uwb.rate: unknown key" in capsys.readouterr().err
+
+
+def test_internal_errors_exit_1_in_one_line(tmp_path, session_file, monkeypatch, capsys):
+    import gipgraph.pipeline
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("something inside\nbroke")
+
+    monkeypatch.setattr(gipgraph.pipeline, "solve_session", broken)
+    assert main(["solve", str(session_file), "-o", str(tmp_path / "r.h5")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == "gipgraph solve: internal error: RuntimeError: something inside broke (-v shows the traceback)"
+
+
+def test_study_and_bench_write_json(tmp_path, capsys):
+    study, bench = tmp_path / "study.json", tmp_path / "bench.json"
+    assert main(["study", "overconfident", "-q", "--seeds", "4", "--duration", "6", "--json", str(study)]) == 0
+    tables = json.loads(study.read_text())
+    assert tables[0]["headers"][-1] == "graph rel_rmse cm" and set(tables[0]["rows"][0][-1]) == {"mean", "std"}
+    assert main(["bench", "-q", "--lengths", "5", "--people", "2", "--methods", "graph", "--repeat", "1",
+                 "--json", str(bench)]) == 0
+    rows = json.loads(bench.read_text())[0]["rows"]
+    assert rows[0][:2] == [2, 5.0] and rows[0][3] > 0
+
+
+def test_every_public_name_is_documented():
+    import inspect
+
+    import gipgraph
+
+    missing = []
+    for name in gipgraph.__all__:
+        obj = getattr(gipgraph, name)
+        if name.startswith("__"):
+            continue
+        doc = obj.__doc__ or ""
+        if not doc or (inspect.isclass(obj) and doc.startswith(f"{name}(")):  # a dataclass's generated line
+            missing.append(name)
+        if inspect.isclass(obj):
+            missing += [f"{name}.{m}" for m, f in vars(obj).items() if not m.startswith("_")
+                        and inspect.isfunction(getattr(f, "__func__", f)) and not getattr(f, "__func__", f).__doc__]
+    assert not missing
+    result = gipgraph.solve_session  # the notebook API is importable from the top
+    assert callable(result) and callable(gipgraph.evaluate)

@@ -1,4 +1,5 @@
-"""`gipgraph bench`: solve time and peak memory against sequence length and people.
+"""`gipgraph bench`: solve time and peak memory against sequence length and people; with
+`--batch N`, the wall time of solving a folder of N sessions with 1 and 2 worker processes.
 
 Each cell simulates one procedural session (gipdb noise, oracle prior), then solves it with
 every method (graph: batch LM; isam2: the online tracker replayed frame by frame, with the 95th
@@ -13,7 +14,9 @@ import resource
 import tempfile
 from pathlib import Path
 
-from gipgraph.cli.tables import table
+import numpy as np
+
+from gipgraph.cli.tables import Table
 
 
 def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
@@ -67,24 +70,55 @@ def _run_child(session_path: str, method: str, repeat: int) -> dict:
     return out
 
 
-def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3) -> str:
+def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3) -> Table:
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene
+    from gipgraph.runtime import progress
     from gipgraph.synth import load_noise, simulate_session
 
     rows = []
+    cells_todo = [(n, length) for n in people for length in lengths]
     with tempfile.TemporaryDirectory() as tmp:
-        for n in people:
-            for length in lengths:
-                path = str(Path(tmp) / f"s{n}_{length}.h5")
-                session, _ = simulate_session(generate_scene(n, length, seed, room_m=10.0 + n), load_noise("gipdb"), seed)
-                write_session(session, path)
-                cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
-                row = [n, length, cells[methods[0]]["ranges"]]
-                for m in methods:
-                    row += [cells[m]["graph_s"], cells[m]["peak_mb"]] + ([cells[m]["update_ms_p95"]] if m == "isam2" else [])
-                rows.append(row)
+        for n, length in progress(cells_todo, desc="bench", unit="cell", delay=0.0):
+            path = str(Path(tmp) / f"s{n}_{length}.h5")
+            session, _ = simulate_session(generate_scene(n, length, seed, room_m=10.0 + n), load_noise("gipdb"), seed)
+            write_session(session, path)
+            cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
+            row = [n, length, cells[methods[0]]["ranges"]]
+            for m in methods:
+                row += [cells[m]["graph_s"], cells[m]["peak_mb"]] + ([cells[m]["update_ms_p95"]] if m == "isam2" else [])
+            rows.append(row)
     headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB")
                                                  + (("isam2 update p95 ms",) if m == "isam2" else ())]
-    return (f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, else one) and "
-            "peak resident memory, oracle prior, gipdb noise\n" + table(headers, rows, digits=3))
+    return Table(headers, rows, f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, "
+                 "else one) and peak resident memory, oracle prior, gipdb noise", digits=3)
+
+
+def run_batch_bench(sessions: int, jobs: list[int], seconds: float, seed: int, repeat: int = 3) -> Table:
+    """`gipgraph bench --batch N`: wall time of `solve DIR` (network prior, graph) on N
+    two-person sessions with each worker count, the fastest of `repeat` runs (worker start-up
+    included), and its ratio to the first count's."""
+    import time
+
+    from gipgraph.batch import SolveOptions, solve_folder
+    from gipgraph.io.session import write_session
+    from gipgraph.motion import generate_scene
+    from gipgraph.runtime import progress
+    from gipgraph.synth import load_noise, simulate_session
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "sessions"
+        folder.mkdir()
+        for k in range(sessions):
+            session, _ = simulate_session(generate_scene(2, seconds, seed + k), load_noise("gipdb"), seed + k)
+            write_session(session, folder / f"s{k}.h5")
+        best = {}
+        for _ in progress(range(repeat), desc="bench batch", unit="round", delay=0.0):
+            for n in jobs:  # alternating, so a slow spell of the machine hits every count alike
+                t = time.perf_counter()
+                solve_folder(folder, Path(tmp) / f"out{n}", SolveOptions(covariance=False), jobs=n, force=True)
+                best[n] = min(best.get(n, np.inf), time.perf_counter() - t)
+    rows = [[n, best[n], best[n] / best[jobs[0]]] for n in jobs]
+    return Table(["jobs", "wall s", f"ratio to {jobs[0]} job{'s' if jobs[0] > 1 else ''}"], rows,
+                 f"solve DIR: {sessions} sessions of 2 people x {seconds:g} s, network prior, graph, no covariances; "
+                 f"fastest of {repeat} runs", digits=3)

@@ -7,8 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.cli.tables import table
-from gipgraph.constants import WORKING_FPS
+from gipgraph.cli.tables import Table, fmt, table
 
 
 def parse_placements(places: list[str], n_motions: int) -> list[tuple[float, float, float]]:
@@ -31,7 +30,8 @@ def parse_placements(places: list[str], n_motions: int) -> list[tuple[float, flo
 
 
 def simulate(motions: list[str], scene_people: int, duration: float, noise: str, seed: int,
-             out: str, room: float, places: list[str] | None = None, repertoire: str = "locomotion") -> str:
+             out: str, room: float, places: list[str] | None = None, repertoire: str = "locomotion",
+             overrides: list[str] | None = None) -> Table:
     from gipgraph.body import load_body_model
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene, load_amass
@@ -39,7 +39,7 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
     from gipgraph.motion.augment import place
     from gipgraph.synth import load_noise, simulate_session
 
-    model = load_noise(noise)
+    model = load_noise(noise, overrides or ())
     if places and not motions:
         raise MotionFileError("--place: places --motion files; a procedural --scene places its people itself")
     if motions:
@@ -56,32 +56,29 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
     same = owner[rows.a] == owner[rows.b]
     err = rows.d - rows.d_true
     rms = lambda m: float(np.sqrt(np.mean(err[m] ** 2)) * 100) if m.any() else None
-    return table(["session", "people", "frames", "ranges", "same RMSE cm", "between RMSE cm", "NLOS %"],
+    return Table(["session", "people", "frames", "ranges", "same RMSE cm", "between RMSE cm", "NLOS %"],
                  [[out, len(session.people), len(session.people[0].t), len(rows.t), rms(same), rms(~same),
                    float(rows.nlos.mean() * 100) if len(rows.t) else None]])
 
 
 def evaluate_files(result_path: str, truth_path: str, json_path: str | None) -> str:
-    from gipgraph.body import load_body_model
-    from gipgraph.io.errors import FileFormatError
+    """`gipgraph eval RESULT --truth SESSION`: the metrics table; `json_path` gets the metrics."""
     from gipgraph.io.result import read_result
-    from gipgraph.io.session import read_session
-    from gipgraph.metrics import evaluate, tracks, truth_tracks
+    from gipgraph.pipeline import evaluate_result
 
     result = read_result(result_path)
-    truth = truth_tracks(read_session(truth_path))
-    pred = tracks(result.people)
-    missing = [pid for pid in pred if pid not in truth]
-    if missing:
-        raise FileFormatError(truth_path, f"/people/{missing[0]}/truth", "missing: cannot evaluate this person")
-    fps = 1.0 / float(np.median(np.diff(result.people[0].t))) if len(result.people[0].t) > 1 else WORKING_FPS
-    metrics = evaluate(pred, truth, load_body_model(), fps)
+    metrics = evaluate_result(result, truth_path)
     if json_path:
-        from gipgraph.io.atomic import atomic_path
-
-        with atomic_path(json_path) as tmp:
-            Path(tmp).write_text(json.dumps(metrics, indent=2))
+        write_json(json_path, metrics)
     return metrics_table(metrics, f"{result_path} ({result.method}, prior {result.prior})")
+
+
+def write_json(path: str, data: object) -> None:
+    """JSON to `path`, atomically."""
+    from gipgraph.io.atomic import atomic_path
+
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(data, indent=2))
 
 
 METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_err_cm", "joint"),
@@ -100,105 +97,111 @@ def metrics_table(metrics: dict, title: str) -> str:
 
 def solve_file(session_path: str, out: str, people: int | None, prior: str, method: str,
                config: str | None, seed: int, covariance: bool = True, weights: str | None = None,
-               live: bool = False) -> str:
-    """`gipgraph solve`: read, build priors, fuse, write the result atomically, summarise."""
-    import time
-
-    from tqdm import tqdm
-
-    from gipgraph.body import load_body_model
+               live: bool = False, overrides: list[str] | None = None) -> str:
+    """`gipgraph solve SESSION -o RESULT`: solve, write the result atomically, summarise."""
     from gipgraph.graph.config import load_solver_config
-    from gipgraph.io.result import file_sha256, write_result
-    from gipgraph.io.session import read_session
-    from gipgraph.pipeline import Method, make_priors, select_people, solve
+    from gipgraph.io.result import write_result
+    from gipgraph.pipeline import solve_session
 
-    t0 = time.perf_counter()
-    cfg = load_solver_config(config)
-    session = select_people(read_session(session_path), people, session_path)
-    duration = float(session.people[0].t[-1] - session.people[0].t[0])
-    steps = tqdm(total=3, desc="solve", unit="step", disable=duration < 60.0, leave=False)
-    t1 = time.perf_counter()
-    if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
-        from gipgraph.pipeline import solve_live
-
-        priors, report = solve_live(session, load_body_model(), cfg, weights, covariance, session_path)
-        t2 = t1 + report.stats["network_s"]
-        steps.update(2)
-    else:
-        priors = make_priors(session, prior, seed, load_body_model(), session_path, weights)
-        t2 = time.perf_counter()
-        steps.update(1)
-        report = solve(session, priors, Method(method), cfg, session_path, covariance=covariance)
-        steps.update(1)
-    result = report.result
-    result.prior, result.session_sha256 = prior, file_sha256(session_path)
-    result.timings = {"total_s": time.perf_counter() - t0, "network_s": t2 - t1,
-                      "graph_s": report.stats.get("graph_s", 0.0),
-                      **{k: v for k, v in report.stats.items() if isinstance(v, (int, float))}}
+    cfg = load_solver_config(config, overrides or ())
+    result = solve_session(session_path, people, prior, method, cfg, seed=seed, covariance=covariance,
+                           weights=weights, live=live)
     write_result(result, out)
-    steps.update(1)
-    steps.close()
-    st = report.stats
+    return solve_summary(out, result)
+
+
+def solve_summary(out: str, result) -> str:
+    """The table `gipgraph solve` prints for one result."""
+    st = result.timings
     summary = table(["result", "people", "frames", "ranges used", "outliers", "graph s", "total s"],
-                    [[out, len(priors), len(priors[0].t), st.get("ranges_used"), st.get("outliers"),
-                      st.get("graph_s"), result.timings["total_s"]]], digits=3)
+                    [[out, len(result.people), len(result.people[0].t), st.get("ranges_used"), st.get("outliers"),
+                      st.get("graph_s"), st["total_s"]]], digits=3)
     if "update_ms_mean" in st:
         summary += "\n" + table(["updates", "update ms mean", "p95", "max"],
                                  [[st["updates"], st["update_ms_mean"], st["update_ms_p95"], st["update_ms_max"]]], digits=2)
     return summary
 
 
-def _pm(cell) -> str:
-    """A (mean, std) cell as 'mean +- std'."""
-    mean, std = cell
-    return "-" if mean is None else f"{mean:.2f} +- {std:.2f}"
+def solve_folder(args) -> tuple[list[Table], int]:
+    """`gipgraph solve DIR -o OUTDIR [--jobs N | --ray [ADDRESS]]`: a summary table of every
+    session, and the exit code (2 when a session failed; the others are still solved)."""
+    from gipgraph.batch import FAILED, SolveOptions, solve_folder as run
+    from gipgraph.graph.config import load_solver_config
+
+    load_solver_config(args.config, args.overrides)  # a bad config fails once, before any worker starts
+    opts = SolveOptions(args.people, args.prior, args.method, args.config, tuple(args.overrides), args.seed,
+                        not args.no_cov, args.weights)
+    items = run(args.session, args.output, opts, args.jobs, args.ray, args.force)
+    rows = [[i.name, i.status, i.people, i.frames, i.timings.get("ranges_used"), i.seconds, i.error or ""]
+            for i in items]
+    failed = sum(i.status == FAILED for i in items)
+    engine = f"Ray ({args.ray})" if args.ray else f"{args.jobs} worker process{'es' if args.jobs > 1 else ''}"
+    counts = {s: sum(i.status == s for i in items) for s in ("solved", "skipped", "failed")}
+    return [Table(["session", "status", "people", "frames", "ranges used", "seconds", "error"], rows,
+                  f"{args.session} -> {args.output}, {engine}", digits=2,
+                  notes=[", ".join(f"{n} {s}" for s, n in counts.items())])], (2 if failed else 0)
+
+
+def evaluate_folders(results: str, truth: str, json_path: str | None) -> Table:
+    """`gipgraph eval OUTDIR --truth DIR`: one row per session and mean +- std over sessions."""
+    from gipgraph.batch import evaluate_folder
+
+    metrics = evaluate_folder(results, truth)
+    if json_path:
+        write_json(json_path, metrics)
+    rows = [[name] + [m["mean"].get(k) for k, _ in METRIC_COLUMNS] for name, m in metrics["sessions"].items()]
+    rows.append(["mean +- std"] + [(metrics["mean"][k], metrics["std"][k]) for k, _ in METRIC_COLUMNS])
+    return Table(["session"] + [h for _, h in METRIC_COLUMNS], rows,
+                 f"{results} against {truth}: {len(metrics['sessions'])} sessions (each row: its mean over people)")
 
 
 def study(which: str, seeds: list[int], duration: float, counts: list[int], weights: str | None = None,
-          motion: str | None = None) -> str:
+          motion: str | None = None) -> list[Table]:
+    """`gipgraph study WHICH`: its tables (mean +- std over seeds)."""
     from gipgraph import studies
 
     if which == "network" and motion:
         clips, pairs = studies.real_motion_study(motion, seeds, weights)
         head = ["clip", "split", "sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm",
                 "offsets in 1 sigma", "velocity in 1 sigma"]
-        rows = [r[:2] + [_pm(c) for c in r[2:]] for r in clips]
+        rows = [list(r) for r in clips]
         val = [r for r in clips if r[1] == "validation"]
         if val:
-            rows.append(["mean", "validation"] + [_pm((float(np.mean([r[i][0] for r in val])),
-                                                       float(np.mean([r[i][1] for r in val])))) for i in range(2, len(head))])
-        pair = table(["validation scene, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm",
-                      "network isam2 rel_rmse cm"], [[r[0]] + [_pm(c) for c in r[1:]] for r in pairs])
-        return (f"real clips of {motion}, gipdb noise, seeds {seeds} (mean +- std over seeds; the validation "
-                f"mean row averages the clips' means and stds)\n{table(head, rows)}\n\n{pair}")
+            rows.append(["mean", "validation"] + [(float(np.mean([r[i][0] for r in val])),
+                                                   float(np.mean([r[i][1] for r in val]))) for i in range(2, len(head))])
+        title = (f"real clips of {motion}, gipdb noise, seeds {seeds} (mean +- std over seeds; the validation "
+                 "mean row averages the clips' means and stds)")
+        return [Table(head, rows, title),
+                Table(["validation scene, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm",
+                       "network isam2 rel_rmse cm"], [list(r) for r in pairs])]
     if which == "network":
         r = studies.network_study(seeds, weights, duration)
         keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")
-        pose = table(["prior"] + list(keys), [[n] + [_pm(r[f"{n}.{k}"]) for k in keys] for n in ("network", "mean")])
-        solver = table(["prior", "graph rel_rmse cm", "isam2 rel_rmse cm", "isam2 online cm", "lbfgs rel_rmse cm"],
-                       [[n] + [_pm(r[f"{n}.{m}"]) for m in ("graph.rel_rmse_cm", "isam2.rel_rmse_cm", "isam2.online_cm",
-                                                            "lbfgs.rel_rmse_cm")] for n in ("network", "oracle")])
-        cal = table(["quantity", "inside 1 sigma", "inside 2 sigma"],
-                    [["sensor offsets", *r["off_cal"]], ["root velocity", *r["vel_cal"]], ["Gaussian", 0.683, 0.954]], digits=3)
-        return (f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise\n{pose}\n\n{cal}\n\n"
-                f"{solver}\nnetwork inference, 2 people: {_pm(r['network_s'])} s")
+        pose = Table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "mean")],
+                     f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise")
+        cal = Table(["quantity", "inside 1 sigma", "inside 2 sigma"],
+                    [["sensor offsets", *r["off_cal"]], ["root velocity", *r["vel_cal"]], ["Gaussian", 0.683, 0.954]],
+                    digits=3)
+        methods = ("graph.rel_rmse_cm", "isam2.rel_rmse_cm", "isam2.online_cm", "lbfgs.rel_rmse_cm")
+        solver = Table(["prior", "graph rel_rmse cm", "isam2 rel_rmse cm", "isam2 online cm", "lbfgs rel_rmse cm"],
+                       [[n] + [r[f"{n}.{m}"] for m in methods] for n in ("network", "oracle")],
+                       notes=[f"network inference, 2 people: {fmt(r['network_s'])} s"])
+        return [pose, cal, solver]
     if which == "overconfident":
         rows = studies.overconfident_study(seeds, duration)
-        return (f"oracle prior with 3x the velocity noise and drift, 2 people x {duration:g} s, seeds {seeds}, gipdb noise\n"
-                + table(["sigmas the prior states", "prior check", "graph rel_rmse cm"], [[a, b, _pm(c)] for a, b, c in rows]))
+        return [Table(["sigmas the prior states", "prior check", "graph rel_rmse cm"], [list(r) for r in rows],
+                      f"oracle prior with 3x the velocity noise and drift, 2 people x {duration:g} s, seeds {seeds}, "
+                      "gipdb noise")]
     if which == "outliers":
         rows, horizons = studies.outlier_study(seeds, duration)
         head = ["method", "rel_rmse gipdb", "rel_rmse +20% outliers", "growth %", "Dist Err gipdb", "Dist Err +outliers"]
         title = (f"2 people x {duration:g} s, seeds {seeds}, oracle prior; cm (mean +- std over seeds), "
                  "Dist Err = mean over 4-20 s")
-        by_s = table(["noise", "method", "Dist Err 4 s", "8 s", "12 s", "16 s", "20 s"], horizons)
-        rows = [[r[0], _pm(r[1]), _pm(r[2]), r[3], _pm(r[4]), _pm(r[5])] for r in rows]
-        return title + "\n" + table(head, rows) + "\n\n" + by_s
-    else:
-        rows = [[r[0]] + [_pm(c) for c in r[1:]] for r in studies.people_study(counts, seeds, duration)]
-        head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]
-        title = f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm (mean +- std over seeds)"
-    return title + "\n" + table(head, rows)
+        return [Table(head, [list(r) for r in rows], title),
+                Table(["noise", "method", "Dist Err 4 s", "8 s", "12 s", "16 s", "20 s"], horizons)]
+    rows = [list(r) for r in studies.people_study(counts, seeds, duration)]
+    head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]
+    return [Table(head, rows, f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm (mean +- std over seeds)")]
 
 
 def train_network(args) -> str:

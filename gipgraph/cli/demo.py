@@ -22,7 +22,7 @@ def run_demo(out_dir: str) -> str:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     session, lines, results = str(out / "session.h5"), [], []
-    lines.append(commands.simulate([], 2, 30.0, "gipdb", DEMO_SEED, session, 10.0))
+    lines.append(commands.simulate([], 2, 30.0, "gipdb", DEMO_SEED, session, 10.0).text())
     for prior, method in RUNS:
         if prior == "network" and not DEFAULT_WEIGHTS.is_file():
             lines.append(f"(no shipped network weights at {DEFAULT_WEIGHTS}: skipping --prior network)")

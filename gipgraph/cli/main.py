@@ -1,23 +1,40 @@
 """`gipgraph` command line: one subcommand per job, each a thin wrapper over the library.
 
-Known errors (a bad file, option or config) print one line naming the file and field and exit 2.
-torch, smplx and gtsam are imported only inside the jobs, so `--help` is instant.
+Exit codes (shared/FORMATS.md): 0 done; 2 bad input or usage, one line naming the file and
+field; 1 an internal error (one line; `-v` adds the traceback). torch, smplx and gtsam are
+imported only inside the jobs, so `--help` is instant. `python -m gipgraph` is the same command.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 
+from gipgraph import __version__
 from gipgraph.constants import EVALUATION_SEEDS
+
+log = logging.getLogger("gipgraph")
+
+
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Help with every option's default."""
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="gipgraph", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = argparse.ArgumentParser(prog="gipgraph", description=__doc__.splitlines()[0], formatter_class=_Help)
+    p.add_argument("--version", action="version", version=f"gipgraph {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log lines on stderr (-v: steps and timings, -vv: debug)")
+    common.add_argument("-q", "--quiet", action="store_true", help="errors only: no progress bars or log lines")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    s = sub.add_parser("simulate", help="synthesise a session file from motion")
-    s.add_argument("--motion", action="append", default=[], help="AMASS-style .npz, once per person")
+    def command(name: str, text: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=text, parents=[common], formatter_class=_Help)
+
+    s = command("simulate", "synthesise a session file from motion")
+    s.add_argument("--motion", action="append", default=[], metavar="NPZ", help="AMASS-style .npz, once per person")
     s.add_argument("--place", action="append", default=[], metavar="X,Y,YAW_DEG",
                    help="once per --motion, in order: move that person's start to (X, Y) m on the floor "
                         "and turn the motion by YAW_DEG about the vertical (default: the file's placement)")
@@ -25,122 +42,185 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=30.0, help="seconds of procedural motion")
     s.add_argument("--room", type=float, default=10.0, help="side of the procedural room, metres")
     s.add_argument("--repertoire", default="locomotion", choices=["locomotion", "full"],
-                   help="procedural motion: locomotion (walk, talk, meet; default) or full (whole-body activities too)")
-    s.add_argument("--noise", default="gipdb", help="clean | gipdb | FILE.toml")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("-o", "--output", required=True)
+                   help="procedural motion: locomotion (walk, talk, meet) or full (whole-body activities too)")
+    s.add_argument("--noise", default="gipdb", help="noise preset (clean | gipdb | gipdb_outliers) or FILE.toml")
+    s.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
+                   help="override one key of the noise model, e.g. uwb.between.sigma=0.2 (repeatable)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the scene and of the sensor noise")
+    s.add_argument("-o", "--output", required=True, help="session file to write (.h5)")
 
-    v = sub.add_parser("solve", help="fuse priors and ranges into shared-frame trajectories")
-    v.add_argument("session")
-    v.add_argument("--people", type=int, default=None, help="track the first N people")
+    v = command("solve", "fuse priors and ranges into shared-frame trajectories (one session, or a folder)")
+    v.add_argument("session", help="session file (.h5), or a folder: every *.h5 in it -> OUTDIR/<name>.h5")
+    v.add_argument("--people", type=int, default=None, help="track the first N people (default: all)")
     v.add_argument("--prior", default="network", choices=["network", "oracle", "mean"],
-                   help="network (default, shipped weights), oracle (truth + prior noise), mean (pose baseline)")
+                   help="network (shipped weights), oracle (truth + prior noise; studies only), mean (pose baseline)")
     v.add_argument("--weights", default=None, help="network checkpoint (default: the shipped one)")
     v.add_argument("--method", default="graph", choices=["graph", "isam2", "lbfgs", "none"],
-                   help="graph: batch LM; isam2: online GroupTracker replayed frame by frame; lbfgs: the paper's")
-    v.add_argument("--config", default=None, help="solver TOML (default configs/solver.toml)")
+                   help="graph: batch LM; isam2: online GroupTracker replayed frame by frame; lbfgs: the paper's; "
+                        "none: priors alone at the true start")
+    v.add_argument("--config", default=None, help="solver TOML (default: the shipped configs/solver.toml)")
+    v.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
+                   help="override one solver key, e.g. between.sigma=0.2 or keyframe_hz=10 (repeatable)")
     v.add_argument("--seed", type=int, default=0, help="seed of the oracle prior's noise")
     v.add_argument("--no-cov", action="store_true", help="skip the marginal covariances")
     v.add_argument("--live", action="store_true",
                    help="with --method isam2: run the network live too (priors emitted as frames arrive)")
-    v.add_argument("-o", "--output", required=True)
+    v.add_argument("--jobs", type=int, default=1, help="folder: sessions solved at once, one process and core each")
+    v.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="folder: run the sessions as Ray tasks (no ADDRESS: a local Ray; needs gipgraph[ray])")
+    v.add_argument("--force", action="store_true", help="folder: solve again sessions whose result exists")
+    v.add_argument("-o", "--output", required=True, help="result file (.h5), or the output folder for a folder")
 
-    b = sub.add_parser("bench", help="solve time and memory against length and people")
-    b.add_argument("--lengths", default="10,30,120")
-    b.add_argument("--people", default="2,4,8")
-    b.add_argument("--methods", default="graph,isam2,lbfgs")
-    b.add_argument("--seed", type=int, default=0)
+    b = command("bench", "solve time and peak memory against length and people")
+    b.add_argument("--lengths", default="10,30,120", help="session lengths, seconds, comma-separated")
+    b.add_argument("--people", default="2,4,8", help="people per session, comma-separated")
+    b.add_argument("--methods", default="graph,isam2,lbfgs", help="methods to time, comma-separated")
+    b.add_argument("--seed", type=int, default=0, help="seed of the benchmark scenes")
     b.add_argument("--repeat", type=int, default=3, help="runs per cell (the fastest is reported)")
+    b.add_argument("--batch", type=int, default=0, metavar="N",
+                   help="instead: time `solve DIR` on N two-person sessions of the first --lengths seconds "
+                        "with 1 and 2 worker processes")
+    b.add_argument("--json", default=None, metavar="FILE", help="also write the table as JSON")
 
-    y = sub.add_parser("study", help="tables behind the claims: outliers, people (solver), network (pose net)")
-    y.add_argument("which", choices=["outliers", "people", "network", "overconfident"])
-    y.add_argument("--weights", default=None, help="network checkpoint (study network)")
+    y = command("study", "tables behind the claims: outliers, people (solver), network (pose net), overconfident")
+    y.add_argument("which", choices=["outliers", "people", "network", "overconfident"], help="which study")
+    y.add_argument("--weights", default=None, help="network checkpoint (study network; default: the shipped one)")
     y.add_argument("--seeds", default=",".join(str(s) for s in EVALUATION_SEEDS),
-                   help="scene seeds (default: the ten evaluation seeds, disjoint from training)")
-    y.add_argument("--duration", type=float, default=30.0)
+                   help="scene seeds (the default: the ten evaluation seeds, disjoint from training)")
+    y.add_argument("--duration", type=float, default=30.0, help="seconds per procedural scene")
     y.add_argument("--counts", default="2,3,4,6", help="people per scene (study people)")
     y.add_argument("--motion", default=None, metavar="DIR",
                    help="study network on the real clips of DIR instead: per clip pose errors, pair scenes' rel_rmse")
+    y.add_argument("--json", default=None, metavar="FILE", help="also write the tables as JSON")
 
-    t = sub.add_parser("train", help="train the per-person pose network (CPU is fine)")
+    t = command("train", "train the per-person pose network (CPU is fine)")
     t.add_argument("-o", "--output", required=True, help="checkpoint path (written every --every steps)")
-    t.add_argument("--steps", type=int, default=3000)
-    t.add_argument("--batch", type=int, default=16)
+    t.add_argument("--steps", type=int, default=3000, help="optimiser steps")
+    t.add_argument("--batch", type=int, default=16, help="windows per step")
     t.add_argument("--scenes", type=int, default=40, help="procedural two-person training scenes")
-    t.add_argument("--scene-seconds", type=float, default=30.0)
-    t.add_argument("--backbone", default="s4", choices=["s4", "lstm"])
-    t.add_argument("--hidden", type=int, default=256)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--every", type=int, default=250, help="checkpoint and validation interval")
+    t.add_argument("--scene-seconds", type=float, default=30.0, help="seconds per procedural scene")
+    t.add_argument("--backbone", default="s4", choices=["s4", "lstm"], help="sequence model (lstm: the paper's ablation)")
+    t.add_argument("--hidden", type=int, default=256, help="hidden width of the sequence models")
+    t.add_argument("--seed", type=int, default=0, help="seed of the data and of the initialisation")
+    t.add_argument("--every", type=int, default=250, help="checkpoint and validation interval, steps")
     t.add_argument("--repertoire", default="full", choices=["full", "locomotion"],
-                   help="procedural motion of the training scenes (default full: whole-body activities too)")
-    t.add_argument("--clips", default=None,
+                   help="procedural motion of the training scenes (full: whole-body activities too)")
+    t.add_argument("--clips", default=None, metavar="DIR",
                    help="folder of real AMASS-style clips to add, augmented (its validation clips, "
                         "gipgraph.motion.clips.VALIDATION_CLIPS, are kept out)")
     t.add_argument("--clip-variants", type=int, default=8, help="augmented copies of each training clip")
     t.add_argument("--no-mount", action="store_true", help="sensors exactly on the model's points (no random placement)")
-    t.add_argument("--amass", default=None, help="folder of AMASS-style .npz files to train on instead")
-    t.add_argument("--resume", action="store_true")
-    t.add_argument("--export", default=None, help="also write the weights alone (no optimiser state) here")
+    t.add_argument("--amass", default=None, metavar="DIR", help="folder of AMASS-style .npz files to train on instead")
+    t.add_argument("--resume", action="store_true", help="continue the -o checkpoint where it stopped")
+    t.add_argument("--export", default=None, metavar="FILE", help="also write the weights alone (no optimiser state) here")
     t.add_argument("--recalibrate", action="store_true",
                    help="train nothing: recompute the sigma temperature of the -o checkpoint on its validation split")
 
-    e = sub.add_parser("eval", help="metrics of a result against a session's truth")
-    e.add_argument("result")
-    e.add_argument("--truth", required=True)
-    e.add_argument("--json", default=None)
+    e = command("eval", "metrics of a result against a session's truth (or of a folder of results)")
+    e.add_argument("result", help="result file (.h5), or a folder of results (from `solve DIR`)")
+    e.add_argument("--truth", required=True, help="session file with truth, or the folder of sessions")
+    e.add_argument("--json", default=None, metavar="FILE", help="also write the metrics as JSON")
 
-    d = sub.add_parser("demo", help="simulate a built-in scene, evaluate, plot")
-    d.add_argument("--out", default="demo_out")
+    d = command("demo", "simulate a built-in scene, solve it every way, evaluate, plot")
+    d.add_argument("-o", "--output", "--out", default="demo_out", help="folder for the demo's files")
     return p
 
 
-def _run(args: argparse.Namespace) -> str:
+def _run(args: argparse.Namespace):
     from gipgraph.cli import commands
-    from gipgraph.runtime import configure_torch
 
-    configure_torch()
     if args.command == "simulate":
         return commands.simulate(args.motion, args.scene, args.duration, args.noise, args.seed,
-                                 args.output, args.room, args.place, args.repertoire)
+                                 args.output, args.room, args.place, args.repertoire, args.overrides)
     if args.command == "solve":
+        from pathlib import Path
+
+        if Path(args.session).is_dir():
+            return commands.solve_folder(args)  # (tables, exit code: 2 when a session failed)
         return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
                                    args.config, args.seed, covariance=not args.no_cov, weights=args.weights,
-                                   live=args.live)
+                                   live=args.live, overrides=args.overrides)
     if args.command == "bench":
-        from gipgraph.cli.bench import run_bench
+        from gipgraph.cli.bench import run_batch_bench, run_bench
 
-        return run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
-                         args.methods.split(","), args.seed, args.repeat)
+        if args.batch:
+            return [run_batch_bench(args.batch, [1, 2], float(args.lengths.split(",")[0]), args.seed, args.repeat)]
+        return [run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
+                          args.methods.split(","), args.seed, args.repeat)]
     if args.command == "study":
         return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
                               [int(x) for x in args.counts.split(",")], args.weights, args.motion)
     if args.command == "train":
         return commands.train_network(args)
     if args.command == "eval":
+        from pathlib import Path
+
+        if Path(args.result).is_dir():
+            return commands.evaluate_folders(args.result, args.truth, args.json)
         return commands.evaluate_files(args.result, args.truth, args.json)
     if args.command == "demo":
         from gipgraph.cli.demo import run_demo
 
-        return run_demo(args.out)
+        return run_demo(args.output)
     raise AssertionError(args.command)
+
+
+def _usage_errors(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if args.command != "solve":
+        return
+    from pathlib import Path
+
+    folder = Path(args.session).is_dir()
+    if args.live and (args.method != "isam2" or args.prior != "network"):
+        parser.error("--live needs --method isam2 and --prior network")
+    if not folder and (args.jobs != 1 or args.ray or args.force):
+        parser.error(f"--jobs, --ray and --force apply to a folder of sessions; {args.session} is not a folder")
+    if folder and args.live:
+        parser.error("--live solves one session at a time; give a session file")
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+
+
+def _print(output, json_path: str | None) -> None:
+    from gipgraph.cli.tables import Table
+
+    if isinstance(output, list):  # tables: text on stdout, and JSON where asked
+        print("\n\n".join(t.text() for t in output))
+        if json_path:
+            from gipgraph.cli.commands import write_json
+
+            write_json(json_path, [t.as_json() for t in output if isinstance(t, Table)])
+    elif isinstance(output, Table):
+        print(output.text())
+    else:
+        print(output)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    if args.command == "solve" and args.live and (args.method != "isam2" or args.prior != "network"):
-        parser.error("--live needs --method isam2 and --prior network")
-    from gipgraph.config import ConfigError
-    from gipgraph.io.errors import FileFormatError
-    from gipgraph.motion.amass import MotionFileError
+    _usage_errors(parser, args)
+    level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
+    logging.basicConfig(level=level, format="%(name)s: %(message)s", stream=sys.stderr, force=True)
+    from gipgraph.errors import input_errors, one_line
+    from gipgraph.runtime import configure_torch, set_progress
 
+    set_progress(not args.quiet)
     try:
-        print(_run(args))
-    except (FileFormatError, ConfigError, MotionFileError, FileNotFoundError) as exc:
-        print(f"gipgraph {args.command}: error: {exc}", file=sys.stderr)
+        configure_torch()
+        output, code = _run(args), 0
+        if isinstance(output, tuple):
+            output, code = output
+        _print(output, getattr(args, "json", None) if args.command in ("bench", "study") else None)
+    except input_errors() as exc:
+        print(f"gipgraph {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
-    return 0
+    except Exception as exc:  # noqa: BLE001 - exit code 1, one line (the traceback with -v)
+        if args.verbose:
+            log.error("internal error", exc_info=True)
+        print(f"gipgraph {args.command}: {one_line(exc)} (-v shows the traceback)", file=sys.stderr)
+        return 1
+    return code
 
 
 if __name__ == "__main__":

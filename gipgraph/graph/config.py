@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from factors.noise import HUBER_K
 from gipgraph.config import load_toml
+from gipgraph.configs import preset
+from gipgraph.factors.noise import HUBER_K
 
-DEFAULT_PATH = Path(__file__).resolve().parents[2] / "configs" / "solver.toml"
+DEFAULT_PATH = preset("solver.toml")  # configs/solver.toml, shipped as package data
 KERNELS = ("none", "huber", "cauchy", "geman_mcclure", "tukey")
 
 
@@ -56,6 +57,10 @@ class PriorCheckConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
+    """Every setting of the graph and the online tracker (the keys of configs/solver.toml,
+    each commented where it is declared). Build one with `load_solver_config(path, overrides)`
+    or `dataclasses.replace` of another; values are validated on construction."""
+
     keyframe_hz: float = 5.0
     range_reduce: str = "median"  # "median": one factor per pair and keyframe (its range_quantile); "none": every row
     # Quantile of the ranges of one pair and keyframe. NLOS paths only ever lengthen a range, so a
@@ -120,5 +125,6 @@ def between_stride(cfg: SolverConfig, people: int) -> int:
     return cfg.between_stride or max(1, -(-(people - 1) // 2))
 
 
-def load_solver_config(path: str | Path | None = None) -> SolverConfig:
-    return load_toml(SolverConfig, path or DEFAULT_PATH)
+def load_solver_config(path: str | Path | None = None, overrides=()) -> SolverConfig:
+    """The solver TOML at `path` (default configs/solver.toml) with `--set key=value` overrides."""
+    return load_toml(SolverConfig, path or DEFAULT_PATH, overrides)

@@ -33,12 +33,12 @@ def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windo
     """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale) where that chi2 exceeds its
     `significance` quantile for the window's degrees of freedom (a prior as good as it says
     passes this test in all but 1 - significance of its windows), else 1."""
-    from scipy.stats import chi2 as chi2_dist
+    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k / 2, q); scipy.stats takes 3 s to import
 
     num = np.bincount(window, weights=chi2, minlength=n_windows)
     den = np.bincount(window, weights=dof, minlength=n_windows)
     ratio = np.where(den > 0, num / np.maximum(den, 1e-12), 1.0)
-    limit = np.where(den > 0, chi2_dist.ppf(significance, np.maximum(den, 1.0)) / np.maximum(den, 1.0), np.inf)
+    limit = np.where(den > 0, 2.0 * gammaincinv(np.maximum(den, 1.0) / 2.0, significance) / np.maximum(den, 1.0), np.inf)
     return np.where(ratio > limit, np.clip(np.sqrt(ratio), 1.0, max_scale), 1.0)
 
 

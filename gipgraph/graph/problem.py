@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from factors import noise as fnoise
-from factors.floor import floor_anchor, floor_factor, floor_noise
-from factors.priors import contact_prior, displacement_prior, gauge, offset_prior
-from factors.range import anchor_prior, sensor_range
-from factors.smoothness import second_difference
+from gipgraph.factors import noise as fnoise
+from gipgraph.factors.floor import floor_anchor, floor_factor, floor_noise
+from gipgraph.factors.priors import contact_prior, displacement_prior, gauge, offset_prior
+from gipgraph.factors.range import anchor_prior, sensor_range
+from gipgraph.factors.smoothness import second_difference
 from gipgraph.graph import keys
 from gipgraph.graph.config import RangeNoiseConfig, SolverConfig, between_stride
 from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from factors.noise import HUBER_K
+from gipgraph.factors.noise import HUBER_K
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track

@@ -24,7 +24,7 @@ from typing import Sequence
 import gtsam
 import numpy as np
 
-from factors.noise import HUBER_K
+from gipgraph.factors.noise import HUBER_K
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import UnplacedPersonError
@@ -121,6 +121,9 @@ class GroupTracker:
 
     # -- public -------------------------------------------------------------------------
     def update(self, frames: Sequence[Sequence[PriorFrame]], ranges: Ranges | None = None) -> np.ndarray:
+        """Add new prior frames (one list per person, in `ids` order, possibly empty) and the range
+        rows measured since the last call; returns (P, 3) every person's root now in the shared
+        frame (NaN until the warm-up's offset search has placed everybody)."""
         start = time.perf_counter()
         if len(frames) != len(self.ids):
             raise ValueError(f"update: {len(frames)} frame lists for {len(self.ids)} people")

@@ -17,6 +17,8 @@ FORMAT, VERSION = "gipgraph.result", 1
 
 @dataclass
 class PersonResult:
+    """One person of a result (shapes as in shared/FORMATS.md)."""
+
     id: str
     t: np.ndarray  # (N,)
     pose: np.ndarray  # (N, 24, 3) axis-angle, world root orientation
@@ -29,6 +31,9 @@ class PersonResult:
 
 @dataclass
 class Result:
+    """A solved session: per person the trajectory in the shared frame, and how it was made
+    (method, prior, the resolved solver config as TOML, the session's SHA-256, timings)."""
+
     people: list[PersonResult]
     method: str
     prior: str
@@ -62,6 +67,8 @@ def _check_person(path, p: PersonResult) -> None:
 
 
 def write_result(result: Result, path: str | Path) -> None:
+    """Write `result` to `path` (shared/FORMATS.md) through a temporary file: an existing file
+    is replaced only once the new one is complete."""
     import h5py
 
     for p in result.people:
@@ -83,6 +90,7 @@ def write_result(result: Result, path: str | Path) -> None:
 
 
 def read_result(path: str | Path) -> Result:
+    """Read and validate a result file; errors name the file and field (FileFormatError)."""
     with open_h5(path, FORMAT, VERSION) as f:
         if "people" not in f or not len(f["people"]):
             raise FileFormatError(path, "/people", "missing or empty")

@@ -29,14 +29,10 @@ def load_estimator(path: str | None = None):
 
 def read_estimator(path: str | None = None):
     """`load_estimator` without the cache: read the file every time (for code that rewrites it)."""
-    import torch
-
+    from gipgraph.net.checkpoint import load_checkpoint
     from gipgraph.net.model import NetConfig, PoseEstimator
 
-    p = Path(path) if path else DEFAULT_WEIGHTS
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: network weights not found (train them with `gipgraph train -o {p}`)")
-    ck = torch.load(p, map_location="cpu", weights_only=False)
+    ck = load_checkpoint(Path(path) if path else DEFAULT_WEIGHTS)
     model = PoseEstimator(NetConfig(**ck["net_config"]))
     model.load_state_dict(ck["model"])
     return model.eval(), ck

@@ -107,18 +107,15 @@ def training_data(cfg: TrainConfig, body, amass: str | None = None) -> tuple[lis
 def recalibrate(path: str) -> dict[str, float]:
     """Recompute a checkpoint's `sigma_scale` on its own validation split (the scenes training
     validated on) and write it back, atomically. Returns the new scales."""
-    import torch
-
     from gipgraph.body import load_body_model
-    from gipgraph.io.atomic import atomic_path
+    from gipgraph.net.checkpoint import save_checkpoint
     from gipgraph.net.infer import read_estimator
 
     model, ck = read_estimator(path)
     cfg = TrainConfig(**ck["train_config"])
     _, val_seqs, _ = training_data(cfg, load_body_model())
     ck["sigma_scale"] = sigma_scales(model, val_seqs, cfg.window, cfg.mirror_tta)
-    with atomic_path(path) as tmp:
-        torch.save(ck, tmp)
+    save_checkpoint(ck, path)
     return ck["sigma_scale"]
 
 
@@ -139,10 +136,9 @@ def _validate(model, seqs, cfg: TrainConfig) -> float:
 def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, resume: bool = False) -> dict:
     """Train and write checkpoints to `out` (atomically). Returns the loss history."""
     import torch
-    from tqdm import tqdm
 
     from gipgraph.body import load_body_model
-    from gipgraph.io.atomic import atomic_path
+    from gipgraph.net.checkpoint import load_checkpoint, save_checkpoint
     from gipgraph.net.model import NetConfig, PoseEstimator, loss_terms
 
     torch.manual_seed(cfg.seed)
@@ -158,12 +154,14 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
     history = {"step": [], "train": [], "val": [], "val_real": [], "data_s": data_s, "train_s": 0.0}
     start = 0
     if resume and Path(out).is_file():
-        ck = torch.load(out, weights_only=False)
+        ck = load_checkpoint(out)
         model.load_state_dict(ck["model"]), opt.load_state_dict(ck["opt"]), sched.load_state_dict(ck["sched"])
         rng.bit_generator.state, start, history = ck["rng"], ck["step"], ck["history"]
         torch.set_rng_state(ck["torch_rng"])
     mean = mean_pose(train_seqs)
-    bar = tqdm(range(start, cfg.steps), desc="train", initial=start, total=cfg.steps)
+    from gipgraph.runtime import progress
+
+    bar = progress(range(start, cfg.steps), desc="train", initial=start, total=cfg.steps, delay=0.0, leave=True)
     t1, running = time.perf_counter(), None
     for step in bar:
         x, y = _batch(train_seqs, cfg, rng)
@@ -174,7 +172,8 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         sched.step()
-        running = float(loss) if running is None else 0.95 * running + 0.05 * float(loss)
+        value = float(loss.detach())
+        running = value if running is None else 0.95 * running + 0.05 * value
         bar.set_postfix(loss=f"{running:.3f}", rot=f"{float(terms['rot']):.3f}")
         if (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.steps:
             history["step"].append(step + 1)
@@ -188,8 +187,7 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
                   "net_config": asdict(net_cfg), "train_config": asdict(cfg), "mean_pose": mean,
                   "sigma_scale": sigma_scales(model, val_seqs, cfg.window, cfg.mirror_tta),
                   "data": f"amass:{amass}" if amass else _describe(cfg, len(train_seqs))}
-            with atomic_path(out) as tmp:
-                torch.save(ck, tmp)
+            save_checkpoint(ck, out)
     return history
 
 
@@ -205,10 +203,7 @@ RELEASE_KEYS = ("model", "net_config", "train_config", "mean_pose", "history", "
 
 def export_weights(checkpoint: str, out: str) -> None:
     """Copy of a checkpoint without optimiser and generator state: what ships in the package."""
-    import torch
+    from gipgraph.net.checkpoint import load_checkpoint, save_checkpoint
 
-    from gipgraph.io.atomic import atomic_path
-
-    ck = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    with atomic_path(out) as tmp:
-        torch.save({k: ck[k] for k in RELEASE_KEYS if k in ck}, tmp)
+    ck = load_checkpoint(checkpoint)
+    save_checkpoint({k: ck[k] for k in RELEASE_KEYS if k in ck}, out)

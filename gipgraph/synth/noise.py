@@ -6,8 +6,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gipgraph.config import ConfigError, load_toml
+from gipgraph.configs import preset
 
-PRESET_DIR = Path(__file__).resolve().parents[2] / "configs" / "noise"
+PRESET_DIR = preset("noise")  # configs/noise/, shipped as package data
 
 
 @dataclass(frozen=True)
@@ -63,12 +64,12 @@ class NoiseModel:
     uwb: UwbNoise = field(default_factory=UwbNoise)
 
 
-def load_noise(spec: str) -> NoiseModel:
-    """A preset name (`clean`, `gipdb`) or a path to a TOML file."""
+def load_noise(spec: str, overrides=()) -> NoiseModel:
+    """A preset name (`clean`, `gipdb`) or a path to a TOML file, with `--set key=value` overrides."""
     path = Path(spec)
     if not spec.endswith(".toml"):
         path = PRESET_DIR / f"{spec}.toml"
         if not path.is_file():
-            known = ", ".join(sorted(p.stem for p in PRESET_DIR.glob("*.toml")))
+            known = ", ".join(sorted(p.name[:-5] for p in PRESET_DIR.iterdir() if p.name.endswith(".toml")))
             raise ConfigError(f"--noise {spec}: unknown preset (known: {known}, or a .toml file)")
-    return load_toml(NoiseModel, path)
+    return load_toml(NoiseModel, path, overrides)

@@ -26,6 +26,7 @@ def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=N
     """Session of all motions (cut to their common length), plus the range rows with truth/NLOS flags.
     mounts: per person a `synth.mount.SensorMount` (how the sensors sit on the bones), or None: ideal."""
     from gipgraph.body import load_body_model
+    from gipgraph.runtime import progress
 
     if not motions:
         raise ValueError("simulate needs at least one motion")
@@ -36,7 +37,7 @@ def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=N
     ids = ids or [f"p{k + 1}" for k in range(len(motions))]
     t = np.arange(n) / fps
     people, points, joints = [], [], []
-    for k, (pid, m) in enumerate(zip(ids, motions)):
+    for k, (pid, m) in progress(enumerate(zip(ids, motions)), total=len(ids), desc="simulate IMU", unit="person"):
         st = body.forward_np(m.pose[:n], m.trans[:n], m.betas, mesh=False)
         rots, pts = (st.sensor_rots, st.sensors) if mounts is None else mounted(mounts[k], st.sensor_rots, st.sensors)
         ori, acc = synthesize_imu(rots, pts, fps, noise.imu, rng)

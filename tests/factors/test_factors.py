@@ -4,10 +4,10 @@ import gtsam
 import numpy as np
 import pytest
 
-from factors import noise as fnoise
-from factors.priors import contact_prior, displacement_prior, offset_prior
-from factors.range import range_residual, sensor_range
-from factors.smoothness import residual as sd_residual, second_difference
+from gipgraph.factors import noise as fnoise
+from gipgraph.factors.priors import contact_prior, displacement_prior, offset_prior
+from gipgraph.factors.range import range_residual, sensor_range
+from gipgraph.factors.smoothness import residual as sd_residual, second_difference
 
 X = gtsam.symbol_shorthand.X
 
@@ -87,7 +87,7 @@ def test_second_difference_is_exact_away_from_its_linearisation_point(rng):
 
 
 def test_floor_factor_holds_the_height_only(rng):
-    from factors.floor import floor_anchor, floor_factor, floor_noise
+    from gipgraph.factors.floor import floor_anchor, floor_factor, floor_noise
 
     floor, root = np.array([0.3, -0.2, 0.1]), rng.normal(size=3)
     f = floor_factor(X(0), X(1), root[2] - floor[2], floor_noise(0.05))

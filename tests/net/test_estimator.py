@@ -56,13 +56,13 @@ def test_estimator_shapes_and_a_training_step_lowers_the_loss(backbone):
     assert out["off"].shape == (4, 50, 18) and out["rot"].shape == (4, 50, 138) and out["contact"].shape == (4, 50, 2)
     opt = torch.optim.Adam(model.parameters(), 1e-2)
     with torch.no_grad():
-        first = float(sum(loss_terms(model(x), y).values()))
+        first = float(sum(loss_terms(model(x), y).values()).detach())
     for _ in range(40):
         loss = sum(loss_terms(model(x), y).values())
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(loss) < 0.8 * first
+    assert float(loss.detach()) < 0.8 * first
 
 
 def test_gaussian_nll_is_minimised_at_the_true_variance():

@@ -13,7 +13,7 @@ def _cfg(steps):
 
 
 def _weights(path):
-    return torch.load(path, weights_only=False)["model"]
+    return torch.load(path, weights_only=True)["model"]
 
 
 def test_training_is_deterministic_and_resumable(tmp_path):
@@ -35,7 +35,7 @@ def test_network_prior_from_a_checkpoint(tmp_path, gipdb_session, body):
     ck, rel = tmp_path / "c.pt", tmp_path / "w.pt"
     train(str(ck), _cfg(2), TINY)
     export_weights(str(ck), str(rel))
-    assert "opt" not in torch.load(rel, weights_only=False)
+    assert "opt" not in torch.load(rel, weights_only=True)
     session, _ = gipdb_session
     priors = network_priors(session, body, str(rel))
     n = len(session.people[0].t)
@@ -56,3 +56,25 @@ def test_missing_weights_are_named(tmp_path, gipdb_session, body):
 
     with pytest.raises(FileNotFoundError, match="nothing.pt: network weights not found"):
         network_priors(gipdb_session[0], body, str(tmp_path / "nothing.pt"))
+
+
+class _Payload:
+    """Pickles to a call of print with a marker: what a malicious checkpoint would run."""
+
+    def __reduce__(self):
+        return (print, ("PAYLOAD RAN",))
+
+
+def test_a_checkpoint_that_carries_code_is_refused(tmp_path, capsys):
+    from gipgraph.net.checkpoint import WeightsError
+    from gipgraph.net.infer import read_estimator
+
+    bad = tmp_path / "evil.pt"
+    torch.save({"format": "gipgraph.weights", "version": 2, "meta": "{}", "x": _Payload()}, bad)
+    with pytest.raises(WeightsError, match="evil.pt: not a gipgraph weights file"):
+        read_estimator(str(bad))
+    assert "PAYLOAD RAN" not in capsys.readouterr().out
+    other = tmp_path / "other.pt"
+    torch.save({"model": {}}, other)
+    with pytest.raises(WeightsError, match="no format"):
+        read_estimator(str(other))

@@ -1,0 +1,13 @@
+"""TOML presets shipped with gipgraph (installed as the package `gipgraph.configs`):
+`solver.toml` (gipgraph.graph.config) and `noise/*.toml` (gipgraph.synth.noise). Read them with
+`gipgraph.configs.preset(name)`, which works the same from a checkout and from an installed wheel."""
+
+from __future__ import annotations
+
+from importlib import resources
+from importlib.resources.abc import Traversable
+
+
+def preset(*parts: str) -> Traversable:
+    """The shipped file configs/<parts...> (e.g. preset("noise", "gipdb.toml"))."""
+    return resources.files(__name__).joinpath(*parts)
