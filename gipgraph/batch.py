@@ -10,6 +10,7 @@ Results do not depend on the engine: both run `pipeline.solve_session` on one to
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import tempfile
 import time
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 SOLVED, SKIPPED, FAILED = "solved", "skipped", "failed"
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,7 @@ def solve_folder(folder: str | Path, out_dir: str | Path, opts: SolveOptions = S
         engine = _on_ray(todo, opts, ray) if ray else _on_processes(todo, opts, max(1, jobs))
         for item in progress(engine, total=len(todo), desc="sessions", unit="session", delay=0.0):
             items[item.name] = item
+            log.info("%s: %s in %.1f s %s", item.name, item.status, item.seconds or 0.0, item.error)
     return [items[f.name] for f in files]
 
 

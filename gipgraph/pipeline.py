@@ -6,6 +6,7 @@ ready for `write_result`. `evaluate_result` scores a result against a session's 
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from enum import Enum
@@ -19,6 +20,8 @@ from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.io.errors import FileFormatError
 from gipgraph.io.result import PersonResult, Result
 from gipgraph.priors import PersonPrior, PriorNoise, oracle_priors
+
+log = logging.getLogger(__name__)
 
 
 class Method(str, Enum):
@@ -97,6 +100,7 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     else:
         priors = make_priors(session, prior, seed, body, source, weights)
         network_s = time.perf_counter() - t1
+        log.info("%s: %s priors of %d people in %.2f s", source, prior, len(priors), network_s)
         steps.update(1)
         rep = solve(session, priors, Method(method), cfg, source, covariance=covariance)
     steps.update(1)
@@ -106,6 +110,8 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     numeric = {k: v for k, v in rep.stats.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
     result.timings = {**numeric, "total_s": time.perf_counter() - t0, "network_s": network_s,
                       "graph_s": rep.stats.get("graph_s", 0.0)}
+    log.info("%s: %s in %.2f s (%s)", source, method, result.timings["graph_s"],
+             ", ".join(f"{k} {v:.3g}" for k, v in numeric.items() if k != "graph_s"))
     return result
 
 
