@@ -35,11 +35,18 @@ def _to_frames(prior, frames: np.ndarray, kf_t: np.ndarray, roots: np.ndarray) -
 
 
 def _covariances(problem: Problem, result: gtsam.Values, n_people: int) -> list[np.ndarray] | None:
+    """(K, 3, 3) marginal covariance of each person's keyframe roots (graph/covariance.py; where
+    the problem does not have its structure, gtsam.Marginals), or None when singular."""
+    from gipgraph.graph.covariance import root_covariances
+
+    kcount = len(problem.keyframes.t)
+    fast = root_covariances(problem.graph, result, n_people, kcount)
+    if fast is not None:
+        return fast
     try:
         marginals = gtsam.Marginals(problem.graph, result)
     except RuntimeError:
         return None
-    kcount = len(problem.keyframes.t)
     return [np.stack([marginals.marginalCovariance(keys.root(p, k)) for k in range(kcount)]) for p in range(n_people)]
 
 

@@ -1,0 +1,150 @@
+"""Marginal covariance of every keyframe root, from the structure of the problem.
+
+`gtsam.Marginals` answers one key at a time from its Bayes tree; with 16 people that took 381 s
+of a 419 s solve. The linearised problem's information matrix H = J^T J has a shape the graph
+guarantees, and it is used instead:
+1. sensor points touch only their own keyframe's roots and sensors (offset priors, ranges moved
+   to their keyframe) and the few variables that touch everything (the floor: the "border"), so
+   each keyframe's sensor points are eliminated by a dense Schur complement of their own;
+2. what is left on the roots is block banded in keyframes (displacement and second-difference
+   priors); keyframes grouped by the band's width make it block tridiagonal, whose inverse's
+   diagonal blocks come from one forward pass of Schur complements and one backward covariance
+   recursion (as in a Rauch-Tung-Striebel smoother);
+3. the border comes back as a low-rank correction (Woodbury).
+Exact: the same numbers as gtsam.Marginals to rounding (tests/graph/test_covariance.py).
+`root_covariances` returns None when H is singular or a factor breaks that structure, and the
+caller falls back to gtsam.Marginals.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import scipy.sparse as sp
+
+from gipgraph.graph.keys import _PERSON_SHIFT
+
+_KF_MASK = (1 << _PERSON_SHIFT) - 1
+
+
+def _columns(gfg: gtsam.GaussianFactorGraph, values: gtsam.Values):
+    """Per sorted key of the linear graph (the column order of sparseJacobian_): its first
+    column and dimension, and what it is: ('r', person, keyframe), ('s', keyframe) or ('b',)."""
+    zero = values.zeroVectors()
+    out, col = [], 0
+    for key in sorted(gfg.keys()):
+        dim = zero.at(key).shape[0]
+        sym = gtsam.Symbol(key)
+        ch, idx = chr(sym.chr()), sym.index()
+        kind = (("r", idx >> _PERSON_SHIFT, idx & _KF_MASK) if ch == "r" else
+                ("s", (idx & _KF_MASK) >> 3) if ch == "s" else ("b",))
+        out.append((col, dim, kind))
+        col += dim
+    return out, col
+
+
+def _information(gfg: gtsam.GaussianFactorGraph, n: int) -> sp.csr_matrix:
+    i, j, v = gfg.sparseJacobian_()
+    i, j = i.astype(np.int64) - 1, j.astype(np.int64) - 1
+    keep = j < n  # the last column is the right-hand side
+    jac = sp.csc_matrix((v[keep], (i[keep], j[keep])), shape=(int(i.max()) + 1, n))
+    return (jac.T @ jac).tocsr()
+
+
+def root_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, n_people: int,
+                     n_keyframes: int) -> list[np.ndarray] | None:
+    """(K, 3, 3) marginal covariance of each person's keyframe roots at `values`, or None (see
+    the module's docstring)."""
+    gfg = graph.linearize(values)
+    cols, n = _columns(gfg, values)
+    roots = np.full((n_keyframes, n_people), -1, dtype=np.int64)
+    sensors: list[list[int]] = [[] for _ in range(n_keyframes)]
+    border: list[int] = []
+    keyframe_of = np.full(n, -1, dtype=np.int64)  # per column: its keyframe (-1: border)
+    for start, dim, kind in cols:
+        span = range(start, start + dim)
+        if kind[0] == "r":
+            roots[kind[2], kind[1]] = start
+            keyframe_of[span] = kind[2]
+        elif kind[0] == "s":
+            sensors[kind[1]] += span
+            keyframe_of[span] = kind[1]
+        else:
+            border += span
+    if (roots < 0).any():
+        return None
+    h = _information(gfg, n)
+    coo = h.tocoo()
+    is_root = np.zeros(n, dtype=bool)
+    is_root[(roots[..., None] + np.arange(3)).ravel()] = True
+    a, b = coo.row, coo.col
+    both = (keyframe_of[a] >= 0) & (keyframe_of[b] >= 0)
+    # sensors couple only within their keyframe; roots to roots within `width` keyframes
+    if ((~is_root[a] | ~is_root[b]) & both & (keyframe_of[a] != keyframe_of[b])).any():
+        return None
+    rr = both & is_root[a] & is_root[b]
+    width = max(1, int(np.abs(keyframe_of[a[rr]] - keyframe_of[b[rr]]).max(initial=0)))
+    try:
+        return _solve(h, roots, sensors, np.array(border, dtype=np.int64), width)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border: np.ndarray,
+           width: int) -> list[np.ndarray]:
+    k_count, people = roots.shape
+    m = 3 * people
+    root_cols = (roots[..., None] + np.arange(3)).reshape(k_count, m)  # keyframe-major, person, axis
+    nb = len(border)
+    # 1. sensors eliminated per keyframe: diagonal root blocks D, root-border blocks B, border C
+    d = np.empty((k_count, m, m))
+    bnd = np.zeros((k_count, m, nb))
+    h_bb = h[border][:, border].toarray() if nb else np.zeros((0, 0))
+    c = h_bb.copy()
+    for k in range(k_count):
+        r, s = root_cols[k], np.array(sensors[k], dtype=np.int64)
+        outer = np.concatenate([r, border])
+        h_oo = h[outer][:, outer].toarray()
+        if len(s):
+            h_os = h[outer][:, s].toarray()
+            h_oo = h_oo - h_os @ np.linalg.solve(h[s][:, s].toarray(), h_os.T)
+        d[k], bnd[k] = h_oo[:m, :m], h_oo[:m, m:]
+        if nb:
+            c += h_oo[m:, m:] - h_bb
+    # 2. groups of `width` keyframes: block tridiagonal, diagonal blocks of its inverse
+    groups = [np.arange(lo, min(lo + width, k_count)) for lo in range(0, k_count, width)]
+    cols_of = [root_cols[g].ravel() for g in groups]
+    diag, upper = [], []  # diagonal blocks, and the coupling of each group to the next
+    for i, g in enumerate(groups):
+        block = h[cols_of[i]][:, cols_of[i]].toarray()
+        for a, k in enumerate(g):  # the Schur-complemented diagonal keyframe blocks replace H's
+            block[a * m:(a + 1) * m, a * m:(a + 1) * m] = d[k]
+        diag.append(block)
+        if i + 1 < len(groups):
+            upper.append(h[cols_of[i]][:, cols_of[i + 1]].toarray())
+    schur, inv = [diag[0]], [np.linalg.inv(diag[0])]
+    for i in range(1, len(groups)):
+        schur.append(diag[i] - upper[i - 1].T @ inv[i - 1] @ upper[i - 1])
+        inv.append(np.linalg.inv(schur[i]))
+    cov = [None] * len(groups)
+    cov[-1] = inv[-1]
+    for i in range(len(groups) - 2, -1, -1):
+        gain = inv[i] @ upper[i]
+        cov[i] = inv[i] + gain @ cov[i + 1] @ gain.T
+    blocks = np.concatenate([np.stack([cov[i][a * m:(a + 1) * m, a * m:(a + 1) * m] for a in range(len(g))])
+                             for i, g in enumerate(groups)])  # (K, m, m)
+    # 3. the border back in: Sigma = A^-1 + Y M Y^T, Y = A^-1 B, M = (C - B^T Y)^-1
+    if nb:
+        z = [bnd[g].reshape(-1, nb) for g in groups]
+        for i in range(1, len(groups)):
+            z[i] = z[i] - upper[i - 1].T @ (inv[i - 1] @ z[i - 1])
+        y = [None] * len(groups)
+        y[-1] = inv[-1] @ z[-1]
+        for i in range(len(groups) - 2, -1, -1):
+            y[i] = inv[i] @ (z[i] - upper[i] @ y[i + 1])
+        y_all = np.concatenate(y).reshape(k_count, m, nb)
+        b_all = bnd.reshape(k_count * m, nb)
+        correction = np.linalg.inv(c - b_all.T @ y_all.reshape(k_count * m, nb))
+        blocks = blocks + np.einsum("kia,ab,kjb->kij", y_all, correction, y_all)
+    per_person = blocks.reshape(k_count, people, 3, people, 3)
+    return [np.ascontiguousarray(per_person[:, p, :, p, :]) for p in range(people)]

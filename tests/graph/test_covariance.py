@@ -1,0 +1,39 @@
+"""The structured root covariances equal gtsam.Marginals' (with the floor as a border)."""
+
+import gtsam
+import numpy as np
+
+from gipgraph.graph import keys
+from gipgraph.graph import solve as graph_solve
+from gipgraph.graph.config import load_solver_config
+from gipgraph.graph.covariance import root_covariances
+from gipgraph.graph.ranges import resolve_ranges
+from gipgraph.priors import PriorNoise, oracle_priors
+
+
+def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatch):
+    session, _ = gipdb_session
+    priors = oracle_priors(session, PriorNoise(), 0, body)
+    ranges = resolve_ranges(session, session.ids, "<test>")
+    seen = {}
+
+    def keep(problem, result, n_people):
+        seen["problem"], seen["result"] = problem, result
+        return None
+
+    monkeypatch.setattr(graph_solve, "_covariances", keep)
+    cfg = load_solver_config()
+    assert cfg.floor_sigma > 0  # the floor is the border variable the method must handle
+    graph_solve.solve_graph(priors, ranges, np.zeros((0, 3)), cfg)
+    problem, result = seen["problem"], seen["result"]
+    k = len(problem.keyframes.t)
+    fast = root_covariances(problem.graph, result, len(priors), k)
+    marginals = gtsam.Marginals(problem.graph, result)
+    for p, cov in enumerate(fast):
+        ref = np.stack([marginals.marginalCovariance(keys.root(p, i)) for i in range(k)])
+        np.testing.assert_allclose(cov, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
+    # a factor across keyframes between sensor points breaks the structure: None, and the caller falls back
+    graph = problem.graph.clone()
+    graph.add(gtsam.BetweenFactorPoint3(keys.sensor(0, 0, 0), keys.sensor(0, 2, 0), np.zeros(3),
+                                        gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
+    assert root_covariances(graph, result, len(priors), k) is None
