@@ -175,9 +175,8 @@ def evaluate_folder(results: str | Path, truth: str | Path, body=None) -> dict:
     """Metrics of every result in `results` against the session of the same name in `truth`:
     {"sessions": {name: eval --json of it}, "mean": {...}, "std": {...}} where mean and std run
     over sessions (each session's own mean over people), metrics that are null skipped."""
-    import numpy as np
-
     from gipgraph.body import load_body_model
+    from gipgraph.metrics import mean_std
     from gipgraph.pipeline import evaluate_result
 
     body = body or load_body_model()
@@ -187,14 +186,10 @@ def evaluate_folder(results: str | Path, truth: str | Path, body=None) -> dict:
         raise FileNotFoundError(f"{Path(truth) / missing[0]}: no session for result {Path(results) / missing[0]}")
     sessions = {f.name: evaluate_result(f, Path(truth) / f.name, body) for f in files}
 
-    def stat(values):
-        vals = [v for v in values if v is not None]
-        return (float(np.mean(vals)), float(np.std(vals))) if vals else (None, None)
-
     keys = [k for k in next(iter(sessions.values()))["mean"] if k != "dist_err_cm"]
-    cells = {k: stat(m["mean"][k] for m in sessions.values()) for k in keys}
+    cells = {k: mean_std(m["mean"][k] for m in sessions.values()) for k in keys}
     horizons = next(iter(sessions.values()))["mean"]["dist_err_cm"]
-    dist = {s: stat(m["mean"]["dist_err_cm"][s] for m in sessions.values()) for s in horizons}
+    dist = {s: mean_std(m["mean"]["dist_err_cm"][s] for m in sessions.values()) for s in horizons}
     return {"sessions": sessions,
             "mean": {**{k: c[0] for k, c in cells.items()}, "dist_err_cm": {s: c[0] for s, c in dist.items()}},
             "std": {**{k: c[1] for k, c in cells.items()}, "dist_err_cm": {s: c[1] for s, c in dist.items()}}}

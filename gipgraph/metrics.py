@@ -116,6 +116,12 @@ def mean_of(values) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
+def mean_std(values) -> tuple[float | None, float | None]:
+    """(mean, std) of the values that are not None; (None, None) if none are."""
+    vals = [v for v in values if v is not None]
+    return (float(np.mean(vals)), float(np.std(vals))) if vals else (None, None)
+
+
 def evaluate(pred: dict[str, Track], truth: dict[str, Track], body, fps: float,
              with_pose: bool = True) -> dict:
     """Metrics per person and their mean, as `gipgraph eval --json` writes them."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.graph.config import load_solver_config
-from gipgraph.metrics import evaluate, mean_of, tracks, truth_tracks
+from gipgraph.metrics import evaluate, mean_of, mean_std, tracks, truth_tracks
 from gipgraph.pipeline import Method, make_priors, solve
 from gipgraph.priors import PriorNoise
 from gipgraph.runtime import progress
@@ -58,10 +58,10 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list],
                 acc[(m, noise)].append(_metrics(session, m, body, cfg))
     rows = []
     for m in (Method.GRAPH, Method.LBFGS):
-        clean = _mean_std(x["rel_rmse_cm"] for x in acc[(m, "gipdb")])
-        dirty = _mean_std(x["rel_rmse_cm"] for x in acc[(m, "gipdb_outliers")])
-        d0 = _mean_std(x["dist_err_cm"] for x in acc[(m, "gipdb")])
-        d1 = _mean_std(x["dist_err_cm"] for x in acc[(m, "gipdb_outliers")])
+        clean = mean_std(x["rel_rmse_cm"] for x in acc[(m, "gipdb")])
+        dirty = mean_std(x["rel_rmse_cm"] for x in acc[(m, "gipdb_outliers")])
+        d0 = mean_std(x["dist_err_cm"] for x in acc[(m, "gipdb")])
+        d1 = mean_std(x["dist_err_cm"] for x in acc[(m, "gipdb_outliers")])
         rows.append([m.value, clean, dirty, float(100 * (dirty[0] / clean[0] - 1)), d0, d1])
     horizons = []
     for noise in ("gipdb", "gipdb_outliers"):
@@ -92,7 +92,7 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
             session = copy.copy(scene)
             session.people = scene.people[:n]
             runs.append(_metrics(session, Method.GRAPH, body, cfg))
-        rows.append([n] + [_mean_std(r[k] for r in runs) for k in ("pair12_cm", "rel_rmse_cm", "dist_err_cm", "graph_s")])
+        rows.append([n] + [mean_std(r[k] for r in runs) for k in ("pair12_cm", "rel_rmse_cm", "dist_err_cm", "graph_s")])
     return rows
 
 
@@ -159,7 +159,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
                     evaluate(tracks(report.result.people), truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
                 if method == Method.ISAM2:
                     add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(report.stats["online_trans"], session))
-    return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else _mean_std(v)) for k, v in acc.items()}
+    return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else mean_std(v)) for k, v in acc.items()}
 
 
 def prior_calibration(prior, person, body) -> dict[str, float]:
@@ -175,10 +175,6 @@ def prior_calibration(prior, person, body) -> dict[str, float]:
     return {"off_1sigma": _calibration(off_err, prior.offset_sigma[:, :, None])[0],
             "vel_1sigma": _calibration(disp_err, prior.disp_sigma[1:, None])[0]}
 
-
-def _mean_std(values) -> tuple[float | None, float | None]:
-    vals = [v for v in values if v is not None]
-    return (float(np.mean(vals)), float(np.std(vals))) if vals else (None, None)
 
 
 def _group_placements(n: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
@@ -228,7 +224,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
             m = evaluate(tracks([prior]), truth_tracks(session), body, 60.0)["mean"]
             runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, session.people[0], body)})
         split = "validation" if f.stem in VALIDATION_CLIPS else "train"
-        clip_rows.append([f.stem, split] + [_mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])
+        clip_rows.append([f.stem, split] + [mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])
     clips = {f.stem: extend_to(load_amass(f), int(pair_s * 60)) for f in val}
 
     def scene_rel(names, places, seed, runs):
@@ -241,12 +237,12 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH)]
     for a, b in combinations(sorted(clips), 2):
         rel = [scene_rel((a, b), _pair_placements(np.random.default_rng(seed)), seed, runs) for seed in seeds]
-        pair_rows.append([f"{a} + {b}"] + [_mean_std(r[i] for r in rel) for i in range(len(runs))] + [(None, None)])
+        pair_rows.append([f"{a} + {b}"] + [mean_std(r[i] for r in rel) for i in range(len(runs))] + [(None, None)])
     if len(clips) > 2:  # everybody at once: the batch solve against the online tracker
         runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH), ("network", Method.ISAM2)]
         names = sorted(clips)
         rel = [scene_rel(names, _group_placements(len(names), np.random.default_rng(seed)), seed, runs) for seed in seeds]
-        pair_rows.append([" + ".join(names)] + [_mean_std(r[i] for r in rel) for i in range(len(runs))])
+        pair_rows.append([" + ".join(names)] + [mean_std(r[i] for r in rel) for i in range(len(runs))])
     return clip_rows, pair_rows
 
 
@@ -272,4 +268,4 @@ def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float =
         for sig_name, priors in (("original (1x)", claimed), (f"honest ({drift:g}x)", honest)):
             for check_name, c in (("on", cfg), ("off", off)):
                 rel.setdefault((sig_name, check_name), []).append(_rel_rmse_cm(session, priors, Method.GRAPH, c, body))
-    return [[s, c, _mean_std(v)] for (s, c), v in rel.items()]
+    return [[s, c, mean_std(v)] for (s, c), v in rel.items()]
