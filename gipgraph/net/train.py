@@ -174,7 +174,7 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
         sched.step()
         value = float(loss.detach())
         running = value if running is None else 0.95 * running + 0.05 * value
-        bar.set_postfix(loss=f"{running:.3f}", rot=f"{float(terms['rot']):.3f}")
+        bar.set_postfix(loss=f"{running:.3f}", rot=f"{float(terms['rot'].detach()):.3f}")
         if (step + 1) % cfg.checkpoint_every == 0 or step + 1 == cfg.steps:
             history["step"].append(step + 1)
             history["train"].append(running)
