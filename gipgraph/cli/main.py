@@ -18,7 +18,14 @@ log = logging.getLogger("gipgraph")
 
 
 class _Help(argparse.ArgumentDefaultsHelpFormatter):
-    """Help with every option's default."""
+    """Help with every option's default (unless its text already names it, or it is unset)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        unset = action.default is None or action.default is argparse.SUPPRESS or action.default == []
+        if "default" in text or unset or action.nargs == 0:
+            return text
+        return super()._get_help_string(action)
 
 
 def _parser() -> argparse.ArgumentParser:
