@@ -158,8 +158,12 @@ def solve_folder(folder: str | Path, out_dir: str | Path, opts: SolveOptions = S
     in file-name order."""
     from gipgraph.runtime import progress
 
+    from gipgraph.io.errors import FileFormatError
+
     files = session_files(folder)
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise FileFormatError(out, "-o", "exists and is not a folder (solving a folder writes one result per session)")
     out.mkdir(parents=True, exist_ok=True)
     items = {f.name: BatchItem(f.name, SKIPPED) for f in files if (out / f.name).exists() and not force}
     todo = [(f, out / f.name) for f in files if f.name not in items]

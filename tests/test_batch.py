@@ -75,6 +75,12 @@ def test_cli_batch_exit_code_summary_and_aggregated_eval(folder, tmp_path, capsy
     assert evaluate_folder(out, folder)["mean"]["rel_rmse_cm"] == pytest.approx(np.mean(rel))
 
 
-def test_a_single_file_refuses_folder_options(folder, tmp_path):
+def test_folder_usage_errors(folder, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["solve", str(folder / "s1.h5"), "--jobs", "2", "-o", str(tmp_path / "r.h5")])
+    (tmp_path / "a_file").write_text("x")
+    assert main(["solve", str(folder), "-o", str(tmp_path / "a_file")]) == 2
+    assert "a_file: -o: exists and is not a folder" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["solve", str(tmp_path / "empty"), "-o", str(tmp_path / "out")]) == 2
+    assert "empty: no *.h5 session files" in capsys.readouterr().err
