@@ -9,7 +9,6 @@ Results do not depend on the engine: both run `pipeline.solve_session` on one to
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
 import tempfile
@@ -91,38 +90,19 @@ def solve_bytes(name: str, data: bytes, opts: SolveOptions) -> tuple[BatchItem, 
         return item, (out.read_bytes() if item.status == SOLVED else None)
 
 
-def _init_worker() -> None:
-    from gipgraph.runtime import configure_torch
-
-    configure_torch(1)
-
-
 # Set for the workers before they import numpy: OpenBLAS otherwise starts a spinning thread per
 # core in every worker, and 2 workers on 2 cores ran 4 sessions slower than 1 worker (29 s vs 18).
 ONE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "GIPGRAPH_THREADS": "1"}
 
 
-@contextlib.contextmanager
-def _environment(values: dict[str, str]):
-    """os.environ with `values` set (what processes started inside inherit), restored after."""
-    saved = {k: os.environ.get(k) for k in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 def _on_processes(todo: list[tuple[Path, Path]], opts: SolveOptions, jobs: int):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from unittest import mock
 
-    with _environment(ONE_THREAD_ENV), ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
-                                                           initializer=_init_worker) as pool:
+    # the workers inherit os.environ as it is while they start; patch.dict restores it after
+    with mock.patch.dict(os.environ, ONE_THREAD_ENV), \
+            ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
         futures = [pool.submit(solve_one, src, out, opts) for src, out in todo]
         for fut in as_completed(futures):
             yield fut.result()

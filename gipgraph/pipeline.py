@@ -123,6 +123,7 @@ def evaluate_result(result, truth, body=None, with_pose: bool = True) -> dict:
     from gipgraph.io.result import read_result
     from gipgraph.io.session import read_session
     from gipgraph.metrics import evaluate, tracks, truth_tracks
+    from gipgraph.net.infer import imu_rate
 
     truth_source = str(truth) if isinstance(truth, (str, Path)) else "<session>"
     result = read_result(result) if isinstance(result, (str, Path)) else result
@@ -131,8 +132,7 @@ def evaluate_result(result, truth, body=None, with_pose: bool = True) -> dict:
     missing = [pid for pid in pred if pid not in truth]
     if missing:
         raise FileFormatError(truth_source, f"/people/{missing[0]}/truth", "missing: cannot evaluate this person")
-    t = result.people[0].t
-    fps = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else WORKING_FPS
+    fps = imu_rate(result.people[0].t, WORKING_FPS)
     return evaluate(pred, truth, body or load_body_model(), fps, with_pose)
 
 

@@ -14,8 +14,6 @@ import resource
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from gipgraph.cli.tables import Table
 
 
@@ -70,19 +68,25 @@ def _run_child(session_path: str, method: str, repeat: int) -> dict:
     return out
 
 
-def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3) -> Table:
+def _scene_file(path, people: int, seconds: float, seed: int, room_m: float = 10.0) -> None:
+    """A procedural session (gipdb noise) written to `path`: what every bench cell solves."""
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene
-    from gipgraph.runtime import progress
     from gipgraph.synth import load_noise, simulate_session
 
+    session, _ = simulate_session(generate_scene(people, seconds, seed, room_m=room_m), load_noise("gipdb"), seed)
+    write_session(session, path)
+
+
+def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3) -> Table:
+    from gipgraph.runtime import progress
+
     rows = []
-    cells_todo = [(n, length) for n in people for length in lengths]
+    grid = [(n, length) for n in people for length in lengths]
     with tempfile.TemporaryDirectory() as tmp:
-        for n, length in progress(cells_todo, desc="bench", unit="cell", delay=0.0):
+        for n, length in progress(grid, desc="bench", unit="cell", delay=0.0):
             path = str(Path(tmp) / f"s{n}_{length}.h5")
-            session, _ = simulate_session(generate_scene(n, length, seed, room_m=10.0 + n), load_noise("gipdb"), seed)
-            write_session(session, path)
+            _scene_file(path, n, length, seed, room_m=10.0 + n)
             cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
             row = [n, length, cells[methods[0]]["ranges"]]
             for m in methods:
@@ -101,23 +105,19 @@ def run_batch_bench(sessions: int, jobs: list[int], seconds: float, seed: int, r
     import time
 
     from gipgraph.batch import SolveOptions, solve_folder
-    from gipgraph.io.session import write_session
-    from gipgraph.motion import generate_scene
     from gipgraph.runtime import progress
-    from gipgraph.synth import load_noise, simulate_session
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "sessions"
         folder.mkdir()
         for k in range(sessions):
-            session, _ = simulate_session(generate_scene(2, seconds, seed + k), load_noise("gipdb"), seed + k)
-            write_session(session, folder / f"s{k}.h5")
+            _scene_file(folder / f"s{k}.h5", 2, seconds, seed + k)
         best = {}
         for _ in progress(range(repeat), desc="bench batch", unit="round", delay=0.0):
             for n in jobs:  # alternating, so a slow spell of the machine hits every count alike
                 t = time.perf_counter()
                 solve_folder(folder, Path(tmp) / f"out{n}", SolveOptions(covariance=False), jobs=n, force=True)
-                best[n] = min(best.get(n, np.inf), time.perf_counter() - t)
+                best[n] = min(best.get(n, float("inf")), time.perf_counter() - t)
     rows = [[n, best[n], best[n] / best[jobs[0]]] for n in jobs]
     return Table(["jobs", "wall s", f"ratio to {jobs[0]} job{'s' if jobs[0] > 1 else ''}"], rows,
                  f"solve DIR: {sessions} sessions of 2 people x {seconds:g} s, network prior, graph, no covariances; "

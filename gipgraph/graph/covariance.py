@@ -104,9 +104,10 @@ def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border
     for k in range(k_count):
         r, s = root_cols[k], np.array(sensors[k], dtype=np.int64)
         outer = np.concatenate([r, border])
-        h_oo = h[outer][:, outer].toarray()
+        rows = h[outer]
+        h_oo = rows[:, outer].toarray()
         if len(s):
-            h_os = h[outer][:, s].toarray()
+            h_os = rows[:, s].toarray()
             h_oo = h_oo - h_os @ np.linalg.solve(h[s][:, s].toarray(), h_os.T)
         d[k], bnd[k] = h_oo[:m, :m], h_oo[:m, m:]
         if nb:
