@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from pathlib import Path
 
 from gipgraph import __version__
 from gipgraph.constants import EVALUATION_SEEDS
@@ -140,8 +141,6 @@ def _run(args: argparse.Namespace):
         return commands.simulate(args.motion, args.scene, args.duration, args.noise, args.seed,
                                  args.output, args.room, args.place, args.repertoire, args.overrides)
     if args.command == "solve":
-        from pathlib import Path
-
         if Path(args.session).is_dir():
             return commands.solve_folder(args)  # (tables, exit code: 2 when a session failed)
         return commands.solve_file(args.session, args.output, args.people, args.prior, args.method,
@@ -160,8 +159,6 @@ def _run(args: argparse.Namespace):
     if args.command == "train":
         return commands.train_network(args)
     if args.command == "eval":
-        from pathlib import Path
-
         if Path(args.result).is_dir():
             return commands.evaluate_folders(args.result, args.truth, args.json)
         return commands.evaluate_files(args.result, args.truth, args.json)
@@ -175,8 +172,6 @@ def _run(args: argparse.Namespace):
 def _usage_errors(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.command != "solve":
         return
-    from pathlib import Path
-
     folder = Path(args.session).is_dir()
     if args.live and (args.method != "isam2" or args.prior != "network"):
         parser.error("--live needs --method isam2 and --prior network")
