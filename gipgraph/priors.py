@@ -32,6 +32,13 @@ class PersonPrior:
     contacts: np.ndarray  # (N, 2) bool, left/right foot on the ground
     foot_offsets: np.ndarray  # (N, 2, 3) foot minus root, world frame
     floor_height: np.ndarray  # (N,) root height above the floor the body rests on (geometry.floor_height)
+    # (N, 3) the root from the pelvis IMU alone (inertial.py), valid up to a start position and
+    # velocity; the graph uses its second differences. None (given) -> NaN: not available.
+    imu_trans: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.imu_trans is None:
+            self.imu_trans = np.full((len(self.t), 3), np.nan)
 
     @property
     def sensors(self) -> np.ndarray:
@@ -56,6 +63,7 @@ class PriorFrame:
     contacts: np.ndarray  # (2,) bool
     foot_offsets: np.ndarray  # (2, 3)
     floor_height: float  # root height above the floor
+    imu_trans: np.ndarray  # (3,) the pelvis IMU's root (NaN: not available)
 
     @classmethod
     def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
@@ -64,7 +72,7 @@ class PriorFrame:
 
 
 PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets",
-                "floor_height")
+                "floor_height", "imu_trans")
 
 
 def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:

@@ -78,7 +78,10 @@ class SolverConfig:
     same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", HUBER_K))
     between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "geman_mcclure", 1.0))
     anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
-    accel_sigma: float = 0.05  # m, second difference of roots between keyframes
+    accel_sigma: float = 0.05  # m, second difference of roots between keyframes, from the prior's trans
+    # m, the same second difference from the pelvis IMU (gipgraph/inertial.py) where the prior
+    # carries it; 0: always the prior's
+    imu_sigma: float = 0.008
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
     # Each root's height above one shared floor, from its prior's pose (factors/floor.py), Huber
     # beyond 1.345 sigma; 0 switches the floor off. An inertial prior's vertical drift is what
@@ -104,6 +107,8 @@ class SolverConfig:
     def __post_init__(self) -> None:
         if self.keyframe_hz <= 0:
             raise ValueError("keyframe_hz must be > 0")
+        if self.imu_sigma < 0:
+            raise ValueError("imu_sigma must be >= 0 (0: the prior's second differences only)")
         if self.floor_sigma < 0:
             raise ValueError("floor_sigma must be >= 0 (0: no floor)")
         if not 0.0 <= self.range_quantile <= 1.0:

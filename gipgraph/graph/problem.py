@@ -26,6 +26,7 @@ from gipgraph.factors.smoothness import second_difference
 from gipgraph.graph import keys
 from gipgraph.graph.config import RangeNoiseConfig, SolverConfig, between_stride
 from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points
+from gipgraph.inertial import second_difference_weights
 
 
 @dataclass
@@ -155,6 +156,18 @@ def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarr
     return disp, np.sqrt(np.maximum(var, 0.0)) + cfg.drift_fraction * np.linalg.norm(disp, axis=1) + 1e-3
 
 
+def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig):
+    """The second-difference factor on three keyframe roots (prior frames `frames`): from the
+    pelvis IMU's root (imu_trans) at imu_sigma where it is known and the frames are distinct,
+    else from the prior's trans at accel_sigma."""
+    tt = prior.t[frames]
+    if cfg.imu_sigma > 0 and tt[0] < tt[1] < tt[2] and np.isfinite(prior.imu_trans[frames]).all():
+        w = second_difference_weights(*tt)
+        return second_difference(root_keys, w @ prior.imu_trans[frames], cfg.imu_sigma, x0, w)
+    x = prior.trans[frames]
+    return second_difference(root_keys, x[0] - 2 * x[1] + x[2], cfg.accel_sigma, x0)
+
+
 def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, first: int = 1,
                 scales: list | None = None) -> None:
     """Motion priors into keyframes first..K-1: displacement and contacts on each step k-1 -> k,
@@ -174,9 +187,8 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
                     graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[k - 1], foot],
                                             prior.foot_offsets[f[k], foot], contact_noise))
             if k >= 2:
-                accel = prior.trans[f[k]] - 2 * prior.trans[f[k - 1]] + prior.trans[f[k - 2]]
-                graph.add(second_difference((keys.root(p, k - 2), keys.root(p, k - 1), keys.root(p, k)), accel,
-                                            cfg.accel_sigma, (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k])))
+                graph.add(_second_difference(prior, f[k - 2:k + 1], (keys.root(p, k - 2), keys.root(p, k - 1), keys.root(p, k)),
+                                             (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k]), cfg))
 
 
 def _add_floor(graph, priors, kf: Keyframes, cfg: SolverConfig, first: int = 0) -> None:
