@@ -50,16 +50,13 @@ def make_priors(session, kind: str, seed: int, body, source: object, weights: st
     """Per-person priors: `oracle` (truth + prior noise), `network` (the S4 estimator) or `mean`
     (the mean-pose baseline, for pose comparisons), each with the root motion of its pelvis IMU
     (`imu_trans`, gipgraph/inertial.py)."""
-    from gipgraph.inertial import with_imu
-
     try:
         if kind == "oracle":
-            return with_imu(oracle_priors(session, PriorNoise(), seed, body), session)
+            return oracle_priors(session, PriorNoise(), seed, body)
         if kind in ("network", "mean"):
             from gipgraph.net.infer import mean_pose_priors, network_priors
 
-            made = (network_priors if kind == "network" else mean_pose_priors)(session, body, weights)
-            return with_imu(made, session)
+            return (network_priors if kind == "network" else mean_pose_priors)(session, body, weights)
     except FileFormatError as exc:
         raise FileFormatError(source, exc.field, exc.problem) from None
     raise FileFormatError(source, "--prior", f"{kind!r}: expected oracle, network or mean")

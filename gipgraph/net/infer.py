@@ -15,6 +15,7 @@ import numpy as np
 
 from gipgraph.constants import FOOT_JOINTS
 from gipgraph.geometry import floor_height
+from gipgraph.inertial import with_imu
 from gipgraph.priors import PersonPrior
 from gipgraph.rotations import matrix_to_aa
 
@@ -159,7 +160,7 @@ def _to_clock(out: dict[str, np.ndarray], t_from: np.ndarray, t_to: np.ndarray) 
 
 
 def network_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
-    """Priors of every person of the session. IMU streams at another rate than the network's
+    """Priors of every person of the session, with their pelvis IMU's root motion (`imu_trans`). IMU streams at another rate than the network's
     (WORKING_FPS, 60 Hz) are resampled to it for the network and its outputs interpolated back
     to the person's own clock (GIP-DB records at 104 Hz)."""
     from gipgraph.constants import WORKING_FPS
@@ -178,7 +179,7 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
         own = _to_clock({key: v[k, :len(x)] for key, v in out.items()}, stream.t, person.t)
         ori = quat_to_matrix(person.ori.astype(np.float64))
         priors.append(to_prior(person.id, person.t, ori, own, body, ck.get("sigma_scale")))
-    return priors
+    return with_imu(priors, session)
 
 
 def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
@@ -199,4 +200,4 @@ def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPr
                "off_logvar": np.full((n, 18), np.log(0.1**2)), "vel": np.zeros((n, 3)),
                "vel_logvar": np.full((n, 3), np.log(0.5**2)), "contact": np.ones((n, 2))}
         priors.append(to_prior(person.id, person.t, ori, out, body))
-    return priors
+    return with_imu(priors, session)
