@@ -35,17 +35,47 @@ class Keyframes:
     frames: list[np.ndarray]  # per person: (K,) index of the prior frame nearest each keyframe
 
 
+@dataclass(frozen=True)
+class RangeFactors:
+    """The robust range factors of a graph as arrays (M,): the keys of their two ends, the
+    distance each holds, its sigma and its kernel's threshold in sigmas (inf: no kernel)."""
+
+    key_a: np.ndarray
+    key_b: np.ndarray
+    d: np.ndarray
+    sigma: np.ndarray
+    k: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.d)
+
+    def __add__(self, other: "RangeFactors") -> "RangeFactors":
+        return RangeFactors(*(np.concatenate([getattr(self, f.name), getattr(other, f.name)])
+                              for f in dataclasses.fields(self)))
+
+    def outliers(self, values: gtsam.Values) -> int:
+        """How many whitened residuals |d - |a - b|| / sigma at `values` lie beyond their threshold."""
+        order = np.array(values.keys(), dtype=np.uint64)  # gtsam keeps them sorted
+        points = gtsam.utilities.extractPoint3(values)
+        if len(points) != len(order):
+            raise ValueError("range factors' values must all be Point3")
+        a = points[np.searchsorted(order, self.key_a)]
+        b = points[np.searchsorted(order, self.key_b)]
+        r = np.abs(self.d - np.linalg.norm(a - b, axis=1)) / self.sigma
+        return int(np.count_nonzero(r > self.k))
+
+
 @dataclass
 class Problem:
     graph: gtsam.NonlinearFactorGraph
     initial: gtsam.Values
     keyframes: Keyframes
-    range_factors: list[tuple[int, float, float]]  # (graph index, sigma, kernel k) of robust range factors
+    range_factors: RangeFactors  # the robust range factors in graph
     n_rows: int  # range rows used
     # For `reweighted`: the graph without its between-person ranges, the range factors in it,
     # and the reduced between-person rows (rows (M, 5), distances, counts).
     base: gtsam.NonlinearFactorGraph
-    base_ranges: list[tuple[int, float, float]]
+    base_ranges: RangeFactors
     between: tuple[np.ndarray, np.ndarray, np.ndarray]
     sensor_points: np.ndarray  # (M, 3) person, keyframe, sensor of every sensor variable
 
@@ -123,8 +153,8 @@ def _range_noise(cfg: RangeNoiseConfig, count: int):
     return fnoise.robust(1, sigma, cfg.kernel, cfg.k), sigma
 
 
-def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, cfg: SolverConfig) -> list:
-    """One robust RangeFactor3 per reduced row; returns (graph index, sigma, kernel k) of each."""
+def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, cfg: SolverConfig) -> RangeFactors:
+    """One robust RangeFactor3 per reduced row; returns them as a RangeFactors."""
     pa, ja, pb, jb, k = rows.T
     anchor_end = pb == ANCHOR
     key_a = keys.sensor_array(pa, k, ja)
@@ -134,15 +164,15 @@ def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, 
     kind = np.where(anchor_end, 2, np.where(pa == pb, 0, 1))
     configs = (cfg.same, cfg.between, cfg.anchor)
     cache = {}
-    robust = []
-    start = graph.size()
+    sigma, limit = np.empty(len(dists)), np.empty(len(dists))
     for i, (ka, kb, d, n, c) in enumerate(zip(key_a, key_b, dists.tolist(), counts.tolist(), kind.tolist())):
         if (c, n) not in cache:
             cache[(c, n)] = _range_noise(configs[c], n)
-        model, sigma = cache[(c, n)]
+        model, sigma[i] = cache[(c, n)]
         graph.add(sensor_range(ka, kb, d, model))
-        robust.append((start + i, sigma, configs[c].k if configs[c].kernel != "none" else np.inf))
-    return robust
+        limit[i] = configs[c].k if configs[c].kernel != "none" else np.inf
+    return RangeFactors(np.array(key_a, dtype=np.uint64), np.array(key_b, dtype=np.uint64),
+                        np.asarray(dists, dtype=np.float64), sigma, limit)
 
 
 def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -281,7 +311,7 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
     if cfg.floor_sigma > 0:
         initial.insert(keys.floor(), floor0)
-    base, base_ranges = gtsam.NonlinearFactorGraph(), list(robust)
+    base, base_ranges = gtsam.NonlinearFactorGraph(), robust
     base.push_back(graph)
     between_rows = (rows[between], dists[between], counts[between])
     robust += _add_ranges(graph, *between_rows, cfg)

@@ -59,16 +59,6 @@ def frame_covariances(priors, kf, covs_kf: list[np.ndarray]) -> list[np.ndarray]
     return out
 
 
-def _count_outliers(problem: Problem, result: gtsam.Values) -> int:
-    """Range factors whose whitened residual lies beyond their kernel's threshold."""
-    n = 0
-    for idx, sigma, k in problem.range_factors:
-        f = problem.graph.at(idx)
-        r = abs(float(f.unwhitenedError(result)[0]))
-        n += int(r / sigma > k)
-    return n
-
-
 def optimise(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(cfg.max_iterations)
@@ -155,6 +145,6 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
              "graph_s": t3 - t0, "iterations": iterations, "factors": problem.graph.size(),
              "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
-             "range_factors": len(problem.range_factors), "outliers": int(_count_outliers(problem, result)),
+             "range_factors": len(problem.range_factors), "outliers": problem.range_factors.outliers(result),
              "error_initial": problem.graph.error(problem.initial), "error_final": problem.graph.error(result)}
     return Solution(trans, covs, offsets, stats)

@@ -1,3 +1,4 @@
+import gtsam
 import numpy as np
 import pytest
 
@@ -79,6 +80,27 @@ def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
     for j in np.unique(pair):
         assert len(np.unique(rows2[(pair == j) & inner, 4] % 2)) == 1
     assert len(np.unique(rows2[:, 4])) == len(every.keyframes.t)
+
+
+def test_range_factor_record_matches_the_graph(gipdb_session, body):
+    """RangeFactors holds every robust range factor of the graph in order, and its vectorised
+    outlier count is the count over the factors' own residuals."""
+    from gipgraph.graph.problem import build_problem
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    start = [p.trans + (p0.truth.trans[0] - p.trans[0]) for p, p0 in zip(priors, session.people)]
+    start[1] = start[1] + np.array([0.4, -0.3, 0.0])  # off the truth, so that some ranges disagree
+    problem = build_problem(priors, resolve_ranges(session, session.ids, "s"), start, np.zeros((0, 3)),
+                            load_solver_config())
+    table = problem.range_factors
+    graph, values = problem.graph, problem.initial
+    ranges = [graph.at(i) for i in range(graph.size()) if isinstance(graph.at(i), gtsam.RangeFactor3)]
+    assert len(ranges) == len(table) > 0
+    residual = np.array([abs(float(f.unwhitenedError(values)[0])) for f in ranges])
+    assert [tuple(f.keys()) for f in ranges] == list(zip(table.key_a.tolist(), table.key_b.tolist()))
+    expected = int(np.count_nonzero(residual / table.sigma > table.k))
+    assert 0 < expected < len(table) and table.outliers(values) == expected
 
 
 def test_graph_beats_the_prior_and_lbfgs(gipdb_session, body):
