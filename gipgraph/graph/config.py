@@ -49,10 +49,15 @@ class PriorCheckConfig:
     # 4 oracle people x 30 s re-solved in most scenes without it (graph 1.3 -> 2.4 s) for chance
     # excursions of a few percent above 1.
     significance: float = 0.99
+    # ... and only where the scale it asks for reaches min_scale: with many ranges a prior that
+    # is a little optimistic fails the test and re-solves for nothing
+    min_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1 or not 0 < self.significance < 1:
-            raise ValueError("prior_check needs rounds >= 0, window_s > 0, max_scale >= 1 and significance in (0, 1)")
+        if (self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1 or not 0 < self.significance < 1
+                or not 1 <= self.min_scale <= self.max_scale):
+            raise ValueError("prior_check needs rounds >= 0, window_s > 0, max_scale >= 1, significance in (0, 1) "
+                             "and min_scale in [1, max_scale]")
 
 
 @dataclass(frozen=True)

@@ -105,7 +105,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     for _ in range(check.rounds):
         # Residuals where the ranges all pull (the convex stage): at the robust solution a wrong
         # prior has already rejected the ranges that contradict it, and looks right.
-        scales = prior_scales(priors, problem, convex, terms, check.window_s, check.max_scale, check.significance)
+        scales = prior_scales(priors, problem, convex, terms, check)
         if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales):
             break
         t = time.perf_counter()

@@ -19,7 +19,8 @@ def _scales(session, priors, cfg):
     start, _ = start_positions(priors, ranges, np.zeros((0, 3)), off)
     problem = build_problem(priors, ranges, start, np.zeros((0, 3)), off)
     _, _, convex = _robust_solve(problem, off)  # the check reads the convex stage, as local_solve does
-    return prior_scales(priors, problem, convex, lambda p, f: motion_terms(p, f, cfg), 2.0, 10.0)
+    return prior_scales(priors, problem, convex, lambda p, f: motion_terms(p, f, cfg),
+                        dataclasses.replace(cfg.prior_check, window_s=2.0, max_scale=10.0))
 
 
 def test_an_honest_prior_keeps_its_weight(gipdb_session, body):
