@@ -73,3 +73,49 @@ def with_imu(priors, session) -> list:
         out.append(dataclasses.replace(prior, imu_trans=trans))
     return out
 
+
+
+class LiveInertial:
+    """`inertial_trans` as the frames arrive, for one person: the double integral is carried from
+    frame to frame, and the lever is refitted to every pelvis offset seen so far (the batch fit
+    uses the whole recording, so the two agree more closely as a session goes on). Until the fit
+    has `settle_s` of frames, the root is NaN (not available): fitted to the first few frames,
+    the lever jumps from one fit to the next, and every jump is a step in the second
+    differences (up to 0.3 m in the first second of a walk, under 1 cm after 2 s)."""
+
+    settle_s = 2.0
+
+    def __init__(self) -> None:
+        self.t: float | None = None
+        self.acc = np.zeros(3)
+        self.vel = np.zeros(3)
+        self.pos = np.zeros(3)
+        self._ata, self._atb = np.zeros((6, 6)), np.zeros(6)
+        self._t0: float | None = None
+
+    def integrate(self, t: float, acc: np.ndarray) -> np.ndarray:
+        """One frame's pelvis acceleration (3,) at time t -> the double integral there (3,)."""
+        acc = np.asarray(acc, dtype=np.float64)
+        if self._t0 is None:
+            self._t0 = t
+        if self.t is not None:
+            dt = t - self.t
+            vel = self.vel + 0.5 * (acc + self.acc) * dt
+            self.pos = self.pos + 0.5 * (vel + self.vel) * dt
+            self.vel = vel
+        self.t, self.acc = t, acc
+        return self.pos.copy()
+
+    def fit(self, rot: np.ndarray, offsets: np.ndarray) -> None:
+        """Add frames (rot (n, 3, 3), pelvis offsets (n, 3)) to the lever's least squares."""
+        a = np.concatenate([rot, np.broadcast_to(np.eye(3), (len(rot), 3, 3))], axis=2)  # (n, 3, 6)
+        self._ata += np.einsum("nij,nik->jk", a, a)
+        self._atb += np.einsum("nij,ni->j", a, offsets)
+
+    def root(self, t: float, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """The IMU root (3,) of the frame at t: its double integral pos minus the lever turned by
+        rot (3, 3); NaN before the fit has settled."""
+        if self._t0 is None or t - self._t0 < self.settle_s:
+            return np.full(3, np.nan)
+        c = np.linalg.lstsq(self._ata, self._atb, rcond=1e-6)[0][:3]
+        return pos - rot @ c

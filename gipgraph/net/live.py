@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.constants import WORKING_FPS
+from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import dense_distances, inputs
 from gipgraph.net.infer import context_window, estimate, load_estimator, mirror_averaged, to_prior
 from gipgraph.priors import PriorFrame
@@ -32,6 +33,8 @@ class _Person:
         self.t: list[float] = []
         self.ori: list[np.ndarray] = []  # (6, 3, 3) sensor to world
         self.acc: list[np.ndarray] = []  # (6, 3) world
+        self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
+        self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
         self.rows = np.zeros((0, 4))  # same-person ranges: t, sensor a, sensor b, d
         self.emitted = 0
         self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
@@ -62,12 +65,13 @@ class LivePriors:
         p.t.append(float(t))
         p.ori.append(quat_to_matrix(np.asarray(ori, dtype=np.float64)))
         p.acc.append(np.asarray(acc, dtype=np.float64))
+        p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))
         if ranges is not None and len(ranges):
             p.rows = np.concatenate([p.rows, np.asarray(ranges, dtype=np.float64).reshape(-1, 4)])[-_RANGE_MEMORY:]
         keep = 2 * self.window  # frames older than any window to come are dropped
         if len(p.t) > keep:
             drop = len(p.t) - keep
-            p.t, p.ori, p.acc = p.t[drop:], p.ori[drop:], p.acc[drop:]
+            p.t, p.ori, p.acc, p.pos = p.t[drop:], p.ori[drop:], p.acc[drop:], p.pos[drop:]
             p.emitted -= drop
 
     def ready(self) -> list[list[PriorFrame]]:
@@ -123,10 +127,13 @@ class LivePriors:
             prior = to_prior(p.pid, t, ori[a:], {key: v[k, a:n] for key, v in raw.items()}, self.body,
                              self.ck.get("sigma_scale"))
             first = len(t) - self.hop  # index of the first new frame: 1, or 0 at the very start
+            rot = ori[a:, PELVIS]
+            p.imu.fit(rot[first:], prior.sensor_offsets[first:, PELVIS])
             frames = []
             for i in range(first, len(t)):
                 f = PriorFrame.of(prior, i)
                 f.trans = p.trans + (prior.trans[i] - prior.trans[max(first - 1, 0)])
+                f.imu_trans = p.imu.root(t[i], p.pos[lo + a + i], rot[i])
                 frames.append(f)
             p.trans = frames[-1].trans
             p.emitted = hi

@@ -34,6 +34,13 @@ def test_live_network_and_tracker_end_to_end(gipdb_session, body):
         offsets = np.array([f.sensor_offsets for f in frames])
         assert np.abs(offsets - offline[k].sensor_offsets[:n]).mean() < 0.01  # same network, causal inputs
         assert [f.t for f in frames] == list(session.people[k].t[:n])
+        # the pelvis IMU's root, integrated frame by frame with a running lever fit: the same
+        # second differences as the offline one's (which fits the lever to the whole recording)
+        imu = np.array([f.imu_trans for f in frames])[::12]
+        settled = np.array([f.t for f in frames])[::12] - frames[0].t >= 2.0  # LiveInertial.settle_s
+        assert np.isnan(imu[~settled]).all() and np.isfinite(imu[settled]).all()
+        diff = np.diff(imu[settled] - offline[k].imu_trans[:n:12][settled], n=2, axis=0)
+        assert np.abs(diff).max() < 0.01  # metres, against 0.14 m of second difference in the scene
     assert np.isfinite(answers[-1]).all()
     est = tracker.finish()
     truth = [p.truth.trans for p in session.people]
