@@ -35,10 +35,16 @@ class PersonPrior:
     # (N, 3) the root from the pelvis IMU alone (inertial.py), valid up to a start position and
     # velocity; the graph uses its second differences. None (given) -> NaN: not available.
     imu_trans: np.ndarray | None = None
+    # (N,) the source's own velocity scale error: the displacement sigma into frame n grows by
+    # this fraction of the distance at least (the solver's drift_fraction is the floor). A learned
+    # velocity errs in proportion to the motion on data unlike its training; None (given) -> 0.
+    drift_fraction: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.imu_trans is None:
             self.imu_trans = np.full((len(self.t), 3), np.nan)
+        if self.drift_fraction is None:
+            self.drift_fraction = np.zeros(len(self.t))
 
     @property
     def sensors(self) -> np.ndarray:
@@ -64,6 +70,7 @@ class PriorFrame:
     foot_offsets: np.ndarray  # (2, 3)
     floor_height: float  # root height above the floor
     imu_trans: np.ndarray  # (3,) the pelvis IMU's root (NaN: not available)
+    drift_fraction: float  # the source's velocity scale error
 
     @classmethod
     def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
@@ -72,7 +79,7 @@ class PriorFrame:
 
 
 PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets",
-                "floor_height", "imu_trans")
+                "floor_height", "imu_trans", "drift_fraction")
 
 
 def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:

@@ -94,7 +94,9 @@ class SolverConfig:
     # network prior: rel_rmse 9.54 / 8.25 / 8.02 cm at 0.05 / 0.1 / 0.2; pairs of real training
     # clips, seeds 30001-30003: 16.6 / 16.5 / 16.4 cm).
     floor_sigma: float = 0.1
-    drift_fraction: float = 0.02  # displacement-prior sigma grows by this fraction of the distance
+    # displacement-prior sigma grows by this fraction of the distance at least; a prior may
+    # state more (PersonPrior.drift_fraction: the network's is net.infer.NETWORK_DRIFT_FRACTION)
+    drift_fraction: float = 0.02
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and
     # keyframes): it only has to pull the estimate into the robust kernel's basin, and the robust

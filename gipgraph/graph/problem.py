@@ -179,11 +179,13 @@ def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarr
     """The displacement priors of one person between consecutive keyframes (frames (K,)):
     (displacements (K-1, 3), sigmas (K-1,)). disp_sigma[n] is the sigma of the displacement
     into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k]; the sigma grows by
-    drift_fraction of the distance, plus 1 mm."""
+    drift fraction of the distance (the prior's own at the step's end frame, at least the
+    solver's drift_fraction), plus 1 mm."""
     disp = np.diff(prior.trans[frames], axis=0)
     cum = np.concatenate([[0.0], np.cumsum(prior.disp_sigma**2)])
     var = cum[frames[1:] + 1] - cum[frames[:-1] + 1]
-    return disp, np.sqrt(np.maximum(var, 0.0)) + cfg.drift_fraction * np.linalg.norm(disp, axis=1) + 1e-3
+    drift = np.maximum(prior.drift_fraction[frames[1:]], cfg.drift_fraction)
+    return disp, np.sqrt(np.maximum(var, 0.0)) + drift * np.linalg.norm(disp, axis=1) + 1e-3
 
 
 def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig):

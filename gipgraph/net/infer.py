@@ -106,10 +106,22 @@ def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
     return six_d_to_matrix(torch.tensor(rot6d.reshape(len(rot6d), 23, 6))).numpy()
 
 
+# The network's velocity errs in proportion to the motion where the motion is unlike its
+# training data, which per-frame sigmas cannot say: its displacement priors state this drift
+# fraction (PersonPrior.drift_fraction). Chosen on development scenes only, with the pelvis IMU's
+# second differences in the graph (network prior, gipdb; rel_rmse cm at 0.02 / 0.1 / 0.2 / 0.3 /
+# 0.5 / 1.0): pairs of real training clips, seeds 30001-30003: 12.03 / 10.05 / 9.01 / 8.55 / 8.22 /
+# 8.13; procedural, seeds 30001-30005: 5.80 / 5.54 / 5.37 / 5.33 / 5.26 / -. The oracle prior, whose
+# drift is what it says, loses at larger values (4.44 / 4.74 / 5.08 at 0.02 / 0.1 / 0.2): hence a
+# property of the prior, not of the solver.
+NETWORK_DRIFT_FRACTION = 0.3
+
+
 def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray], body,
              sigma_scale: dict[str, float] | None = None) -> PersonPrior:
     """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
-    sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`."""
+    sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`; the
+    displacements state NETWORK_DRIFT_FRACTION."""
     n = len(t)
     scale = sigma_scale or {"off": 1.0, "vel": 1.0}
     root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
@@ -125,7 +137,8 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out["vel_logvar"]).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0,
-                       joints[:, list(FOOT_JOINTS)], floor_height(joints))
+                       joints[:, list(FOOT_JOINTS)], floor_height(joints),
+                       drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION))
 
 
 def imu_rate(t: np.ndarray, default: float) -> float:
