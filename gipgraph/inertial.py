@@ -31,13 +31,21 @@ def double_integral(t: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.concatenate([zero, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt, axis=0)])
 
 
+def _lever_equations(rot: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normal equations (A^T A (6, 6), A^T b (6,)) of offsets (n, 3) ~ rot (n, 3, 3) @ c + d."""
+    a = np.concatenate([rot, np.broadcast_to(np.eye(3), (len(rot), 3, 3))], axis=2)  # (n, 3, 6)
+    return np.einsum("nij,nik->jk", a, a), np.einsum("nij,ni->j", a, offsets)
+
+
+def _solve_lever(ata: np.ndarray, atb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    sol = np.linalg.lstsq(ata, atb, rcond=1e-6)[0]  # minimum norm where the sensor never turned
+    return sol[:3], sol[3:]
+
+
 def fit_lever(rot: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares (c, d) of offsets (N, 3) ~ rot (N, 3, 3) @ c + d: the pelvis sensor's lever
     in its own frame and the constant part of the offset (SMPL's trans-to-root shift)."""
-    n = len(rot)
-    a = np.concatenate([rot, np.broadcast_to(np.eye(3), (n, 3, 3))], axis=2).reshape(3 * n, 6)
-    sol = np.linalg.lstsq(a, offsets.reshape(3 * n), rcond=None)[0]
-    return sol[:3], sol[3:]
+    return _solve_lever(*_lever_equations(rot, offsets))
 
 
 def inertial_trans(t: np.ndarray, rot: np.ndarray, acc: np.ndarray, pelvis_offsets: np.ndarray) -> np.ndarray:
@@ -108,14 +116,14 @@ class LiveInertial:
 
     def fit(self, rot: np.ndarray, offsets: np.ndarray) -> None:
         """Add frames (rot (n, 3, 3), pelvis offsets (n, 3)) to the lever's least squares."""
-        a = np.concatenate([rot, np.broadcast_to(np.eye(3), (len(rot), 3, 3))], axis=2)  # (n, 3, 6)
-        self._ata += np.einsum("nij,nik->jk", a, a)
-        self._atb += np.einsum("nij,ni->j", a, offsets)
+        ata, atb = _lever_equations(rot, offsets)
+        self._ata += ata
+        self._atb += atb
 
     def root(self, t: float, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """The IMU root (3,) of the frame at t: its double integral pos minus the lever turned by
         rot (3, 3); NaN before the fit has settled."""
         if self._t0 is None or t - self._t0 < self.settle_s:
             return np.full(3, np.nan)
-        c = np.linalg.lstsq(self._ata, self._atb, rcond=1e-6)[0][:3]
+        c, _ = _solve_lever(self._ata, self._atb)
         return pos - rot @ c
