@@ -50,8 +50,11 @@ class PriorCheckConfig:
     # excursions of a few percent above 1.
     significance: float = 0.99
     # ... and only where the scale it asks for reaches min_scale: with many ranges a prior that
-    # is a little optimistic fails the test and re-solves for nothing
-    min_scale: float = 1.0
+    # is a little optimistic fails the test and re-solves for nothing (4 oracle people x 30 s,
+    # seed 20001: graph 5.0 -> 2.5 s, rel_rmse 4.32 -> 4.33 cm; development scenes, 2 people,
+    # seeds 30001-30005, rel_rmse at 1 / 1.5: network 5.33 / 5.31, overconfident oracle 8.04 /
+    # 8.12, oracle 4.18 / 4.18, pairs of training clips 8.55 / 8.55 cm)
+    min_scale: float = 1.5
 
     def __post_init__(self) -> None:
         if (self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1 or not 0 < self.significance < 1

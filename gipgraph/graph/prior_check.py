@@ -11,7 +11,8 @@ displacement priors) in the window, the window's sigmas are scaled by
                                               and sqrt(chi2) >= min_scale
 
 (variance component estimation, one component per person, window and prior kind), and the
-problem is solved again with the scaled sigmas, up to `rounds` times. Honest sigmas give chi2
+problem is solved again with the scaled sigmas, up to `rounds` times (fewer once a round asks
+for the scales the last solve already used: graph/solve.local_solve). Honest sigmas give chi2
 near or below 1 (residuals at the solution are smaller than the errors) and pass the test, so a
 right prior keeps its weight and costs no re-solve; only a prior the ranges contradict loses it.
 Scales never go below 1: the check only ever trusts a prior less than it says.

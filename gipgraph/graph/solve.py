@@ -102,18 +102,26 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     result, iterations, convex = _robust_solve(problem, cfg)
     check = cfg.prior_check
     terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
+    used = None
     for _ in range(check.rounds):
         # Residuals where the ranges all pull (the convex stage): at the robust solution a wrong
         # prior has already rejected the ranges that contradict it, and looks right.
         scales = prior_scales(priors, problem, convex, terms, check)
-        if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales):
-            break
+        if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales) or _same_scales(scales, used):
+            break  # nothing to rescale, or the scales the last solve already used: it would repeat itself
+        used = scales
         t = time.perf_counter()
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales)
         build_s += time.perf_counter() - t
         result, more, convex = _robust_solve(problem, cfg)
         iterations += more
     return problem, result, iterations, build_s
+
+
+def _same_scales(scales, used, rtol: float = 0.1) -> bool:
+    """Whether the prior check asks for the scales (within rtol) that the last solve used."""
+    return used is not None and all(np.allclose(a, b, rtol=rtol) for new, old in zip(scales, used)
+                                    for a, b in zip(new, old))
 
 
 def start_positions(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig) -> tuple[list[np.ndarray], np.ndarray]:

@@ -45,3 +45,20 @@ def test_the_ranges_overrule_a_prior_that_drifts_more_than_it_says(gipdb_session
     rel = {name: rel_rmse([p.trans for p in solve(session, priors, Method.GRAPH, c).result.people], session)
            for name, c in (("on", cfg), ("off", off))}
     assert rel["on"] < 0.8 * rel["off"]
+
+
+def test_small_excesses_keep_their_weight_and_repeated_scales_stop_the_rounds():
+    from gipgraph.graph.config import PriorCheckConfig
+    from gipgraph.graph.prior_check import _window_scale
+    from gipgraph.graph.solve import _same_scales
+
+    window = np.repeat(np.arange(3), 100)
+    chi2 = np.concatenate([np.full(100, 1.0), np.full(100, 3.0 * 1.44), np.full(100, 3.0 * 4.0)])  # x1, x1.2, x2
+    dof = np.full(300, 3.0)
+    strict = _window_scale(chi2, dof, window, 3, PriorCheckConfig(min_scale=1.0))
+    np.testing.assert_allclose(strict, [1.0, 1.2, 2.0])
+    np.testing.assert_allclose(_window_scale(chi2, dof, window, 3, PriorCheckConfig(min_scale=1.5)), [1.0, 1.0, 2.0])
+    scales = [(np.array([1.0, 2.0]), np.array([3.0, 1.0]))]
+    assert not _same_scales(scales, None)
+    assert _same_scales([(np.array([1.05, 2.1]), np.array([3.0, 1.0]))], scales)
+    assert not _same_scales([(np.array([1.0, 2.5]), np.array([3.0, 1.0]))], scales)
