@@ -87,6 +87,17 @@ METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_
                   ("mae_cm", "mae")]
 
 
+def export(result_path: str, fmt: str, out_dir: str) -> str:
+    """`gipgraph export`: one file per person of the result; prints the paths written."""
+    from gipgraph.io.errors import FileFormatError
+    from gipgraph.io.export import export_result
+    from gipgraph.io.result import read_result
+
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise FileFormatError(out_dir, "-o", "exists and is not a folder")
+    return "\n".join(str(p) for p in export_result(read_result(result_path), fmt, out_dir))
+
+
 def metrics_table(metrics: dict, title: str) -> str:
     rows = [[pid] + [m.get(k) for k, _ in METRIC_COLUMNS] for pid, m in metrics["people"].items()]
     rows.append(["mean"] + [metrics["mean"].get(k) for k, _ in METRIC_COLUMNS])

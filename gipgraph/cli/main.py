@@ -129,6 +129,12 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--truth", required=True, help="session file with truth, or the folder of sessions")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the metrics as JSON")
 
+    x = command("export", "write a result's trajectories for other tools, one file per person")
+    x.add_argument("result", help="result file (.h5)")
+    x.add_argument("--format", required=True, choices=["amass", "tum"],
+                   help="amass: <id>.npz, SMPL-H poses + trans (aitviewer, Blender, --motion); tum: <id>.txt for evo")
+    x.add_argument("-o", "--output", required=True, help="folder for the files")
+
     d = command("demo", "simulate a built-in scene, solve it every way, evaluate, plot")
     d.add_argument("-o", "--output", "--out", default="demo_out", help="folder for the demo's files")
     return p
@@ -162,6 +168,8 @@ def _run(args: argparse.Namespace):
         if Path(args.result).is_dir():
             return commands.evaluate_folders(args.result, args.truth, args.json)
         return commands.evaluate_files(args.result, args.truth, args.json)
+    if args.command == "export":
+        return commands.export(args.result, args.format, args.output)
     if args.command == "demo":
         from gipgraph.cli.demo import run_demo
 

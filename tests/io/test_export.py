@@ -1,0 +1,69 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gipgraph.io.export import export_result, smplh_poses
+from gipgraph.io.result import PersonResult, Result
+
+
+def _result(rng, n=90):
+    t = np.arange(n) / 60.0
+    people = []
+    for pid in ("alice", "bob"):
+        pose = rng.normal(0, 0.3, (n, 24, 3))
+        trans = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0)
+        sensors = rng.normal(size=(n, 6, 3))
+        people.append(PersonResult(pid, t, pose, trans, sensors, trans - trans[0], sensors))
+    return Result(people, "graph", "oracle")
+
+
+def test_amass_export_loads_back_as_a_motion(tmp_path, rng):
+    from gipgraph.motion import load_amass
+
+    result = _result(rng)
+    paths = export_result(result, "amass", tmp_path)
+    assert [p.name for p in paths] == ["alice.npz", "bob.npz"]
+    data = np.load(paths[0], allow_pickle=False)
+    assert data["poses"].shape == (90, 156) and data["betas"].shape == (16,) and str(data["gender"]) == "neutral"
+    assert float(data["mocap_framerate"]) == pytest.approx(60.0)
+    np.testing.assert_allclose(data["poses"][:, 66:69], result.people[0].pose[:, 22])  # SMPL's hands
+    np.testing.assert_allclose(data["poses"][:, 111:114], result.people[0].pose[:, 23])
+    motion = load_amass(paths[1])
+    np.testing.assert_allclose(motion.pose[:, :22], result.people[1].pose[:, :22], atol=1e-9)
+    np.testing.assert_allclose(motion.trans, result.people[1].trans, atol=1e-12)
+
+
+def test_tum_export_is_time_position_quaternion(tmp_path, rng):
+    from scipy.spatial.transform import Rotation
+
+    result = _result(rng)
+    rows = np.loadtxt(export_result(result, "tum", tmp_path)[0])
+    person = result.people[0]
+    assert rows.shape == (90, 8)
+    np.testing.assert_allclose(rows[:, 0], person.t, atol=1e-6)
+    np.testing.assert_allclose(rows[:, 1:4], person.trans, atol=1e-6)
+    q = Rotation.from_quat(rows[:, 4:]).as_rotvec()  # x, y, z, w
+    np.testing.assert_allclose(Rotation.from_rotvec(q).as_matrix(), Rotation.from_rotvec(person.pose[:, 0]).as_matrix(),
+                               atol=1e-5)
+
+
+def test_export_refuses_an_id_that_is_a_path(tmp_path, rng):
+    result = _result(rng)
+    result.people[0].id = "../escape"
+    with pytest.raises(ValueError, match="cannot name a file"):
+        export_result(result, "tum", tmp_path / "out")
+    assert smplh_poses(np.zeros((2, 24, 3))).shape == (2, 156)
+
+
+def test_export_command(tmp_path, rng):
+    from gipgraph.io.result import write_result
+
+    write_result(_result(rng), tmp_path / "r.h5")
+    run = lambda *a: subprocess.run([sys.executable, "-m", "gipgraph", "export", *a], capture_output=True, text=True)  # noqa: E731
+    ok = run(str(tmp_path / "r.h5"), "--format", "tum", "-o", str(tmp_path / "tum"))
+    assert ok.returncode == 0, ok.stderr
+    assert sorted(p.name for p in (tmp_path / "tum").iterdir()) == ["alice.txt", "bob.txt"]
+    bad = run(str(tmp_path / "missing.h5"), "--format", "amass", "-o", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "missing.h5" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
