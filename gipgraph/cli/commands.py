@@ -98,6 +98,20 @@ def export(result_path: str, fmt: str, out_dir: str) -> str:
     return "\n".join(str(p) for p in export_result(read_result(result_path), fmt, out_dir))
 
 
+def plot(result_path: str, truth_path: str | None, png: str) -> str:
+    """`gipgraph plot`: the result's figure (gipgraph/viz/plot.py), written atomically."""
+    from gipgraph.io.atomic import atomic_path
+    from gipgraph.io.result import read_result
+    from gipgraph.io.session import read_session
+    from gipgraph.viz.plot import plot_result
+
+    result = read_result(result_path)
+    session = read_session(truth_path) if truth_path else None
+    with atomic_path(png) as tmp:
+        plot_result(result, tmp, session)
+    return f"plot: {png}"
+
+
 def metrics_table(metrics: dict, title: str) -> str:
     rows = [[pid] + [m.get(k) for k, _ in METRIC_COLUMNS] for pid, m in metrics["people"].items()]
     rows.append(["mean"] + [metrics["mean"].get(k) for k, _ in METRIC_COLUMNS])

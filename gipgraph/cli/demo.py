@@ -2,7 +2,8 @@
 
 The scene is procedural seed DEMO_SEED, an evaluation seed (no network trained on it). Runs on
 the generated stand-in body model (not SMPL): the shipped network prior with the batch
-graph, the online tracker (iSAM2) and the paper's L-BFGS, and the oracle prior with the graph and alone.
+graph, the online tracker (iSAM2) and the paper's L-BFGS, and the oracle prior with the graph and alone;
+`trajectories.png` puts them side by side, `plot.png` is `gipgraph plot` of the first.
 """
 
 from __future__ import annotations
@@ -33,7 +34,9 @@ def run_demo(out_dir: str) -> str:
         results.append(result)
     plot = out / "trajectories.png"
     plot_results(session, results, plot)
-    lines.append(f"plot: {plot}\n(body model: generated stand-in, not SMPL; oracle prior = truth + prior noise)")
+    lines.append(f"plot: {plot}")
+    lines.append(commands.plot(results[0], session, str(out / "plot.png")))  # gipgraph plot of the first run
+    lines.append("(body model: generated stand-in, not SMPL; oracle prior = truth + prior noise)")
     return "\n\n".join(lines)
 
 

@@ -135,6 +135,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="amass: <id>.npz, SMPL-H poses + trans (aitviewer, Blender, --motion); tum: <id>.txt for evo")
     x.add_argument("-o", "--output", required=True, help="folder for the files")
 
+    g = command("plot", "a figure of a result: top down with covariances, distances, error against the truth")
+    g.add_argument("result", help="result file (.h5)")
+    g.add_argument("--truth", default=None, help="its session file: adds the truth, the raw ranges and the error")
+    g.add_argument("-o", "--output", required=True, help="image to write (.png)")
+
     d = command("demo", "simulate a built-in scene, solve it every way, evaluate, plot")
     d.add_argument("-o", "--output", "--out", default="demo_out", help="folder for the demo's files")
     return p
@@ -170,6 +175,8 @@ def _run(args: argparse.Namespace):
         return commands.evaluate_files(args.result, args.truth, args.json)
     if args.command == "export":
         return commands.export(args.result, args.format, args.output)
+    if args.command == "plot":
+        return commands.plot(args.result, args.truth, args.output)
     if args.command == "demo":
         from gipgraph.cli.demo import run_demo
 

@@ -1,0 +1,1 @@
+"""Pictures of results: `plot.plot_result` (the figure of `gipgraph plot`)."""
