@@ -87,6 +87,15 @@ METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_
                   ("mae_cm", "mae")]
 
 
+def import_dataset(dataset: str, path: str, split: str, out_dir: str) -> str:
+    """`gipgraph import gipdb`: one session file per sequence; prints the files written."""
+    from gipgraph.io.gipdb import import_gipdb
+
+    if dataset != "gipdb":
+        raise AssertionError(dataset)
+    return "\n".join(str(p) for p in import_gipdb(path, out_dir, split))
+
+
 def export(result_path: str, fmt: str, out_dir: str) -> str:
     """`gipgraph export`: one file per person of the result; prints the paths written."""
     from gipgraph.io.errors import FileFormatError

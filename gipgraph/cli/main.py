@@ -129,6 +129,12 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--truth", required=True, help="session file with truth, or the folder of sessions")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the metrics as JSON")
 
+    m = command("import", "a released dataset -> one session file per sequence")
+    m.add_argument("dataset", choices=["gipdb"], help="gipdb: the GIP paper's real two-person capture (release layout)")
+    m.add_argument("path", help="the dataset's folder")
+    m.add_argument("--split", default="test", help="which split's files to read (<split>.pt)")
+    m.add_argument("-o", "--output", required=True, help="folder for the session files")
+
     x = command("export", "write a result's trajectories for other tools, one file per person")
     x.add_argument("result", help="result file (.h5)")
     x.add_argument("--format", required=True, choices=["amass", "tum"],
@@ -173,6 +179,8 @@ def _run(args: argparse.Namespace):
         if Path(args.result).is_dir():
             return commands.evaluate_folders(args.result, args.truth, args.json)
         return commands.evaluate_files(args.result, args.truth, args.json)
+    if args.command == "import":
+        return commands.import_dataset(args.dataset, args.path, args.split, args.output)
     if args.command == "export":
         return commands.export(args.result, args.format, args.output)
     if args.command == "plot":
