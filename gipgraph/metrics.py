@@ -90,23 +90,32 @@ def trans_window_error(trans_p: np.ndarray, trans_t: np.ndarray, window_m: float
     return float(np.mean(err / moved * window_m) * 100)
 
 
+def _frame_at(track: Track, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index of the frame of `track` nearest each time t, whether it lies within half a frame
+    step of t): a person whose stream has a gap has no frame there."""
+    idx = np.clip(np.searchsorted(track.t, t), 0, len(track.t) - 1)
+    prev = np.clip(idx - 1, 0, len(track.t) - 1)
+    idx = np.where(np.abs(track.t[prev] - t) < np.abs(track.t[idx] - t), prev, idx)
+    step = float(np.median(np.diff(track.t))) if len(track.t) > 1 else np.inf
+    return idx, np.abs(track.t[idx] - t) <= 0.5 * step + 1e-9
+
+
 def dist_error_at(p1: Track, p2: Track, t1: Track, t2: Track, seconds: float) -> float | None:
-    """|‖T1 − T2‖_pred − ‖T1 − T2‖_truth| (cm) at `seconds` after the start; None if too short."""
-    t0 = t1.t[0]
-    target = t0 + seconds
-    if target > t1.t[-1] + 1e-6 or target > t2.t[-1] + 1e-6:
+    """|‖T1 − T2‖_pred − ‖T1 − T2‖_truth| (cm) at `seconds` after the first person's start (each
+    track pairs with its own truth on its own clock); None if either has no frame then."""
+    target = np.array([t1.t[0] + seconds])
+    (i,), (ok1,) = _frame_at(t1, target)
+    (j,), (ok2,) = _frame_at(t2, target)
+    if not (ok1 and ok2):
         return None
-    i = int(np.argmin(np.abs(t1.t - target)))
-    d_pred = np.linalg.norm(p1.trans[i] - p2.trans[i])
-    d_true = np.linalg.norm(t1.trans[i] - t2.trans[i])
+    d_pred = np.linalg.norm(p1.trans[i] - p2.trans[j])
+    d_true = np.linalg.norm(t1.trans[i] - t2.trans[j])
     return float(abs(d_pred - d_true) * 100)
 
 
 def _on_clock(track: Track, t: np.ndarray) -> Track:
     """The frames of `track` nearest to times t (tracks of one session share a clock)."""
-    idx = np.clip(np.searchsorted(track.t, t), 0, len(track.t) - 1)
-    prev = np.clip(idx - 1, 0, len(track.t) - 1)
-    idx = np.where(np.abs(track.t[prev] - t) < np.abs(track.t[idx] - t), prev, idx)
+    idx, _ = _frame_at(track, t)
     return Track(t, track.pose[idx], track.trans[idx], track.betas)
 
 
@@ -140,8 +149,9 @@ def evaluate(pred: dict[str, Track], truth: dict[str, Track], body, fps: float,
             m[f"trans_err_{w}m_cm"] = trans_window_error(p.trans, t.trans, w)
         err = np.linalg.norm(p.trans + shift - t.trans, axis=1)
         m["rmse_cm"], m["mae_cm"] = float(np.sqrt(np.mean(err**2)) * 100), float(err.mean() * 100)
-        rel = (p.trans - pred[first].trans) - (t.trans - truth[first].trans)
-        m["rel_rmse_cm"] = None if i == first else float(np.sqrt(np.mean(np.sum(rel**2, axis=1))) * 100)
+        j, both = _frame_at(pred[first], p.t)  # the first person's frames at this person's times
+        rel = ((p.trans - pred[first].trans[j]) - (t.trans - truth[first].trans[j]))[both]
+        m["rel_rmse_cm"] = None if i == first or not len(rel) else float(np.sqrt(np.mean(np.sum(rel**2, axis=1))) * 100)
         m["dist_err_cm"] = {str(s): mean_of(dist_error_at(pred[a], pred[b], truth[a], truth[b], s)
                                           for a, b in combinations(ids, 2) if i in (a, b))
                             for s in DIST_SECONDS}

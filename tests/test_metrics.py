@@ -54,3 +54,16 @@ def test_trans_window_error_of_a_scale_error():
     pred = a * [1.1, 1.0, 1.0]  # 10 % too fast
     assert trans_window_error(pred, a, 3.0) == pytest.approx(30.0, rel=1e-3)
     assert trans_window_error(pred, a, 100.0) is None
+
+
+def test_a_person_with_a_gap_in_their_stream_is_scored_where_they_have_frames(body):
+    t, a = _walk(1200)
+    b = a + [0.0, 2.0, 0.0]
+    z = np.zeros((len(t), 24, 3))
+    keep = (t < 5.0) | (t > 9.0)  # person b dark for 4 s
+    pred = {"a": Track(t, z, a), "b": Track(t[keep], z[keep], b[keep] + [0.0, 0.1, 0.0])}
+    truth = {"a": Track(t, z, a), "b": Track(t, z, b)}
+    out = evaluate(pred, truth, body, 60.0, with_pose=False)
+    assert out["people"]["b"]["rel_rmse_cm"] == pytest.approx(10.0, abs=1e-6)
+    assert out["mean"]["dist_err_cm"]["4"] == pytest.approx(10.0, abs=1e-6)
+    assert out["mean"]["dist_err_cm"]["8"] is None  # b has no frame 8 s in

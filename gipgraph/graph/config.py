@@ -100,6 +100,15 @@ class SolverConfig:
     # displacement-prior sigma grows by this fraction of the distance at least; a prior may
     # state more (PersonPrior.drift_fraction: the network's is net.infer.NETWORK_DRIFT_FRACTION)
     drift_fraction: float = 0.02
+    # A step longer than gap_s in a person's IMU stream is a gap (a sensor dropped out, an app
+    # restarted): no prior, contact or IMU factor across it, only a zero displacement at
+    # gap_speed m/s per keyframe step and a smooth second difference, so the ranges place the
+    # person alone. 4 people x 30 s, person 3's IMU and ranges cut for 10-20 s (development
+    # seeds 30001, 30002; /tmp-free recipe in tests/graph/test_graph.py): oracle prior, the
+    # others' rel_rmse 10.74 / 5.48 cm before, 3.85 / 4.44 with it (5.50 / 3.71 with nobody dark),
+    # the dark person's 31.4 / 34.1 -> 3.95 / 4.22; network prior 8.30 / 8.14 (7.48 / 8.27 full).
+    gap_s: float = 0.25
+    gap_speed: float = 2.0
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and
     # keyframes): it only has to pull the estimate into the robust kernel's basin, and the robust
@@ -117,6 +126,8 @@ class SolverConfig:
     def __post_init__(self) -> None:
         if self.keyframe_hz <= 0:
             raise ValueError("keyframe_hz must be > 0")
+        if self.gap_s <= 0 or self.gap_speed <= 0:
+            raise ValueError("gap_s and gap_speed must be > 0")
         if self.imu_sigma < 0:
             raise ValueError("imu_sigma must be >= 0 (0: the prior's second differences only)")
         if self.floor_sigma < 0:

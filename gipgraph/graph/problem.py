@@ -175,23 +175,42 @@ def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, 
                         np.asarray(dists, dtype=np.float64), sigma, limit)
 
 
+def blind_steps(prior, frames: np.ndarray, gap_s: float) -> np.ndarray:
+    """(K-1,) whether the step between keyframes k-1 and k crosses a gap in the person's IMU
+    stream: both keyframes fall on one frame (they lie inside the gap), or a frame step between
+    them is longer than gap_s. There the prior knows nothing of the motion."""
+    step = np.diff(prior.t)
+    longest = np.zeros(len(frames) - 1)
+    for k in np.flatnonzero(np.diff(frames) > 0):
+        longest[k] = step[frames[k]:frames[k + 1]].max()
+    return (np.diff(frames) == 0) | (longest > gap_s)
+
+
 def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarray, np.ndarray]:
     """The displacement priors of one person between consecutive keyframes (frames (K,)):
     (displacements (K-1, 3), sigmas (K-1,)). disp_sigma[n] is the sigma of the displacement
     into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k]; the sigma grows by
     drift fraction of the distance (the prior's own at the step's end frame, at least the
-    solver's drift_fraction), plus 1 mm."""
+    solver's drift_fraction), plus 1 mm. Across a gap in the stream (`blind_steps`) the
+    displacement is zero with sigma gap_speed times the keyframe step: whatever the person did."""
     disp = np.diff(prior.trans[frames], axis=0)
     cum = np.concatenate([[0.0], np.cumsum(prior.disp_sigma**2)])
     var = cum[frames[1:] + 1] - cum[frames[:-1] + 1]
     drift = np.maximum(prior.drift_fraction[frames[1:]], cfg.drift_fraction)
-    return disp, np.sqrt(np.maximum(var, 0.0)) + drift * np.linalg.norm(disp, axis=1) + 1e-3
+    sigma = np.sqrt(np.maximum(var, 0.0)) + drift * np.linalg.norm(disp, axis=1) + 1e-3
+    blind = blind_steps(prior, frames, cfg.gap_s)
+    disp[blind], sigma[blind] = 0.0, cfg.gap_speed / cfg.keyframe_hz
+    return disp, sigma
 
 
-def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig):
+def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig,
+                       blind: bool = False):
     """The second-difference factor on three keyframe roots (prior frames `frames`): from the
     pelvis IMU's root (imu_trans) at imu_sigma where it is known and the frames are distinct,
-    else from the prior's trans at accel_sigma."""
+    else from the prior's trans at accel_sigma; across a gap (blind) zero at accel_sigma (the
+    motion through the gap as smooth as it can be)."""
+    if blind:
+        return second_difference(root_keys, np.zeros(3), cfg.accel_sigma, x0)
     tt = prior.t[frames]
     if cfg.imu_sigma > 0 and tt[0] < tt[1] < tt[2] and np.isfinite(prior.imu_trans[frames]).all():
         w = second_difference_weights(*tt)
@@ -209,18 +228,20 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
     for p, prior in enumerate(priors):
         f = kf.frames[p]
         disp, sigma = motion_terms(prior, f, cfg)
+        blind = blind_steps(prior, f, cfg.gap_s)
         if scales is not None:
             sigma = sigma * scales[p][1][1:]
         for k in range(max(first, 1), len(f)):
             graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp[k - 1],
                                          fnoise.isotropic(3, float(sigma[k - 1]))))
             for foot in range(2):
-                if prior.contacts[f[k - 1]:f[k] + 1, foot].all():
+                if not blind[k - 1] and prior.contacts[f[k - 1]:f[k] + 1, foot].all():
                     graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[k - 1], foot],
                                             prior.foot_offsets[f[k], foot], contact_noise))
             if k >= 2:
                 graph.add(_second_difference(prior, f[k - 2:k + 1], (keys.root(p, k - 2), keys.root(p, k - 1), keys.root(p, k)),
-                                             (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k]), cfg))
+                                             (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k]), cfg,
+                                             bool(blind[k - 2] or blind[k - 1])))
 
 
 def _add_floor(graph, priors, kf: Keyframes, cfg: SolverConfig, first: int = 0) -> None:

@@ -130,6 +130,47 @@ def test_a_person_without_ranges_is_named(gipdb_session):
         resolve_ranges(session, session.ids, "s.h5")
 
 
+def _darken(session, k: int, t0: float, t1: float):
+    """The session with person k's IMU frames and every range touching them cut for t0..t1."""
+    import copy
+
+    session = copy.deepcopy(session)
+    p = session.people[k]
+    keep = (p.t < t0) | (p.t > t1)
+    p.t, p.ori, p.acc = p.t[keep], p.ori[keep], p.acc[keep]
+    u = session.uwb
+    cols = [i for i, name in enumerate(u.sensors) if name.startswith(p.id + "/")]
+    cut = (np.isin(u.a, cols) | np.isin(u.b, cols)) & (u.t >= t0) & (u.t <= t1)
+    for f in ("t", "a", "b", "d"):
+        setattr(u, f, getattr(u, f)[~cut])
+    return session
+
+
+def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, body):
+    """No prior, contact or IMU factor bridges a gap in a person's stream (blind_steps): across
+    it the displacement is free (gap_speed), and a prior that integrated nonsense there (here
+    1 m of it) does not move the person once they are back; the ranges place them again."""
+    import dataclasses
+
+    from gipgraph.graph.problem import blind_steps, make_keyframes, motion_terms
+    from gipgraph.metrics import evaluate, tracks, truth_tracks
+
+    session = _darken(gipdb_session[0], 1, 3.0, 9.0)
+    priors = make_priors(session, "oracle", 0, body, "s")
+    after = priors[1].t > 9.0
+    priors[1] = dataclasses.replace(priors[1], trans=priors[1].trans + np.outer(after, [1.0, 0.0, 0.0]))
+    cfg = load_solver_config()
+    kf = make_keyframes(priors, cfg.keyframe_hz)
+    blind = blind_steps(priors[1], kf.frames[1], cfg.gap_s)
+    inside = (kf.t[1:] > 3.0 + 1e-9) & (kf.t[:-1] < 9.0 - 1e-9)  # steps that touch the gap
+    assert (blind == inside).all() and not blind_steps(priors[0], kf.frames[0], cfg.gap_s).any()
+    disp, sigma = motion_terms(priors[1], kf.frames[1], cfg)
+    assert np.all(disp[blind] == 0.0) and np.allclose(sigma[blind], cfg.gap_speed / cfg.keyframe_hz)
+    result = solve(session, priors, Method.GRAPH, cfg, covariance=False).result
+    rel = evaluate(tracks(result.people), truth_tracks(session), body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"]
+    assert rel < 10.0  # measured 8.0 (the 1 m did not stick)
+
+
 def test_oracle_prior_drifts_like_an_inertial_estimator(gipdb_session, body):
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body, "s")
