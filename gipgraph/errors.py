@@ -10,8 +10,9 @@ def input_errors() -> tuple[type[BaseException], ...]:
     from gipgraph.io.errors import FileFormatError
     from gipgraph.motion.amass import MotionFileError
     from gipgraph.net.checkpoint import WeightsError
+    from gipgraph.synth.faults import FaultSpecError
 
-    return FileFormatError, ConfigError, MotionFileError, WeightsError, FileNotFoundError
+    return FileFormatError, ConfigError, MotionFileError, WeightsError, FaultSpecError, FileNotFoundError
 
 
 def one_line(exc: BaseException) -> str:

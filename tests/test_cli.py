@@ -225,3 +225,26 @@ def test_every_public_name_is_documented():
     assert not missing
     result = gipgraph.solve_session  # the notebook API is importable from the top
     assert callable(result) and callable(gipgraph.evaluate)
+
+
+def test_simulate_faults(tmp_path):
+    """--fault dark cuts a person's IMU frames and ranges; a bad spec is one line and exit 2."""
+    import subprocess
+    import sys
+
+    from gipgraph.io.session import read_session
+
+    run = lambda *a: subprocess.run([sys.executable, "-m", "gipgraph", "simulate", "--scene", "2", "--duration", "6",  # noqa: E731
+                                     "-q", *a], capture_output=True, text=True)
+    done = run("--fault", "dark:p2:2:4", "--fault", "uwb:5:5.5", "-o", str(tmp_path / "s.h5"))
+    assert done.returncode == 0, done.stderr
+    s = read_session(tmp_path / "s.h5")
+    t = s.people[1].t
+    assert not ((t >= 2) & (t <= 4)).any() and len(s.people[0].t) == 360
+    cols = [i for i, n in enumerate(s.uwb.sensors) if n.startswith("p2/")]
+    touch = np.isin(s.uwb.a, cols) | np.isin(s.uwb.b, cols)
+    assert not (touch & (s.uwb.t >= 2) & (s.uwb.t <= 4)).any() and touch.any()
+    assert not ((s.uwb.t >= 5) & (s.uwb.t <= 5.5)).any()
+    for bad in ("dark:9:1:2", "dark:p1:3:1", "sideways:1"):
+        out = run("--fault", bad, "-o", str(tmp_path / "x.h5"))
+        assert out.returncode == 2 and "--fault" in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr

@@ -31,15 +31,17 @@ def parse_placements(places: list[str], n_motions: int) -> list[tuple[float, flo
 
 def simulate(motions: list[str], scene_people: int, duration: float, noise: str, seed: int,
              out: str, room: float, places: list[str] | None = None, repertoire: str = "locomotion",
-             overrides: list[str] | None = None) -> Table:
+             overrides: list[str] | None = None, faults: list[str] | None = None) -> Table:
     from gipgraph.body import load_body_model
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene, load_amass
     from gipgraph.motion.amass import MotionFileError
     from gipgraph.motion.augment import place
     from gipgraph.synth import load_noise, simulate_session
+    from gipgraph.synth.faults import apply_faults, parse_fault
 
     model = load_noise(noise, overrides or ())
+    parsed = [parse_fault(f) for f in faults or ()]
     if places and not motions:
         raise MotionFileError("--place: places --motion files; a procedural --scene places its people itself")
     if motions:
@@ -51,13 +53,14 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
     else:
         source = generate_scene(scene_people, duration, seed, room_m=room, repertoire=repertoire)
     session, rows = simulate_session(source, model, seed)
+    apply_faults(session, parsed)
     write_session(session, out)
     owner = session.columns().owner
     same = owner[rows.a] == owner[rows.b]
     err = rows.d - rows.d_true
     rms = lambda m: float(np.sqrt(np.mean(err[m] ** 2)) * 100) if m.any() else None
     return Table(["session", "people", "frames", "ranges", "same RMSE cm", "between RMSE cm", "NLOS %"],
-                 [[out, len(session.people), len(session.people[0].t), len(rows.t), rms(same), rms(~same),
+                 [[out, len(session.people), len(session.people[0].t), len(session.uwb.t), rms(same), rms(~same),
                    float(rows.nlos.mean() * 100) if len(rows.t) else None]])
 
 

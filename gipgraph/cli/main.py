@@ -54,6 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--noise", default="gipdb", help="noise preset (clean | gipdb | gipdb_outliers) or FILE.toml")
     s.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
                    help="override one key of the noise model, e.g. uwb.between.sigma=0.2 (repeatable)")
+    s.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="dark:PERSON:T0:T1 (no IMU frames and no ranges of that person, index or id, "
+                        "from T0 to T1 s) or uwb:T0:T1 (no ranges at all); repeatable")
     s.add_argument("--seed", type=int, default=0, help="seed of the scene and of the sensor noise")
     s.add_argument("-o", "--output", required=True, help="session file to write (.h5)")
 
@@ -156,7 +159,7 @@ def _run(args: argparse.Namespace):
 
     if args.command == "simulate":
         return commands.simulate(args.motion, args.scene, args.duration, args.noise, args.seed,
-                                 args.output, args.room, args.place, args.repertoire, args.overrides)
+                                 args.output, args.room, args.place, args.repertoire, args.overrides, args.fault)
     if args.command == "solve":
         if Path(args.session).is_dir():
             return commands.solve_folder(args)  # (tables, exit code: 2 when a session failed)

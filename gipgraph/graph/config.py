@@ -104,7 +104,7 @@ class SolverConfig:
     # restarted): no prior, contact or IMU factor across it, only a zero displacement at
     # gap_speed m/s per keyframe step and a smooth second difference, so the ranges place the
     # person alone. 4 people x 30 s, person 3's IMU and ranges cut for 10-20 s (development
-    # seeds 30001, 30002; the cut as tests/graph/test_graph.py's _darken makes it): oracle prior, the
+    # seeds 30001, 30002; `simulate --fault dark:p3:10:20`): oracle prior, the
     # others' rel_rmse 10.74 / 5.48 cm before, 3.85 / 4.44 with it (5.50 / 3.71 with nobody dark),
     # the dark person's 31.4 / 34.1 -> 3.95 / 4.22; network prior 8.30 / 8.14 (7.48 / 8.27 full).
     gap_s: float = 0.25

@@ -130,22 +130,6 @@ def test_a_person_without_ranges_is_named(gipdb_session):
         resolve_ranges(session, session.ids, "s.h5")
 
 
-def _darken(session, k: int, t0: float, t1: float):
-    """The session with person k's IMU frames and every range touching them cut for t0..t1."""
-    import copy
-
-    session = copy.deepcopy(session)
-    p = session.people[k]
-    keep = (p.t < t0) | (p.t > t1)
-    p.t, p.ori, p.acc = p.t[keep], p.ori[keep], p.acc[keep]
-    u = session.uwb
-    cols = [i for i, name in enumerate(u.sensors) if name.startswith(p.id + "/")]
-    cut = (np.isin(u.a, cols) | np.isin(u.b, cols)) & (u.t >= t0) & (u.t <= t1)
-    for f in ("t", "a", "b", "d"):
-        setattr(u, f, getattr(u, f)[~cut])
-    return session
-
-
 def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, body):
     """No prior, contact or IMU factor bridges a gap in a person's stream (blind_steps): across
     it the displacement is free (gap_speed), and a prior that integrated nonsense there (here
@@ -155,7 +139,11 @@ def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, bod
     from gipgraph.graph.problem import blind_steps, make_keyframes, motion_terms
     from gipgraph.metrics import evaluate, tracks, truth_tracks
 
-    session = _darken(gipdb_session[0], 1, 3.0, 9.0)
+    import copy
+
+    from gipgraph.synth.faults import apply_faults, parse_fault
+
+    session = apply_faults(copy.deepcopy(gipdb_session[0]), [parse_fault("dark:1:3:9")])
     priors = make_priors(session, "oracle", 0, body, "s")
     after = priors[1].t > 9.0
     priors[1] = dataclasses.replace(priors[1], trans=priors[1].trans + np.outer(after, [1.0, 0.0, 0.0]))

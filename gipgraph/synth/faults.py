@@ -1,0 +1,68 @@
+"""Faults a real session has and a clean simulation does not, applied to a simulated session.
+
+`gipgraph simulate --fault SPEC` (repeatable), SPEC one of:
+- `dark:P:T0:T1`: person P (index from 0, or id) sends nothing from T0 to T1 seconds: no IMU
+  frames and no ranges touching them (walked out of range, an app restarted).
+- `uwb:T0:T1`: a burst of lost ranges: no range row of anybody from T0 to T1.
+The truth is kept whole, so the result can be scored over the fault.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class FaultSpecError(ValueError):
+    """A --fault that cannot be read or names nobody; the message names the spec."""
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str  # "dark" | "uwb"
+    t0: float
+    t1: float
+    person: str | None = None  # dark: an index ("0") or an id
+
+
+def parse_fault(spec: str) -> Fault:
+    """`dark:P:T0:T1` or `uwb:T0:T1` -> Fault; FaultSpecError naming the spec otherwise."""
+    parts = spec.split(":")
+    try:
+        if parts[0] == "dark" and len(parts) == 4:
+            fault = Fault("dark", float(parts[2]), float(parts[3]), parts[1])
+        elif parts[0] == "uwb" and len(parts) == 3:
+            fault = Fault("uwb", float(parts[1]), float(parts[2]))
+        else:
+            raise ValueError
+    except ValueError:
+        raise FaultSpecError(f"--fault {spec!r}: expected dark:PERSON:T0:T1 or uwb:T0:T1 (seconds)") from None
+    if not fault.t0 < fault.t1:
+        raise FaultSpecError(f"--fault {spec!r}: T0 must be before T1")
+    return fault
+
+
+def _person_index(session, who: str) -> int:
+    ids = [p.id for p in session.people]
+    if who in ids:
+        return ids.index(who)
+    if who.isdigit() and int(who) < len(ids):
+        return int(who)
+    raise FaultSpecError(f"--fault dark:{who}: no such person (ids {', '.join(ids)}, or 0..{len(ids) - 1})")
+
+
+def apply_faults(session, faults: list[Fault]):
+    """The session (changed in place and returned) with each fault applied."""
+    u = session.uwb
+    for fault in faults:
+        cut = (u.t >= fault.t0) & (u.t <= fault.t1)
+        if fault.kind == "dark":
+            person = session.people[_person_index(session, fault.person)]
+            keep = (person.t < fault.t0) | (person.t > fault.t1)
+            person.t, person.ori, person.acc = person.t[keep], person.ori[keep], person.acc[keep]
+            cols = [i for i, name in enumerate(u.sensors) if name.startswith(person.id + "/")]
+            cut &= np.isin(u.a, cols) | np.isin(u.b, cols)
+        for f in ("t", "a", "b", "d"):
+            setattr(u, f, getattr(u, f)[~cut])
+    return session
