@@ -33,6 +33,21 @@ from gipgraph.graph.ranges import Ranges
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
 
+
+@dataclass
+class TrackerJournal:
+    """What a GroupTracker was given: its config, people and anchors; per update, the frames
+    each person got (counts, the frames stacked per person by PRIOR_FIELDS) and the range rows."""
+
+    config: SolverConfig
+    ids: list[str]
+    anchors: np.ndarray  # (A, 3)
+    frames_per_update: np.ndarray  # (U, P) int
+    ranges_per_update: np.ndarray  # (U,) int
+    ranges: Ranges  # every update's rows, in order
+    frames: list[dict[str, np.ndarray]]  # per person: field -> (N_p, ...)
+
+
 class _Stream:
     """One person's frames so far, in arrays that double when full; `prior()` is a view."""
 
@@ -98,6 +113,11 @@ class GroupTracker:
 
     def __init__(self, ids: Sequence[str], cfg: SolverConfig, anchors: np.ndarray | None = None) -> None:
         self.ids = list(ids)
+        self._given_cfg = cfg
+        # What `save` writes: per update, how many frames each person got (the frames themselves
+        # are the streams' arrays) and the range rows given.
+        self._frames_per_update: list[list[int]] = []
+        self._ranges_given: list[Ranges] = []
         # Keyframes join from a predicted start, never from a Huber solve as in the batch, so a
         # redescending kernel would drop the ranges that disagree with a drifting prior:
         # `online_kernel` replaces the between-person kernel (Huber: 6.5 cm rel_rmse where
@@ -130,8 +150,10 @@ class GroupTracker:
         for stream, new in zip(self.streams, frames):
             for f in new:
                 stream.append(f)
-        if ranges is not None:
-            self.rows.add(ranges)
+        self._frames_per_update.append([len(new) for new in frames])
+        given = ranges if ranges is not None else _concat([])
+        self._ranges_given.append(given)
+        self.rows.add(given)
         if all(s.n for s in self.streams):
             now = min(s.data["t"][s.n - 1] for s in self.streams)
             if self.isam is None:
@@ -179,6 +201,45 @@ class GroupTracker:
             while self._time(self.kf_count) <= end + 1e-9:
                 self._add_keyframe()
         return self.estimate()
+
+    def journal(self) -> "TrackerJournal":
+        """Everything this tracker was given, as arrays: `GroupTracker.replay` of it rebuilds a
+        tracker in the same state (gipgraph/io/tracker_file.py writes it)."""
+        counts = np.asarray(self._frames_per_update, dtype=np.int64).reshape(-1, len(self.ids))
+        frames = [{k: (s.data[k][: s.n] if s.n else np.zeros(0)) for k in PRIOR_FIELDS} for s in self.streams]
+        return TrackerJournal(self._given_cfg, list(self.ids), self.anchors, counts,
+                              np.array([len(r) for r in self._ranges_given], dtype=np.int64),
+                              _concat(self._ranges_given), frames)
+
+    @classmethod
+    def replay(cls, journal: "TrackerJournal") -> "GroupTracker":
+        """A new tracker fed the journal's updates in order: the same state, so its next `update`
+        answers as the journal's tracker would have."""
+        tracker = cls(journal.ids, journal.config, journal.anchors)
+        done, r0 = np.zeros(len(journal.ids), dtype=np.int64), 0
+        for per_person, k in zip(journal.frames_per_update, journal.ranges_per_update):
+            frames = []
+            for p, n in enumerate(per_person):
+                data = journal.frames[p]
+                frames.append([PriorFrame(**{key: (float(v[i]) if v.ndim == 1 else v[i]) for key, v in data.items()})
+                               for i in range(done[p], done[p] + n)])
+                done[p] += n
+            tracker.update(frames, journal.ranges.select(slice(r0, r0 + int(k))))
+            r0 += int(k)
+        return tracker
+
+    def save(self, path) -> None:
+        """`gipgraph.io.tracker_file.save_tracker`: the journal to an HDF5 file, atomically."""
+        from gipgraph.io.tracker_file import save_tracker
+
+        save_tracker(self, path)
+
+    @classmethod
+    def load(cls, path) -> "GroupTracker":
+        """`gipgraph.io.tracker_file.load_tracker`: a saved tracker, replayed."""
+        from gipgraph.io.tracker_file import load_tracker
+
+        return load_tracker(path)
 
     def root_covariances(self) -> list[np.ndarray] | None:
         """(K, 3, 3) marginal covariance of every keyframe root, per person (None before the warm-up)."""

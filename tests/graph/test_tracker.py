@@ -69,3 +69,42 @@ def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
         if first is None and np.isfinite(out).all():
             first = t - priors[0].t[0]
     assert first is not None and 7.0 < first < 9.5
+
+
+def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, body):
+    """save at 7 s (after the warm-up), load, feed both the rest: every answer and the final
+    trajectories agree to 1e-9 m; the file holds arrays and TOML only."""
+    import h5py
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    ranges = resolve_ranges(session, session.ids, "s")
+    ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
+    clock = priors[0].t
+    live = GroupTracker(session.ids, load_solver_config())
+
+    def step(tracker, i):
+        lo = 0 if i == 0 else int(np.searchsorted(ranges.t, clock[i - 1], side="right"))
+        hi = int(np.searchsorted(ranges.t, clock[i], side="right"))
+        return tracker.update([[PriorFrame.of(p, i)] for p in priors], ranges.select(slice(lo, hi)))
+
+    stop = int(np.searchsorted(clock, 7.0))
+    for i in range(stop):
+        step(live, i)
+    assert np.isfinite(live.current()).all()  # past the warm-up: iSAM2 is running
+    live.save(tmp_path / "tracker.h5")
+    with h5py.File(tmp_path / "tracker.h5") as f:
+        assert f.attrs["format"] == "gipgraph.tracker" and "[offsets]" in f.attrs["config"]
+    restored = GroupTracker.load(tmp_path / "tracker.h5")
+    for i in range(stop, len(clock)):
+        np.testing.assert_allclose(step(restored, i), step(live, i), atol=1e-9, rtol=0)
+    for a, b in zip(restored.finish(), live.finish()):
+        np.testing.assert_allclose(a, b, atol=1e-9, rtol=0)
+
+
+def test_loading_a_file_that_is_not_a_tracker_names_it(tmp_path):
+    from gipgraph.io.errors import FileFormatError
+
+    (tmp_path / "x.h5").write_bytes(b"nope")
+    with pytest.raises(FileFormatError, match="x.h5"):
+        GroupTracker.load(tmp_path / "x.h5")
