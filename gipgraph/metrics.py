@@ -113,8 +113,8 @@ def dist_error_at(p1: Track, p2: Track, t1: Track, t2: Track, seconds: float) ->
     return float(abs(d_pred - d_true) * 100)
 
 
-def _on_clock(track: Track, t: np.ndarray) -> Track:
-    """The frames of `track` nearest to times t (tracks of one session share a clock)."""
+def on_clock(track: Track, t: np.ndarray) -> Track:
+    """The frames of `track` nearest to times t."""
     idx, _ = _frame_at(track, t)
     return Track(t, track.pose[idx], track.trans[idx], track.betas)
 
@@ -138,7 +138,7 @@ def evaluate(pred: dict[str, Track], truth: dict[str, Track], body, fps: float,
     missing = [i for i in ids if i not in truth]
     if missing:
         raise KeyError(f"no truth for person {missing[0]!r}")
-    truth = {i: _on_clock(truth[i], pred[i].t) for i in ids}
+    truth = {i: on_clock(truth[i], pred[i].t) for i in ids}
     first = ids[0]
     shift = truth[first].trans[0] - pred[first].trans[0]
     people = {}

@@ -27,11 +27,6 @@ def _ellipse(mean: np.ndarray, cov: np.ndarray, n_sigma: float = 2.0, points: in
     return mean + circle @ vecs.T
 
 
-def _truth_on(result_person, truth_person) -> np.ndarray:
-    idx = np.clip(np.searchsorted(truth_person.truth.t, result_person.t), 0, len(truth_person.truth.t) - 1)
-    return truth_person.truth.trans[idx].astype(np.float64)
-
-
 def plot_result(result, png: str | Path, session=None, every_s: float = 2.0) -> None:
     """Draw `result` (a Result) to png; `session` (a Session, optional) adds truth and ranges."""
     import matplotlib
@@ -39,11 +34,13 @@ def plot_result(result, png: str | Path, session=None, every_s: float = 2.0) -> 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from gipgraph.metrics import on_clock, truth_tracks
+
     people = result.people
     truth = None
     if session is not None and all(p.truth is not None for p in session.people):
-        by_id = {p.id: p for p in session.people}
-        truth = [_truth_on(p, by_id[p.id]) for p in people]
+        tracks = truth_tracks(session)
+        truth = [on_clock(tracks[p.id], p.t).trans for p in people]
     shift = truth[0][0] - people[0].trans[0] if truth else np.zeros(3)
     panels = 3 if truth else 2
     fig, axes = plt.subplots(1, panels, figsize=(5.5 * panels, 5))
