@@ -86,6 +86,20 @@ def test_second_difference_is_exact_away_from_its_linearisation_point(rng):
     assert f.error(_values(exact)) == pytest.approx(0.0, abs=1e-18)
 
 
+def test_weighted_second_difference_is_exact_and_has_its_weights_as_jacobians(rng):
+    from gipgraph.inertial import second_difference_weights
+
+    w = second_difference_weights(0.0, 0.18, 0.41)  # unequal keyframe gaps
+    x0 = [rng.normal(size=3) for _ in range(3)]
+    accel = rng.normal(size=3) * 0.01
+    f = second_difference((X(0), X(1), X(2)), accel, 0.008, tuple(x0), tuple(w))
+    x = [rng.normal(size=3) * 5 for _ in range(3)]
+    r = sd_residual(*x, accel, tuple(w))
+    assert f.error(_values(x)) == pytest.approx(0.5 * np.sum((r / 0.008) ** 2), rel=1e-9)
+    a, _ = f.linearize(_values(x)).jacobian()  # whitened (3, 9): weight / sigma per key
+    np.testing.assert_allclose(a, np.hstack([wk / 0.008 * np.eye(3) for wk in w]), atol=1e-9)
+
+
 def test_floor_factor_holds_the_height_only(rng):
     from gipgraph.factors.floor import floor_anchor, floor_factor, floor_noise
 
