@@ -119,6 +119,10 @@ class SolverConfig:
     max_iterations: int = 30
     online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
     warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve
+    # online: iSAM2 relinearises a variable whose update exceeds this (gtsam's default, 0.1), and
+    # looks for such variables every relinearize_skip updates (default 10)
+    isam2_relinearize_threshold: float = 0.1
+    isam2_relinearize_skip: int = 10
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
     prior_check: PriorCheckConfig = field(default_factory=PriorCheckConfig)
@@ -126,6 +130,8 @@ class SolverConfig:
     def __post_init__(self) -> None:
         if self.keyframe_hz <= 0:
             raise ValueError("keyframe_hz must be > 0")
+        if self.isam2_relinearize_threshold <= 0 or self.isam2_relinearize_skip < 1:
+            raise ValueError("isam2_relinearize_threshold must be > 0 and isam2_relinearize_skip >= 1")
         if self.gap_s <= 0 or self.gap_speed <= 0:
             raise ValueError("gap_s and gap_speed must be > 0")
         if self.imu_sigma < 0:

@@ -302,7 +302,10 @@ class GroupTracker:
         self._grow(len(kf.t))
         self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too
         self.kf_frames[:, :self.kf_count] = np.stack(kf.frames)
-        self.isam = gtsam.ISAM2(gtsam.ISAM2Params())
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(self.cfg.isam2_relinearize_threshold)
+        params.relinearizeSkip = self.cfg.isam2_relinearize_skip
+        self.isam = gtsam.ISAM2(params)
         self.isam.update(problem.graph, result)
         self.rows_used += problem.n_rows
         self._refresh(result)
