@@ -179,26 +179,27 @@ def blind_steps(prior, frames: np.ndarray, gap_s: float) -> np.ndarray:
     """(K-1,) whether the step between keyframes k-1 and k crosses a gap in the person's IMU
     stream: both keyframes fall on one frame (they lie inside the gap), or a frame step between
     them is longer than gap_s. There the prior knows nothing of the motion."""
-    step = np.diff(prior.t)
-    longest = np.zeros(len(frames) - 1)
-    for k in np.flatnonzero(np.diff(frames) > 0):
-        longest[k] = step[frames[k]:frames[k + 1]].max()
+    step = np.append(np.diff(prior.t), 0.0)  # step[n]: frame n -> n+1 (the last frame's: none)
+    # the longest step over frames[k] .. frames[k+1]-1, per k (steps of equal frames are blind anyway)
+    longest = np.maximum.reduceat(step, frames)[:-1] if len(frames) > 1 else np.zeros(0)
     return (np.diff(frames) == 0) | (longest > gap_s)
 
 
-def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig) -> tuple[np.ndarray, np.ndarray]:
+def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig,
+                 blind: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The displacement priors of one person between consecutive keyframes (frames (K,)):
     (displacements (K-1, 3), sigmas (K-1,)). disp_sigma[n] is the sigma of the displacement
     into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k]; the sigma grows by
     drift fraction of the distance (the prior's own at the step's end frame, at least the
     solver's drift_fraction), plus 1 mm. Across a gap in the stream (`blind_steps`) the
-    displacement is zero with sigma gap_speed times the keyframe step: whatever the person did."""
+    displacement is zero with sigma gap_speed times the keyframe step: whatever the person did
+    (`blind`: those steps, where the caller has them already)."""
     disp = np.diff(prior.trans[frames], axis=0)
     cum = np.concatenate([[0.0], np.cumsum(prior.disp_sigma**2)])
     var = cum[frames[1:] + 1] - cum[frames[:-1] + 1]
     drift = np.maximum(prior.drift_fraction[frames[1:]], cfg.drift_fraction)
     sigma = np.sqrt(np.maximum(var, 0.0)) + drift * np.linalg.norm(disp, axis=1) + 1e-3
-    blind = blind_steps(prior, frames, cfg.gap_s)
+    blind = blind_steps(prior, frames, cfg.gap_s) if blind is None else blind
     disp[blind], sigma[blind] = 0.0, cfg.gap_speed / cfg.keyframe_hz
     return disp, sigma
 
@@ -227,8 +228,8 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
     contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
     for p, prior in enumerate(priors):
         f = kf.frames[p]
-        disp, sigma = motion_terms(prior, f, cfg)
         blind = blind_steps(prior, f, cfg.gap_s)
+        disp, sigma = motion_terms(prior, f, cfg, blind)
         if scales is not None:
             sigma = sigma * scales[p][1][1:]
         for k in range(max(first, 1), len(f)):
