@@ -99,14 +99,15 @@ class LiveInertial:
         self.vel = np.zeros(3)
         self.pos = np.zeros(3)
         self._ata, self._atb = np.zeros((6, 6)), np.zeros(6)
-        self._t0: float | None = None
+        self._lever = np.zeros(3)  # c of the latest fit
+        self._t0: float | None = None  # the first frame's time
 
     def integrate(self, t: float, acc: np.ndarray) -> np.ndarray:
         """One frame's pelvis acceleration (3,) at time t -> the double integral there (3,)."""
         acc = np.asarray(acc, dtype=np.float64)
-        if self._t0 is None:
+        if self.t is None:
             self._t0 = t
-        if self.t is not None:
+        else:
             dt = t - self.t
             vel = self.vel + 0.5 * (acc + self.acc) * dt
             self.pos = self.pos + 0.5 * (vel + self.vel) * dt
@@ -115,15 +116,16 @@ class LiveInertial:
         return self.pos.copy()
 
     def fit(self, rot: np.ndarray, offsets: np.ndarray) -> None:
-        """Add frames (rot (n, 3, 3), pelvis offsets (n, 3)) to the lever's least squares."""
+        """Add frames (rot (n, 3, 3), pelvis offsets (n, 3)) to the lever's least squares and
+        solve it: the lever `root` uses until the next fit."""
         ata, atb = _lever_equations(rot, offsets)
         self._ata += ata
         self._atb += atb
+        self._lever, _ = _solve_lever(self._ata, self._atb)
 
     def root(self, t: float, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """The IMU root (3,) of the frame at t: its double integral pos minus the lever turned by
         rot (3, 3); NaN before the fit has settled."""
         if self._t0 is None or t - self._t0 < self.settle_s:
             return np.full(3, np.nan)
-        c, _ = _solve_lever(self._ata, self._atb)
-        return pos - rot @ c
+        return pos - rot @ self._lever
