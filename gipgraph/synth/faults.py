@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 
 class FaultSpecError(ValueError):
     """A --fault that cannot be read or names nobody; the message names the spec."""
@@ -55,14 +53,15 @@ def _person_index(session, who: str) -> int:
 def apply_faults(session, faults: list[Fault]):
     """The session (changed in place and returned) with each fault applied."""
     u = session.uwb
+    owner = session.columns().owner  # person index of each /uwb/sensors column
     for fault in faults:
         cut = (u.t >= fault.t0) & (u.t <= fault.t1)
         if fault.kind == "dark":
-            person = session.people[_person_index(session, fault.person)]
+            k = _person_index(session, fault.person)
+            person = session.people[k]
             keep = (person.t < fault.t0) | (person.t > fault.t1)
             person.t, person.ori, person.acc = person.t[keep], person.ori[keep], person.acc[keep]
-            cols = [i for i, name in enumerate(u.sensors) if name.startswith(person.id + "/")]
-            cut &= np.isin(u.a, cols) | np.isin(u.b, cols)
+            cut &= (owner[u.a] == k) | (owner[u.b] == k)
         for f in ("t", "a", "b", "d"):
             setattr(u, f, getattr(u, f)[~cut])
     return session
