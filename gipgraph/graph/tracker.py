@@ -33,7 +33,6 @@ from gipgraph.graph.ranges import Ranges
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
 
-
 @dataclass
 class TrackerJournal:
     """What a GroupTracker was given: its config, people and anchors; per update, the frames
@@ -216,14 +215,12 @@ class GroupTracker:
         """A new tracker fed the journal's updates in order: the same state, so its next `update`
         answers as the journal's tracker would have."""
         tracker = cls(journal.ids, journal.config, journal.anchors)
+        given = [PersonPrior(pid, **data) for pid, data in zip(journal.ids, journal.frames)]
         done, r0 = np.zeros(len(journal.ids), dtype=np.int64), 0
         for per_person, k in zip(journal.frames_per_update, journal.ranges_per_update):
-            frames = []
-            for p, n in enumerate(per_person):
-                data = journal.frames[p]
-                frames.append([PriorFrame(**{key: (float(v[i]) if v.ndim == 1 else v[i]) for key, v in data.items()})
-                               for i in range(done[p], done[p] + n)])
-                done[p] += n
+            frames = [[PriorFrame.of(prior, i) for i in range(done[p], done[p] + n)]
+                      for p, (prior, n) in enumerate(zip(given, per_person))]
+            done += per_person
             tracker.update(frames, journal.ranges.select(slice(r0, r0 + int(k))))
             r0 += int(k)
         return tracker

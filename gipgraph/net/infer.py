@@ -173,9 +173,10 @@ def _to_clock(out: dict[str, np.ndarray], t_from: np.ndarray, t_to: np.ndarray) 
 
 
 def network_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
-    """Priors of every person of the session, with their pelvis IMU's root motion (`imu_trans`). IMU streams at another rate than the network's
-    (WORKING_FPS, 60 Hz) are resampled to it for the network and its outputs interpolated back
-    to the person's own clock (GIP-DB records at 104 Hz)."""
+    """Priors of every person of the session, with their pelvis IMU's root motion (`imu_trans`).
+    IMU streams at another rate than the network's (WORKING_FPS, 60 Hz) are resampled to it for
+    the network and its outputs interpolated back to the person's own clock (GIP-DB records at
+    104 Hz)."""
     from gipgraph.constants import WORKING_FPS
     from gipgraph.net.data import person_features
     from gipgraph.rotations import quat_to_matrix
