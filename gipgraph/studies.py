@@ -19,12 +19,16 @@ from gipgraph.priors import PriorNoise
 from gipgraph.runtime import progress
 
 
+def _solved(session, priors, method: Method, cfg, body):
+    """One solve without covariances, and its translation metrics: (report, `evaluate`'s dict)."""
+    report = solve(session, priors, method, cfg, covariance=False)
+    return report, evaluate(tracks(report.result.people), truth_tracks(session), body, 60.0, with_pose=False)
+
+
 def _metrics(session, method: Method, body, cfg) -> dict:
     """One solve (oracle prior, seed 0): mean rel_rmse_cm, mean Dist Err over 4-20 s, and
     pair12_cm, person 2's rel_rmse against person 1."""
-    priors = make_priors(session, "oracle", 0, body, "<study>")
-    report = solve(session, priors, method, cfg, covariance=False)
-    out = evaluate(tracks(report.result.people), truth_tracks(session), body, 60.0, with_pose=False)
+    report, out = _solved(session, make_priors(session, "oracle", 0, body, "<study>"), method, cfg, body)
     return {"rel_rmse_cm": out["mean"]["rel_rmse_cm"], "dist_err_cm": mean_of(out["mean"]["dist_err_cm"].values()),
             "dist_by_s": out["mean"]["dist_err_cm"],
             "pair12_cm": out["people"][session.people[1].id]["rel_rmse_cm"], "graph_s": report.stats.get("graph_s")}
@@ -32,8 +36,7 @@ def _metrics(session, method: Method, body, cfg) -> dict:
 
 def _rel_rmse_cm(session, priors, method: Method, cfg, body) -> float:
     """The mean rel_rmse (cm) of one solve of the session with these priors."""
-    report = solve(session, priors, method, cfg, covariance=False)
-    return evaluate(tracks(report.result.people), truth_tracks(session), body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"]
+    return _solved(session, priors, method, cfg, body)[1]["mean"]["rel_rmse_cm"]
 
 
 def _sessions(n_people: int, duration: float, seed: int, noises: list[str], body, room_m: float):
@@ -154,9 +157,8 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
             add("vel_cal", _calibration(out["vel"] - y["vel"], scale["vel"] * np.exp(0.5 * out["vel_logvar"])))
         for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body, "<study>"))):
             for method in (Method.GRAPH, Method.ISAM2, Method.LBFGS):
-                report = solve(session, priors, method, cfg, covariance=False)
-                add(f"{prior_name}.{method.value}.rel_rmse_cm",
-                    evaluate(tracks(report.result.people), truth, body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"])
+                report, out = _solved(session, priors, method, cfg, body)
+                add(f"{prior_name}.{method.value}.rel_rmse_cm", out["mean"]["rel_rmse_cm"])
                 if method == Method.ISAM2:
                     add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(report.stats["online_trans"], session))
     return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else mean_std(v)) for k, v in acc.items()}
