@@ -126,10 +126,9 @@ def import_gipdb(folder: str | Path, out_dir: str | Path, split: str = "test", b
     for i, (s1, s2, m) in enumerate(zip(p1, p2, uwb)):
         a = _person(s1, i, p1_path, "person1", root_joint)
         b = _person(s2, i, p2_path, "person2", root_joint)
-        n = min(len(a.t), len(b.t))
         if len(a.t) != len(b.t):
             raise FileFormatError(p2_path, f"[{i}].acc", f"{len(b.t)} frames, person1 has {len(a.t)}")
         path = out_dir / f"{split}_{i:03d}.h5"
-        write_session(Session([a, b], UwbTable(*_ranges(m, i, uwb_path, n), sensors)), path)
+        write_session(Session([a, b], UwbTable(*_ranges(m, i, uwb_path, len(a.t)), sensors)), path)
         written.append(path)
     return written
