@@ -1,0 +1,56 @@
+"""One of four people goes dark (no IMU frames, no ranges) for 10-20 s of a 30 s scene: the
+others' rel_rmse with and without the fault, and when the returning person is back under
+15 cm against the first person (the online issue's targets). Oracle prior, gipdb noise.
+
+    python scripts/dark_person.py 20001 20002 20003 20004 20005
+
+The same sessions as `gipgraph simulate --scene 4 --duration 30 --seed S [--fault dark:p3:10:20]`,
+solved as `gipgraph solve --prior oracle [--method isam2]`.
+"""
+
+import copy
+import sys
+
+import numpy as np
+
+from gipgraph.body import load_body_model
+from gipgraph.graph.config import load_solver_config
+from gipgraph.metrics import evaluate, on_clock, tracks, truth_tracks
+from gipgraph.motion import generate_scene
+from gipgraph.pipeline import Method, make_priors, solve
+from gipgraph.synth import load_noise, simulate_session
+from gipgraph.synth.faults import apply_faults, parse_fault
+
+DARK, T0, T1 = "p3", 10.0, 20.0
+
+
+def back_after_s(result, session) -> float:
+    """Seconds after T1 until the dark person's error against the first person stays < 15 cm."""
+    truth = truth_tracks(session)
+    me, first = result.people[2], result.people[0]
+    j = np.clip(np.searchsorted(first.t, me.t), 0, len(first.t) - 1)
+    err = np.linalg.norm((me.trans - first.trans[j]) - (on_clock(truth[me.id], me.t).trans
+                                                         - on_clock(truth[first.id], me.t).trans), axis=1)
+    bad = np.flatnonzero((me.t > T1) & (err >= 0.15))
+    return float(me.t[bad[-1]] - T1) if len(bad) else 0.0
+
+
+def main(seeds: list[int]) -> None:
+    body, cfg = load_body_model(), load_solver_config()
+    print("seed  method  others full cm  others dark cm  back under 15 cm after s")
+    for seed in seeds:
+        full, _ = simulate_session(generate_scene(4, 30.0, seed, body=body), load_noise("gipdb"), seed, body=body)
+        dark = apply_faults(copy.deepcopy(full), [parse_fault(f"dark:{DARK}:{T0:g}:{T1:g}")])
+        for method in (Method.GRAPH, Method.ISAM2):
+            others, result = [], None
+            for session in (full, dark):
+                result = solve(session, make_priors(session, "oracle", 0, body, "<dev>"), method, cfg,
+                               covariance=False).result
+                people = evaluate(tracks(result.people), truth_tracks(session), body, 60.0, with_pose=False)["people"]
+                others.append(np.mean([people[i]["rel_rmse_cm"] for i in ("p2", "p4")]))
+            print(f"{seed}  {method.value:6}  {others[0]:14.2f}  {others[1]:14.2f}  {back_after_s(result, dark):8.2f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main([int(s) for s in sys.argv[1:]])
