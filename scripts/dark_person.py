@@ -38,6 +38,7 @@ def back_after_s(result, session) -> float:
 def main(seeds: list[int]) -> None:
     body, cfg = load_body_model(), load_solver_config()
     print("seed  method  others full cm  others dark cm  back under 15 cm after s")
+    rows: dict[str, list] = {}
     for seed in seeds:
         full, _ = simulate_session(generate_scene(4, 30.0, seed, body=body), load_noise("gipdb"), seed, body=body)
         dark = apply_faults(copy.deepcopy(full), [parse_fault(f"dark:{DARK}:{T0:g}:{T1:g}")])
@@ -48,8 +49,14 @@ def main(seeds: list[int]) -> None:
                                covariance=False).result
                 people = evaluate(tracks(result.people), truth_tracks(session), body, 60.0, with_pose=False)["people"]
                 others.append(np.mean([people[i]["rel_rmse_cm"] for i in ("p2", "p4")]))
-            print(f"{seed}  {method.value:6}  {others[0]:14.2f}  {others[1]:14.2f}  {back_after_s(result, dark):8.2f}",
-                  flush=True)
+            back = back_after_s(result, dark)
+            rows.setdefault(method.value, []).append((others[0], others[1], back))
+            print(f"{seed}  {method.value:6}  {others[0]:14.2f}  {others[1]:14.2f}  {back:8.2f}", flush=True)
+    for method, r in rows.items():
+        a = np.array(r)
+        print(f"mean +- std over {len(a)} seeds, {method}: others {a[:, 0].mean():.2f} +- {a[:, 0].std():.2f} -> "
+              f"{a[:, 1].mean():.2f} +- {a[:, 1].std():.2f} cm; back within 5 s on {int((a[:, 2] <= 5).sum())} seeds, "
+              f"after {a[:, 2].mean():.2f} +- {a[:, 2].std():.2f} s")
 
 
 if __name__ == "__main__":
