@@ -8,6 +8,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+# SMPL's canonical frame and the y-up datasets (GIP-DB, DIP-IMU, BVH) to our z-up world: +90 deg about x.
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
 
 def aa_to_matrix(aa: np.ndarray) -> np.ndarray:
     """(..., 3) axis-angle -> (..., 3, 3) rotation matrices."""

@@ -140,8 +140,9 @@ def _parser() -> argparse.ArgumentParser:
 
     x = command("export", "write a result's trajectories for other tools, one file per person")
     x.add_argument("result", help="result file (.h5)")
-    x.add_argument("--format", required=True, choices=["amass", "tum"],
-                   help="amass: <id>.npz, SMPL-H poses + trans (aitviewer, Blender, --motion); tum: <id>.txt for evo")
+    x.add_argument("--format", required=True, choices=["amass", "tum", "bvh"],
+                   help="amass: <id>.npz, SMPL-H poses + trans (aitviewer, Blender, --motion); tum: <id>.txt for "
+                        "evo; bvh: <id>.bvh, the SMPL skeleton, y-up, cm")
     x.add_argument("-o", "--output", required=True, help="folder for the files")
 
     g = command("plot", "a figure of a result: top down with covariances, distances, error against the truth")

@@ -24,9 +24,9 @@ import numpy as np
 
 from gipgraph.constants import SENSOR_NAMES
 from gipgraph.io.errors import FileFormatError
+from gipgraph.rotations import Y_UP_TO_Z_UP
 
 FPS = 60.0
-Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # +90 deg about x
 KEYS = ("acc", "ori", "pose", "tran")
 
 

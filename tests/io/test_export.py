@@ -49,6 +49,28 @@ def test_tum_export_is_time_position_quaternion(tmp_path, rng):
                                atol=1e-5)
 
 
+def test_bvh_export_reads_back_to_the_body_models_joints(tmp_path, rng, body):
+    """bvhio's own reader puts every joint where our forward kinematics does (y-up, cm)."""
+    import bvhio
+
+    from gipgraph.constants import SMPL_JOINT_NAMES
+    from gipgraph.rotations import Y_UP_TO_Z_UP
+
+    result = _result(rng, n=30)
+    path = export_result(result, "bvh", tmp_path, body=body)[1]
+    assert path.name == "bob.bvh"
+    person = result.people[1]
+    joints = body.joints_np(person.pose, person.trans) @ Y_UP_TO_Z_UP * 100.0  # (T, 24, 3) y-up, cm
+    skeleton = bvhio.readAsHierarchy(str(path))
+    layout = [j for j, _, _ in skeleton.layout()]
+    assert sorted(j.Name for j in layout) == sorted(SMPL_JOINT_NAMES)
+    for frame in (0, 13, 29):
+        skeleton.loadPose(frame)
+        got = np.array([np.array(j.PositionWorld) for j in layout])
+        want = joints[frame, [SMPL_JOINT_NAMES.index(j.Name) for j in layout]]
+        np.testing.assert_allclose(got, want, atol=1e-3)  # 10 um: the file's six decimals
+
+
 def test_export_refuses_an_id_that_is_a_path(tmp_path, rng):
     result = _result(rng)
     result.people[0].id = "../escape"

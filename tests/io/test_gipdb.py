@@ -4,7 +4,8 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from gipgraph.io.errors import FileFormatError
-from gipgraph.io.gipdb import Y_UP_TO_Z_UP, import_gipdb
+from gipgraph.io.gipdb import import_gipdb
+from gipgraph.rotations import Y_UP_TO_Z_UP
 from gipgraph.io.session import read_session
 from gipgraph.rotations import quat_to_matrix
 
