@@ -10,12 +10,12 @@ import numpy as np
 from gipgraph.cli.tables import Table, fmt, table
 
 
-def parse_placements(places: list[str], n_motions: int) -> list[tuple[float, float, float]]:
-    """`--place X,Y,YAW_DEG` values, one per --motion."""
+def parse_placements(places: list[str], n_files: int, what: str = "--motion files") -> list[tuple[float, float, float]]:
+    """`--place X,Y,YAW_DEG` values, one per file placed (`what` names them in the error)."""
     from gipgraph.motion.amass import MotionFileError
 
-    if len(places) != n_motions:
-        raise MotionFileError(f"--place: given {len(places)} times for {n_motions} --motion files; give one per motion")
+    if len(places) != n_files:
+        raise MotionFileError(f"--place: given {len(places)} times for {n_files} {what}; give one per file")
     out = []
     for text in places:
         parts = text.split(",")
@@ -90,13 +90,25 @@ METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_
                   ("mae_cm", "mae")]
 
 
-def import_dataset(dataset: str, path: str, split: str, out_dir: str) -> str:
-    """`gipgraph import gipdb`: one session file per sequence; prints the files written."""
-    from gipgraph.io.gipdb import import_gipdb
+def import_dataset(dataset: str, paths: list[str], out: str, split: str = "test", noise: str = "gipdb",
+                   seed: int = 0, places: list[str] | None = None) -> str:
+    """`gipgraph import gipdb DIR` (one session file per sequence) or `import dip A.pkl ...` (one
+    session, a person per file); prints the files written."""
+    from gipgraph.io.errors import FileFormatError
 
-    if dataset != "gipdb":
+    if dataset == "gipdb":
+        from gipgraph.io.gipdb import import_gipdb
+
+        if len(paths) != 1:
+            raise FileFormatError(paths[1], "path", "import gipdb reads one dataset folder")
+        return "\n".join(str(p) for p in import_gipdb(paths[0], out, split))
+    if dataset != "dip":
         raise AssertionError(dataset)
-    return "\n".join(str(p) for p in import_gipdb(path, out_dir, split))
+    from gipgraph.io.dip import import_dip
+    from gipgraph.synth import load_noise
+
+    placed = parse_placements(places, len(paths), "recordings") if places else None
+    return str(import_dip(paths, out, load_noise(noise), seed, placed))
 
 
 def export(result_path: str, fmt: str, out_dir: str) -> str:

@@ -58,7 +58,7 @@ def _bvh(person, path: Path, rest: np.ndarray) -> None:
     """SMPL's canonical frame is y-up like BVH's, so the offsets and local rotations carry over;
     the root's world rotation and position come back from our z-up world."""
     import bvhio
-    import glm
+    from pyglm import glm
 
     from gipgraph.constants import SMPL_JOINT_NAMES, SMPL_PARENTS
     from gipgraph.rotations import Y_UP_TO_Z_UP, aa_to_matrix, matrix_to_quat
