@@ -11,8 +11,9 @@ def input_errors() -> tuple[type[BaseException], ...]:
     from gipgraph.motion.amass import MotionFileError
     from gipgraph.net.checkpoint import WeightsError
     from gipgraph.synth.faults import FaultSpecError
+    from gipgraph.viz.view import ViewerMissing
 
-    return FileFormatError, ConfigError, MotionFileError, WeightsError, FaultSpecError, FileNotFoundError
+    return FileFormatError, ConfigError, MotionFileError, WeightsError, FaultSpecError, ViewerMissing, FileNotFoundError
 
 
 def one_line(exc: BaseException) -> str:

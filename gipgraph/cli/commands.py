@@ -136,6 +136,18 @@ def plot(result_path: str, truth_path: str | None, png: str) -> str:
     return f"plot: {png}"
 
 
+def view(result_path: str, truth_path: str | None, rrd: str | None, video: str | None, fps: float,
+         mesh: bool) -> str:
+    """`gipgraph view`: the result's rerun recording and/or video (gipgraph/viz/view.py)."""
+    from gipgraph.io.result import read_result
+    from gipgraph.io.session import read_session
+    from gipgraph.viz.view import view_result
+
+    result = read_result(result_path)
+    session = read_session(truth_path) if truth_path else None
+    return "\n".join(f"view: {p}" for p in view_result(result, session, rrd, video, fps=fps, mesh=mesh))
+
+
 def metrics_table(metrics: dict, title: str) -> str:
     rows = [[pid] + [m.get(k) for k, _ in METRIC_COLUMNS] for pid, m in metrics["people"].items()]
     rows.append(["mean"] + [metrics["mean"].get(k) for k, _ in METRIC_COLUMNS])

@@ -3,7 +3,9 @@
 The scene is procedural seed DEMO_SEED, an evaluation seed (no network trained on it). Runs on
 the generated stand-in body model (not SMPL): the shipped network prior with the batch
 graph, the online tracker (iSAM2) and the paper's L-BFGS, and the oracle prior with the graph and alone;
-`trajectories.png` puts them side by side, `plot.png` is `gipgraph plot` of the first.
+`trajectories.png` puts them side by side, `plot.png` is `gipgraph plot` of the first and
+`view.rrd` its `gipgraph view` recording (where the optional rerun-sdk is installed, as
+`make demo` does).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from pathlib import Path
 
 from gipgraph.cli import commands
 from gipgraph.constants import DEMO_SEED
+from gipgraph.viz.view import ViewerMissing
 
 
 RUNS = (("network", "graph"), ("network", "isam2"), ("network", "lbfgs"), ("oracle", "graph"), ("oracle", "none"))
@@ -36,6 +39,11 @@ def run_demo(out_dir: str) -> str:
     plot_results(session, results, plot)
     lines.append(f"plot: {plot}")
     lines.append(commands.plot(results[0], session, str(out / "plot.png")))  # gipgraph plot of the first run
+    try:
+        lines.append(commands.view(results[0], session, str(out / "view.rrd"), None, 30.0, False)
+                     + "   (open with: rerun " + str(out / "view.rrd") + ")")
+    except ViewerMissing as exc:
+        lines.append(f"(no view.rrd: {exc})")
     lines.append("(body model: generated stand-in, not SMPL; oracle prior = truth + prior noise)")
     return "\n\n".join(lines)
 

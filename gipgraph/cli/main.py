@@ -156,6 +156,14 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--truth", default=None, help="its session file: adds the truth, the raw ranges and the error")
     g.add_argument("-o", "--output", required=True, help="image to write (.png)")
 
+    v = command("view", "a result in 3-D over time: a rerun recording (.rrd) and/or a video (.mp4)")
+    v.add_argument("result", help="result file (.h5)")
+    v.add_argument("--truth", default=None, help="its session file: adds the truth's skeletons and the UWB links")
+    v.add_argument("-o", "--output", default=None, help="rerun recording to write (.rrd; needs gipgraph[view])")
+    v.add_argument("--video", default=None, metavar="FILE.mp4", help="also (or instead) a video, for people without a viewer")
+    v.add_argument("--mesh", action="store_true", help="the recording shows the body model's mesh, not only the skeleton")
+    v.add_argument("--fps", type=float, default=30.0, help="frames per second of the recording (default 30)")
+
     d = command("demo", "simulate a built-in scene, solve it every way, evaluate, plot")
     d.add_argument("-o", "--output", "--out", default="demo_out", help="folder for the demo's files")
     return p
@@ -192,6 +200,8 @@ def _run(args: argparse.Namespace):
     if args.command == "import":
         return commands.import_dataset(args.dataset, args.path, args.output, split=args.split, noise=args.noise,
                                        seed=args.seed, places=args.place)
+    if args.command == "view":
+        return commands.view(args.result, args.truth, args.output, args.video, args.fps, args.mesh)
     if args.command == "export":
         return commands.export(args.result, args.format, args.output)
     if args.command == "plot":

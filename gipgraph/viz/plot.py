@@ -2,7 +2,8 @@
 
 Panels: top down, every person's trajectory with 2-sigma ellipses of its marginal covariance
 (every 2 s) and the truth dashed; the distance between each pair of people over time, with the
-pair's raw pelvis-to-pelvis UWB ranges as dots; and, with truth, each person's error relative
+pair's raw pelvis-to-pelvis UWB ranges as dots, red crosses where a range lies more than 3 of the
+solve's range sigmas off the solved sensors (what the robust kernel set aside); and, with truth, each person's error relative
 to the first person (what rel_rmse averages) over time. The estimate is drawn in the truth's
 frame (shifted so that the first person starts where the truth does), as `gipgraph eval` scores it.
 """
@@ -62,9 +63,9 @@ def plot_result(result, png: str | Path, session=None, every_s: float = 2.0) -> 
     top.set_ylabel("y (m)")
     top.legend(fontsize=7)
     if session is not None:
-        from gipgraph.graph.ranges import resolve_ranges
+        from gipgraph.viz.scene import OUTLIER_SIGMAS, range_links
 
-        ranges = resolve_ranges(session, [p.id for p in people])
+        links = range_links(result, session)
     for n, (a, b) in enumerate(combinations(range(len(people)), 2)):
         c = f"C{n}"
         pa, pb = people[a], people[b]
@@ -75,10 +76,12 @@ def plot_result(result, png: str | Path, session=None, every_s: float = 2.0) -> 
             dist.plot(pa.t[:m], np.linalg.norm(truth[a][:m] - truth[b][:m], axis=1), color=c, lw=1, ls="--",
                       label=f"{pa.id}-{pb.id} truth")
         if session is not None:
-            pair = (((ranges.pa == a) & (ranges.pb == b)) | ((ranges.pa == b) & (ranges.pb == a))) & \
-                (ranges.ja == PELVIS) & (ranges.jb == PELVIS)
-            dist.plot(ranges.t[pair], ranges.d[pair], ".", color=c, ms=1.5, alpha=0.4,
+            pair = links.pair(a, b, PELVIS)
+            fits, off = pair & ~links.outlier, pair & links.outlier
+            dist.plot(links.t[fits], links.d[fits], ".", color=c, ms=1.5, alpha=0.4,
                       label=f"{pa.id}-{pb.id} UWB pelvis-pelvis")
+            dist.plot(links.t[off], links.d[off], "x", color="red", ms=3, alpha=0.7,
+                      label=f"{pa.id}-{pb.id} UWB > {OUTLIER_SIGMAS:g} sigma off the solve ({off.sum()})")
     dist.set_title("distance between people")
     dist.set_xlabel("t (s)")
     dist.set_ylabel("m")
