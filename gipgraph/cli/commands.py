@@ -90,25 +90,33 @@ METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_
                   ("mae_cm", "mae")]
 
 
-def import_dataset(dataset: str, paths: list[str], out: str, split: str = "test", noise: str = "gipdb",
-                   seed: int = 0, places: list[str] | None = None) -> str:
-    """`gipgraph import gipdb DIR` (one session file per sequence) or `import dip A.pkl ...` (one
-    session, a person per file); prints the files written."""
+def import_dataset(dataset: str, paths: list[str], out_dir: str, split: str = "test", noise: str = "gipdb",
+                   seed: int = 0, people: int = 1, places: list[str] | None = None) -> str:
+    """`gipgraph import gipdb DIR` or `import dip PATH ...`: one session file per sequence (dip:
+    per run of --people sequences); prints the files written."""
     from gipgraph.io.errors import FileFormatError
 
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise FileFormatError(out_dir, "-o", "exists and is not a folder")
     if dataset == "gipdb":
         from gipgraph.io.gipdb import import_gipdb
 
         if len(paths) != 1:
             raise FileFormatError(paths[1], "path", "import gipdb reads one dataset folder")
-        return "\n".join(str(p) for p in import_gipdb(paths[0], out, split))
+        return "\n".join(str(p) for p in import_gipdb(paths[0], out_dir, split))
     if dataset != "dip":
         raise AssertionError(dataset)
-    from gipgraph.io.dip import import_dip
+    from gipgraph.io.dip import find_recordings, import_dip
+    from gipgraph.motion.amass import MotionFileError
     from gipgraph.synth import load_noise
 
-    placed = parse_placements(places, len(paths), "recordings") if places else None
-    return str(import_dip(paths, out, load_noise(noise), seed, placed))
+    if people < 1:
+        raise MotionFileError(f"--people: {people}; a session needs at least one person")
+    placed = parse_placements(places, people, "people per session") if places else None
+    written = import_dip(paths, out_dir, load_noise(noise), seed, people, placed)
+    left = len(find_recordings(paths)) - people * len(written)
+    note = f"\n({left} recording(s) left over: fewer than --people {people})" if left else ""
+    return "\n".join(str(p) for p in written) + note
 
 
 def export(result_path: str, fmt: str, out_dir: str) -> str:

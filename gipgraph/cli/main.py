@@ -132,17 +132,19 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--truth", required=True, help="session file with truth, or the folder of sessions")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the metrics as JSON")
 
-    m = command("import", "a released dataset -> session files (gipdb: one per sequence; dip: one session)")
+    m = command("import", "a released dataset -> one session file per sequence")
     m.add_argument("dataset", choices=["gipdb", "dip"],
                    help="gipdb: the GIP paper's real two-person capture (release layout); dip: DIP-IMU-style "
-                        "pickles, one person each, UWB ranges synthesised from their truth")
-    m.add_argument("path", nargs="+", help="gipdb: the dataset's folder; dip: one .pkl per person")
+                        "pickles (real IMUs, SMPL truth), UWB ranges synthesised from their truth")
+    m.add_argument("path", nargs="+", help="gipdb: the dataset's folder; dip: .pkl files and/or folders holding them")
     m.add_argument("--split", default="test", help="gipdb: which split's files to read (<split>.pt)")
+    m.add_argument("--people", type=int, default=1,
+                   help="dip: people per session, each run of N sequences one session (default 1)")
     m.add_argument("--noise", default="gipdb", help="dip: noise preset of the synthesised ranges, or FILE.toml")
-    m.add_argument("--seed", type=int, default=0, help="dip: seed of the synthesised ranges")
+    m.add_argument("--seed", type=int, default=0, help="dip: seed of the synthesised ranges (+ the session's index)")
     m.add_argument("--place", action="append", default=[], metavar="X,Y,YAW_DEG",
-                   help="dip: one per file, where person k stands (default: 2 m apart along x)")
-    m.add_argument("-o", "--output", required=True, help="gipdb: folder for the session files; dip: the session file")
+                   help="dip: one per person of a session, where they stand (default: 2 m apart along x)")
+    m.add_argument("-o", "--output", required=True, help="folder for the session files")
 
     x = command("export", "write a result's trajectories for other tools, one file per person")
     x.add_argument("result", help="result file (.h5)")
@@ -199,7 +201,7 @@ def _run(args: argparse.Namespace):
         return commands.evaluate_files(args.result, args.truth, args.json)
     if args.command == "import":
         return commands.import_dataset(args.dataset, args.path, args.output, split=args.split, noise=args.noise,
-                                       seed=args.seed, places=args.place)
+                                       seed=args.seed, people=args.people, places=args.place)
     if args.command == "view":
         return commands.view(args.result, args.truth, args.output, args.video, args.fps, args.mesh)
     if args.command == "export":

@@ -7,13 +7,15 @@ sensors, 7, 8, 11, 12, 0 and 2 are ours (lwrist, rwrist, lknee, rknee, head, pel
 samples are NaN; each is filled with its sensor's last valid sample (the first ones with the
 first valid sample), as that preprocessing does.
 
-Each file becomes one person of the session (ids p1, p2, ... in the order given), turned to our
-z-up world as `import gipdb` turns GIP-DB (rotations Y R, accelerations Y a, root Y R0). DIP
-carries no root translation, so the truth keeps every person's pelvis where `--place` puts it
-(default: 2 m apart along x), at the height that puts the first frame's lowest joint on the
-floor; the IMU data are the recording's own. The UWB ranges, which DIP
-does not have, are synthesised from that truth with the chosen noise preset: the ranges are
-simulated, the IMUs are real.
+Each sequence becomes one session (shared/FORMATS.md: `import dip PATH -o OUTDIR`), its person
+p1; with `people` N > 1, each run of N sequences (in the sorted order they are found) becomes one
+session of N people (p1 ... pN, cut to the shortest), and a last run shorter than N is left out.
+Rotations are turned to our z-up world as `import gipdb` turns GIP-DB (Y R, accelerations Y a,
+root Y R0). DIP carries no root translation, so the truth keeps every person's pelvis where
+`places` puts it (default: 2 m apart along x), at the height that puts the first frame's lowest
+joint on the floor; the IMU data are the recording's own. The UWB ranges, which DIP does not
+have, are synthesised from that truth with the chosen noise preset (seed + the session's index):
+the ranges are simulated, the IMUs are real.
 
 The pickles are read with an unpickler that builds numpy arrays and plain containers only, so a
 file cannot run code.
@@ -100,27 +102,30 @@ def read_dip(path: str | Path):
     return Y_UP_TO_Z_UP @ ori, acc @ Y_UP_TO_Z_UP.T, pose
 
 
-def import_dip(paths: list[str | Path], out: str | Path, noise="gipdb", seed: int = 0,
-               places: list[tuple[float, float, float]] | None = None, body=None) -> Path:
-    """One session (people p1, p2, ... from `paths`, cut to the shortest) with UWB ranges
-    synthesised from the truth under `noise` (a preset name or a NoiseModel); places: per file
-    (x, y, yaw_deg), default 2 m apart along x with no turn. Returns the file written."""
-    from gipgraph.body import load_body_model
+def find_recordings(paths: list[str | Path]) -> list[Path]:
+    """The pickles named, and those under the folders named (recursively), each folder's sorted."""
+    found = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found.extend(sorted(p.rglob("*.pkl")))
+        elif p.is_file():
+            found.append(p)
+        else:
+            raise FileFormatError(p, "/", "no such file or folder")
+    if not found:
+        raise FileFormatError(paths[0], "/", "holds no .pkl recording")
+    return found
+
+
+def dip_session(paths: list[Path], noise, seed: int, places: list[tuple[float, float, float]], body):
+    """One session of the recordings `paths` (a person each), ranges synthesised under `noise`."""
     from gipgraph.constants import SENSOR_NAMES
-    from gipgraph.io.session import PersonData, Session, Truth, UwbTable, write_session
+    from gipgraph.io.session import PersonData, Session, Truth, UwbTable
     from gipgraph.motion.augment import place
     from gipgraph.motion.types import Motion
     from gipgraph.rotations import matrix_to_quat, rot_z
-    from gipgraph.synth import load_noise
     from gipgraph.synth.uwb import synthesize_ranges
 
-    if not paths:
-        raise ValueError("import dip needs at least one recording")
-    body = body or load_body_model()
-    noise = load_noise(noise) if isinstance(noise, str) else noise
-    places = places or [(SPACING_M * k, 0.0, 0.0) for k in range(len(paths))]
-    if len(places) != len(paths):
-        raise ValueError(f"--place: given {len(places)} times for {len(paths)} recordings; give one per recording")
     recordings = [read_dip(p) for p in paths]
     n = min(len(r[0]) for r in recordings)
     t = np.arange(n) / FPS
@@ -139,6 +144,37 @@ def import_dip(paths: list[str | Path], out: str | Path, noise="gipdb", seed: in
     rows = synthesize_ranges(np.concatenate(points, axis=1), np.stack(joints, axis=1), FPS, noise.uwb,
                              np.random.default_rng(seed))
     sensors = [f"{p.id}/{s}" for p in people for s in SENSOR_NAMES]
-    out = Path(out)
-    write_session(Session(people, UwbTable(rows.t, rows.a, rows.b, rows.d, sensors)), out)
-    return out
+    return Session(people, UwbTable(rows.t, rows.a, rows.b, rows.d, sensors))
+
+
+def _name(path: Path, root: Path | None) -> str:
+    rel = path.relative_to(root) if root is not None and path.is_relative_to(root) else Path(path.name)
+    return "_".join(rel.with_suffix("").parts)
+
+
+def import_dip(paths: list[str | Path], out_dir: str | Path, noise="gipdb", seed: int = 0, people: int = 1,
+               places: list[tuple[float, float, float]] | None = None, body=None) -> list[Path]:
+    """One session file per sequence found under `paths` (or per run of `people` sequences),
+    named after its recordings (`s_01_01.h5`, `s_01_01+s_01_02.h5`); noise: a preset name or a
+    NoiseModel; places: per person (x, y, yaw_deg). Returns the files written."""
+    from gipgraph.body import load_body_model
+    from gipgraph.io.session import write_session
+    from gipgraph.synth import load_noise
+
+    if people < 1:
+        raise ValueError(f"--people must be >= 1, got {people}")
+    places = places or [(SPACING_M * k, 0.0, 0.0) for k in range(people)]
+    if len(places) != people:
+        raise ValueError(f"--place: given {len(places)} times for {people} people per session; give one per person")
+    body = body or load_body_model()
+    noise = load_noise(noise) if isinstance(noise, str) else noise
+    found = find_recordings(paths)
+    root = Path(paths[0]) if len(paths) == 1 and Path(paths[0]).is_dir() else None
+    out_dir = Path(out_dir)
+    written = []
+    for index in range(len(found) // people):
+        group = found[index * people:(index + 1) * people]
+        path = out_dir / ("+".join(_name(p, root) for p in group) + ".h5")
+        write_session(dip_session(group, noise, seed + index, places, body), path)
+        written.append(path)
+    return written

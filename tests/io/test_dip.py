@@ -37,8 +37,9 @@ def test_dip_import_keeps_the_real_imu_and_synthesises_the_ranges(tmp_path, gipd
     a["imu_acc"][100:104, DIP_SENSORS[5]] = np.nan  # a dropped pelvis sample, as DIP has them
     a["imu_ori"][:3, DIP_SENSORS[0]] = np.nan  # and a leading one
     files = [_write(tmp_path / "a.pkl", a), _write(tmp_path / "b.pkl", b)]
-    out = import_dip(files, tmp_path / "s.h5", "gipdb", seed=3, places=[(0, 0, 0), (3, 1, 90)], body=body)
-    got = read_session(out)
+    out = import_dip(files, tmp_path / "out", "gipdb", seed=3, people=2, places=[(0, 0, 0), (3, 1, 90)], body=body)
+    assert [p.name for p in out] == ["a+b.h5"]
+    got = read_session(out[0])
     assert [p.id for p in got.people] == ["p1", "p2"]
     src = session.people[0]
     np.testing.assert_allclose(quat_to_matrix(got.people[0].ori[3:]), quat_to_matrix(src.ori[3:]), atol=1e-6)
@@ -70,34 +71,47 @@ def test_dip_import_refuses_bad_files_in_one_line(tmp_path, rng, gipdb_session):
     missing = dict(good)
     del missing["gt"]
     with pytest.raises(FileFormatError, match=r"m\.pkl: gt: missing"):
-        import_dip([_write(tmp_path / "m.pkl", missing)], tmp_path / "s.h5")
+        import_dip([_write(tmp_path / "m.pkl", missing)], tmp_path / "out")
     short = dict(good, imu_acc=good["imu_acc"][:, :6])
     with pytest.raises(FileFormatError, match=r"imu_acc: shape"):
-        import_dip([_write(tmp_path / "short.pkl", short)], tmp_path / "s.h5")
+        import_dip([_write(tmp_path / "short.pkl", short)], tmp_path / "out")
     dead = {k: v.copy() for k, v in good.items()}
     dead["imu_acc"][:, DIP_SENSORS[2]] = np.nan
     with pytest.raises(FileFormatError, match="imu_acc: sensor 2 holds no valid frame"):
-        import_dip([_write(tmp_path / "dead.pkl", dead)], tmp_path / "s.h5")
+        import_dip([_write(tmp_path / "dead.pkl", dead)], tmp_path / "out")
 
     class Evil:
         def __reduce__(self):
             return (print, ("this must never run",))
 
     with pytest.raises(FileFormatError, match="cannot read as a DIP-IMU pickle"):
-        import_dip([_write(tmp_path / "evil.pkl", {"gt": Evil()})], tmp_path / "s.h5")
-    assert not (tmp_path / "s.h5").exists()
+        import_dip([_write(tmp_path / "evil.pkl", {"gt": Evil()})], tmp_path / "out")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileFormatError, match="empty: /: holds no .pkl recording"):
+        import_dip([tmp_path / "empty"], tmp_path / "out")
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
 
 
 def test_import_dip_command(tmp_path, rng, gipdb_session):
-    files = [_write(tmp_path / f"{k}.pkl", _to_dip(p, rng)) for k, p in enumerate(gipdb_session[0].people)]
+    """DIP-IMU's own layout (one folder per subject); one session per sequence, or per run of --people."""
+    people = gipdb_session[0].people
+    for subject, seq in (("s_01", "01"), ("s_01", "02"), ("s_02", "01")):
+        (tmp_path / "DIP_IMU" / subject).mkdir(parents=True, exist_ok=True)
+        _write(tmp_path / "DIP_IMU" / subject / f"{seq}.pkl", _to_dip(people[int(seq) - 1], rng))
     run = lambda *a: subprocess.run([sys.executable, "-m", "gipgraph", "import", "dip", *a],  # noqa: E731
                                     capture_output=True, text=True)
-    ok = run(*files, "-o", str(tmp_path / "s.h5"), "--noise", "clean", "--place", "0,0,0", "--place", "2,2,45")
+    ok = run(str(tmp_path / "DIP_IMU"), "-o", str(tmp_path / "one"), "--noise", "clean")
     assert ok.returncode == 0, ok.stderr
-    assert read_session(tmp_path / "s.h5").people[1].truth is not None
-    solve = subprocess.run([sys.executable, "-m", "gipgraph", "solve", str(tmp_path / "s.h5"), "--prior", "oracle",
+    assert sorted(p.name for p in (tmp_path / "one").iterdir()) == ["s_01_01.h5", "s_01_02.h5", "s_02_01.h5"]
+    pairs = run(str(tmp_path / "DIP_IMU"), "-o", str(tmp_path / "two"), "--people", "2",
+                "--place", "0,0,0", "--place", "2,2,45")
+    assert pairs.returncode == 0, pairs.stderr
+    assert "1 recording(s) left over" in pairs.stdout
+    written = tmp_path / "two" / "s_01_01+s_01_02.h5"
+    assert [p.id for p in read_session(written).people] == ["p1", "p2"]
+    solve = subprocess.run([sys.executable, "-m", "gipgraph", "solve", str(written), "--prior", "oracle",
                             "-o", str(tmp_path / "r.h5")], capture_output=True, text=True)
     assert solve.returncode == 0, solve.stderr
-    bad = run(files[0], "-o", str(tmp_path / "t.h5"), "--place", "0,0,0", "--place", "1,1,1")
-    assert bad.returncode == 2 and "given 2 times for 1 recordings" in bad.stderr
+    bad = run(str(tmp_path / "DIP_IMU"), "-o", str(tmp_path / "t"), "--place", "0,0,0", "--place", "1,1,1")
+    assert bad.returncode == 2 and "given 2 times for 1 people per session" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
