@@ -145,15 +145,16 @@ def plot(result_path: str, truth_path: str | None, png: str) -> str:
 
 
 def view(result_path: str, truth_path: str | None, rrd: str | None, video: str | None, fps: float,
-         mesh: bool) -> str:
-    """`gipgraph view`: the result's rerun recording and/or video (gipgraph/viz/view.py)."""
+         mesh: bool, still: str | None = None, at_s: float | None = None) -> str:
+    """`gipgraph view`: the result's rerun recording, video and/or still (gipgraph/viz/view.py)."""
     from gipgraph.io.result import read_result
     from gipgraph.io.session import read_session
     from gipgraph.viz.view import view_result
 
     result = read_result(result_path)
     session = read_session(truth_path) if truth_path else None
-    return "\n".join(f"view: {p}" for p in view_result(result, session, rrd, video, fps=fps, mesh=mesh))
+    return "\n".join(f"view: {p}" for p in view_result(result, session, rrd, video, fps=fps, mesh=mesh,
+                                                                  still=still, at_s=at_s))
 
 
 def metrics_table(metrics: dict, title: str) -> str:

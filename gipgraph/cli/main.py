@@ -163,6 +163,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--truth", default=None, help="its session file: adds the truth's skeletons and the UWB links")
     v.add_argument("-o", "--output", default=None, help="rerun recording to write (.rrd; needs gipgraph[view])")
     v.add_argument("--video", default=None, metavar="FILE.mp4", help="also (or instead) a video, for people without a viewer")
+    v.add_argument("--still", default=None, metavar="FILE.png", help="also (or instead) one picture of the video")
+    v.add_argument("--at", type=float, default=None, metavar="SECONDS", help="the still's time (default: the middle)")
     v.add_argument("--mesh", action="store_true", help="the recording shows the body model's mesh, not only the skeleton")
     v.add_argument("--fps", type=float, default=30.0, help="frames per second of the recording (default 30)")
 
@@ -203,7 +205,7 @@ def _run(args: argparse.Namespace):
         return commands.import_dataset(args.dataset, args.path, args.output, split=args.split, noise=args.noise,
                                        seed=args.seed, people=args.people, places=args.place)
     if args.command == "view":
-        return commands.view(args.result, args.truth, args.output, args.video, args.fps, args.mesh)
+        return commands.view(args.result, args.truth, args.output, args.video, args.fps, args.mesh, args.still, args.at)
     if args.command == "export":
         return commands.export(args.result, args.format, args.output)
     if args.command == "plot":

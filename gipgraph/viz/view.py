@@ -191,14 +191,35 @@ def write_video(frames: SceneFrames, path: str | Path, fps: float) -> Path:
     return path
 
 
+def write_still(frames: SceneFrames, path: str | Path, at_s: float | None) -> Path:
+    """The video's picture nearest `at_s` seconds (default: the middle) as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gipgraph.viz.scene import nearest
+
+    f = len(frames.t) // 2 if at_s is None else int(nearest(frames.t, np.array([at_s]))[0])
+    fig = plt.figure(figsize=(6.4, 4.8), dpi=100)
+    ax = fig.add_subplot(projection="3d")
+    ax.view_init(elev=25, azim=-60)
+    draw_frame(ax, frames, f)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return Path(path)
+
+
 def view_result(result, session=None, rrd: str | Path | None = None, video: str | Path | None = None,
-                fps: float = 30.0, video_fps: float = 15.0, mesh: bool = False, body=None) -> list[Path]:
-    """`gipgraph view`: the recording and/or the video of a result; returns the paths written."""
+                fps: float = 30.0, video_fps: float = 15.0, mesh: bool = False, body=None,
+                still: str | Path | None = None, at_s: float | None = None) -> list[Path]:
+    """`gipgraph view`: the recording, the video and/or one still of a result; returns the paths written."""
     from gipgraph.body import load_body_model
     from gipgraph.viz.scene import nearest, scene_frames
 
-    if rrd is None and video is None:
-        raise ViewerMissing("view: nothing to write; give -o FILE.rrd and/or --video FILE.mp4")
+    if rrd is None and video is None and still is None:
+        raise ViewerMissing("view: nothing to write; give -o FILE.rrd, --video FILE.mp4 or --still FILE.png")
     body = body or load_body_model()
     written = []
     if rrd is not None:
@@ -208,7 +229,11 @@ def view_result(result, session=None, rrd: str | Path | None = None, video: str 
             at = [nearest(p.t, frames.t) for p in result.people]
             meshes = [body.forward_np(p.pose[i], p.trans[i] + frames.shift).vertices for p, i in zip(result.people, at)]
         written.append(record_rrd(frames, rrd, meshes, body.faces))
-    if video is not None:
-        written.append(write_video(scene_frames(result, session, video_fps, body), video, video_fps))
+    if video is not None or still is not None:
+        pictures = scene_frames(result, session, video_fps, body)
+        if video is not None:
+            written.append(write_video(pictures, video, video_fps))
+        if still is not None:
+            written.append(write_still(pictures, still, at_s))
     return written
 
