@@ -49,6 +49,20 @@ def test_tum_export_is_time_position_quaternion(tmp_path, rng):
                                atol=1e-5)
 
 
+def test_tum_export_is_what_evo_reads(tmp_path, rng):
+    """evo, the trajectory tool the TUM files are for, reads back the result's positions and orientations."""
+    file_interface = pytest.importorskip("evo.tools.file_interface")
+    from scipy.spatial.transform import Rotation
+
+    result = _result(rng)
+    for person, path in zip(result.people, export_result(result, "tum", tmp_path)):
+        traj = file_interface.read_tum_trajectory_file(str(path))
+        np.testing.assert_allclose(traj.timestamps, person.t, atol=1e-6)
+        np.testing.assert_allclose(traj.positions_xyz, person.trans, atol=1e-6)
+        theirs = Rotation.from_quat(traj.orientations_quat_wxyz, scalar_first=True).as_matrix()
+        np.testing.assert_allclose(theirs, Rotation.from_rotvec(person.pose[:, 0]).as_matrix(), atol=1e-5)
+
+
 def test_bvh_export_reads_back_to_the_body_models_joints(tmp_path, rng, body):
     """bvhio's own reader puts every joint where our forward kinematics does (y-up, cm)."""
     import bvhio
