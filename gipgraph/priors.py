@@ -51,6 +51,10 @@ class PersonPrior:
         """(N, 6, 3) prior sensor positions in the person's own frame."""
         return self.trans[:, None] + self.sensor_offsets
 
+    def cut(self, start: int = 0, stop: int | None = None) -> "PersonPrior":
+        """Frames start .. stop-1 (views of these arrays, trans not re-zeroed)."""
+        return PersonPrior(self.id, **{k: v[start:stop] for k, v in self.frame_arrays().items()})
+
     def frame_arrays(self) -> dict[str, np.ndarray]:
         """The per-frame arrays by field name (PRIOR_FIELDS), all (N, ...)."""
         return {k: getattr(self, k) for k in PRIOR_FIELDS}

@@ -131,7 +131,8 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
             if rows.size:
                 kk, j = k[rows], sensors[rows]
                 # The keyframe variable stands for the prior frame nearest the keyframe time.
-                delta[rows] += sign * (prior_points(prior, ranges.t[rows], j) - prior.sensors[kf.frames[p][kk], j])
+                at_kf = kf.frames[p][kk]
+                delta[rows] += sign * (prior_points(prior, ranges.t[rows], j) - (prior.trans[at_kf] + prior.sensor_offsets[at_kf, j]))
                 end[rows] = sensors0[p, kk, j]
     anc = ranges.pb == ANCHOR
     end_b[anc] = anchors[ranges.jb[anc]] if anc.any() else end_b[anc]
@@ -224,25 +225,30 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
                 scales: list | None = None) -> None:
     """Motion priors into keyframes first..K-1: displacement and contacts on each step k-1 -> k,
     the second difference on each triple ending at k. scales: per person (offset, displacement)
-    sigma scales per keyframe (`prior_check`), or None."""
+    sigma scales per keyframe (`prior_check`), or None. Only the prior's frames from keyframe
+    first-2 on are read, so that a tracker adding one keyframe to a long stream pays for one."""
     contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
+    lo = max(first - 2, 0)  # local index i = k - lo
     for p, prior in enumerate(priors):
-        f = kf.frames[p]
+        f = kf.frames[p][lo:]
+        if lo:
+            prior, f = prior.cut(int(f[0])), f - f[0]
         blind = blind_steps(prior, f, cfg.gap_s)
         disp, sigma = motion_terms(prior, f, cfg, blind)
         if scales is not None:
-            sigma = sigma * scales[p][1][1:]
-        for k in range(max(first, 1), len(f)):
-            graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp[k - 1],
-                                         fnoise.isotropic(3, float(sigma[k - 1]))))
+            sigma = sigma * scales[p][1][lo + 1:]
+        for i in range(max(first, 1) - lo, len(f)):
+            k = i + lo
+            graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp[i - 1],
+                                         fnoise.isotropic(3, float(sigma[i - 1]))))
             for foot in range(2):
-                if not blind[k - 1] and prior.contacts[f[k - 1]:f[k] + 1, foot].all():
-                    graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[k - 1], foot],
-                                            prior.foot_offsets[f[k], foot], contact_noise))
-            if k >= 2:
-                graph.add(_second_difference(prior, f[k - 2:k + 1], (keys.root(p, k - 2), keys.root(p, k - 1), keys.root(p, k)),
+                if not blind[i - 1] and prior.contacts[f[i - 1]:f[i] + 1, foot].all():
+                    graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[i - 1], foot],
+                                            prior.foot_offsets[f[i], foot], contact_noise))
+            if i >= 2:
+                graph.add(_second_difference(prior, f[i - 2:i + 1], (keys.root(p, k - 2), keys.root(p, k - 1), keys.root(p, k)),
                                              (roots0[p, k - 2], roots0[p, k - 1], roots0[p, k]), cfg,
-                                             bool(blind[k - 2] or blind[k - 1])))
+                                             bool(blind[i - 2] or blind[i - 1])))
 
 
 def _add_floor(graph, priors, kf: Keyframes, cfg: SolverConfig, first: int = 0) -> None:

@@ -66,7 +66,23 @@ def _check_connected(r: Ranges, ids: list[str], source: object) -> None:
 
 def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     """Prior sensor positions (own frame) at arbitrary times: (K, 3), linear in time."""
-    return interp_rows(prior.sensors, np.interp(times, prior.t, np.arange(len(prior.t))), sensors)
+    return interp_rows(_PriorSensors(prior), np.interp(times, prior.t, np.arange(len(prior.t))), sensors)
+
+
+class _PriorSensors:
+    """`prior.sensors` indexed lazily: [frames, columns] -> trans[frames] + sensor_offsets[frames,
+    columns], so that a few rows cost a few rows, not the (N, 6, 3) array (the online tracker asks
+    for a handful at every keyframe of a long stream)."""
+
+    def __init__(self, prior) -> None:
+        self.prior = prior
+
+    def __len__(self) -> int:
+        return len(self.prior.t)
+
+    def __getitem__(self, index):
+        frames, columns = index
+        return self.prior.trans[frames] + self.prior.sensor_offsets[frames, columns]
 
 
 def _group_ids(keys: np.ndarray) -> np.ndarray:

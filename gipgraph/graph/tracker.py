@@ -292,7 +292,7 @@ class GroupTracker:
         ranges = self.rows.take_before(cut)
         # Keyframes 0..count-1 exactly: cut the priors at the last keyframe's nearest frame.
         ends = [min(s.nearest(self._time(count - 1)) + 2, s.n) for s in self.streams]  # one frame past it
-        batch = [dataclasses.replace(pr, **{k: getattr(pr, k)[:e] for k in PRIOR_FIELDS}) for pr, e in zip(priors, ends)]
+        batch = [pr.cut(0, e) for pr, e in zip(priors, ends)]
         start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
         problem, result, _, _ = local_solve(batch, ranges, start, self.anchors, self.cfg)
         kf = problem.keyframes
