@@ -123,6 +123,13 @@ class SolverConfig:
     # looks for such variables every relinearize_skip updates (default 10)
     isam2_relinearize_threshold: float = 0.1
     isam2_relinearize_skip: int = 10
+    # online: keyframes older than this many seconds leave the graph (gtsam's
+    # IncrementalFixedLagSmoother marginalises them, half a lag at a time), keeping their last
+    # estimate and covariance as data, so an update costs the same at any session length; 0 keeps
+    # every keyframe in iSAM2. 4 people x 60 s (seed 40001, oracle prior): rel_rmse 6.96 / 5.20 /
+    # 5.16 / 5.16 cm at 5 / 10 / 20 / 30 s and 5.17 with every keyframe; per-update p95 7.1 ms at
+    # 10 s (every keyframe: 14.5), the same 7.7 ms at 300 s (every keyframe: 23.3).
+    online_lag_s: float = 10.0
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
     prior_check: PriorCheckConfig = field(default_factory=PriorCheckConfig)
@@ -132,6 +139,8 @@ class SolverConfig:
             raise ValueError("keyframe_hz must be > 0")
         if self.isam2_relinearize_threshold <= 0 or self.isam2_relinearize_skip < 1:
             raise ValueError("isam2_relinearize_threshold must be > 0 and isam2_relinearize_skip >= 1")
+        if self.online_lag_s < 0 or 0 < self.online_lag_s < self.warmup_s:
+            raise ValueError("online_lag_s must be 0 (every keyframe stays in the graph) or at least warmup_s")
         if self.gap_s <= 0 or self.gap_speed <= 0:
             raise ValueError("gap_s and gap_speed must be > 0")
         if self.imu_sigma < 0:

@@ -35,6 +35,14 @@ def anchor(index: int) -> int:
     return gtsam.symbol("a", index)
 
 
+def keyframe_of(key: int) -> int | None:
+    """The keyframe a root or sensor key belongs to; None for the floor and anchors."""
+    s = gtsam.Symbol(key)
+    rest = s.index() & ((1 << _PERSON_SHIFT) - 1)
+    ch = chr(s.chr())
+    return rest if ch == "r" else rest >> 3 if ch == "s" else None
+
+
 def describe(key: int) -> str:
     """Human-readable name of a key, for error messages."""
     s = gtsam.Symbol(key)

@@ -66,7 +66,18 @@ def _check_connected(r: Ranges, ids: list[str], source: object) -> None:
 
 def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:
     """Prior sensor positions (own frame) at arbitrary times: (K, 3), linear in time."""
-    return interp_rows(_PriorSensors(prior), np.interp(times, prior.t, np.arange(len(prior.t))), sensors)
+    return interp_rows(_PriorSensors(prior), frame_positions(prior.t, times), sensors)
+
+
+def frame_positions(t: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Fractional index of each of `times` on the sorted clock t (clamped to its ends): what
+    np.interp(times, t, arange(len(t))) gives, without building that arange (O(len(times)
+    log len(t)), so a long stream costs nothing per call)."""
+    if len(t) < 2:
+        return np.zeros(len(times))
+    i = np.searchsorted(t, times, side="right").clip(1, len(t) - 1)
+    pos = (i - 1) + (times - t[i - 1]) / (t[i] - t[i - 1])
+    return np.clip(pos, 0.0, len(t) - 1.0)
 
 
 class _PriorSensors:

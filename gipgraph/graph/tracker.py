@@ -101,6 +101,44 @@ def _concat(parts: list) -> Ranges:
     return Ranges(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "pa", "ja", "pb", "jb", "d")))
 
 
+class _Smoother:
+    """iSAM2 over every keyframe (online_lag_s 0), or gtsam's IncrementalFixedLagSmoother, which
+    marginalises the roots and sensor points of keyframes older than the lag. Marginalising
+    re-eliminates the whole window, so keyframes are stamped with the end of their `chunk`
+    (half the lag): they leave a chunk at a time, one costly update every chunk instead of at
+    every keyframe, the window holding lag to lag + chunk seconds. The floor and the anchors are
+    stamped with the newest time at every update, so they never leave."""
+
+    def __init__(self, cfg: SolverConfig) -> None:
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(cfg.isam2_relinearize_threshold)
+        params.relinearizeSkip = cfg.isam2_relinearize_skip
+        self.lag = cfg.online_lag_s
+        self.chunk = 0.5 * cfg.online_lag_s
+        self.engine = gtsam.IncrementalFixedLagSmoother(self.lag, params) if self.lag else gtsam.ISAM2(params)
+
+    def stamp(self, t: float) -> float:
+        """The time a keyframe at t (seconds from the start) is stamped with: its chunk's end, so
+        that no keyframe leaves younger than the lag."""
+        return self.chunk * (np.floor(t / self.chunk + 1e-9) + 1.0)
+
+    def update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float]) -> None:
+        """stamps: every key's time (new keys, and those to keep alive)."""
+        if self.lag:
+            self.engine.update(graph, values, stamps)
+        else:
+            self.engine.update(graph, values)
+
+    def point(self, key: int) -> np.ndarray:
+        return self.engine.calculateEstimatePoint3(key)
+
+    def estimate(self) -> gtsam.Values:
+        return self.engine.calculateEstimate()
+
+    def covariance(self, key: int) -> np.ndarray:
+        return self.engine.marginalCovariance(key)
+
+
 class GroupTracker:
     """Track any number of people online. Feed `update` each new frame (one list per person,
     possibly empty) and the range rows measured since the last call; it returns every person's
@@ -108,10 +146,15 @@ class GroupTracker:
 
     `estimate()` returns the smoothed trajectories so far (iSAM2's current solution, mapped to
     every frame); `finish()` adds the keyframes still waiting for ranges and returns that too.
+    With `online_lag_s` > 0 the graph keeps the last lag's keyframes only: older ones leave it
+    with their last estimate (and marginal covariance, where `covariances`), which is what
+    `estimate()` and `root_covariances()` give for them from then on.
     """
 
-    def __init__(self, ids: Sequence[str], cfg: SolverConfig, anchors: np.ndarray | None = None) -> None:
+    def __init__(self, ids: Sequence[str], cfg: SolverConfig, anchors: np.ndarray | None = None,
+                 covariances: bool = True) -> None:
         self.ids = list(ids)
+        self.covariances = covariances
         self._given_cfg = cfg
         # What `save` writes: per update, how many frames each person got (the frames themselves
         # are the streams' arrays) and the range rows given.
@@ -127,7 +170,9 @@ class GroupTracker:
         self.anchors = np.zeros((0, 3)) if anchors is None else np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
         self.streams = [_Stream(i) for i in self.ids]
         self.rows = _Rows()
-        self.isam: gtsam.ISAM2 | None = None
+        self.isam: _Smoother | None = None
+        self.live_from = 0  # keyframes before this one have left the graph (online_lag_s)
+        self.kf_cov = np.zeros((len(self.ids), 0, 3, 3))  # their root covariances, as they left
         # Keyframe k sits at _time(k); these arrays grow by doubling (`_grow`), valid up to kf_count.
         self.kf_count = 0
         self.kf_frames = np.zeros((len(self.ids), 0), dtype=np.int64)  # prior frame nearest each keyframe
@@ -239,11 +284,15 @@ class GroupTracker:
         return load_tracker(path)
 
     def root_covariances(self) -> list[np.ndarray] | None:
-        """(K, 3, 3) marginal covariance of every keyframe root, per person (None before the warm-up)."""
-        if self.isam is None:
+        """(K, 3, 3) marginal covariance of every keyframe root, per person (None before the
+        warm-up, or where keyframes left the graph without theirs: `covariances` False)."""
+        if self.isam is None or (self.live_from and not self.covariances):
             return None
-        return [np.stack([self.isam.marginalCovariance(keys.root(p, k)) for k in range(self.kf_count)])
-                for p in range(len(self.ids))]
+        out = []
+        for p in range(len(self.ids)):
+            live = [self.isam.covariance(keys.root(p, k)) for k in range(self.live_from, self.kf_count)]
+            out.append(np.concatenate([self.kf_cov[p, :self.live_from], np.reshape(live, (-1, 3, 3))]))
+        return out
 
     def solution(self, priors: list[PersonPrior], trans: list[np.ndarray], covariance: bool = True):
         """graph.solve.Solution of `trans` (from `finish`) on the priors' frames: covariances of the
@@ -279,6 +328,7 @@ class GroupTracker:
             self.kf_frames = np.concatenate([self.kf_frames, np.zeros((len(self.ids), more), dtype=np.int64)], axis=1)
             self.roots = np.concatenate([self.roots, np.zeros((len(self.ids), more, 3))], axis=1)
             self.sensors = np.concatenate([self.sensors, np.zeros((len(self.ids), more, 6, 3))], axis=1)
+            self.kf_cov = np.concatenate([self.kf_cov, np.zeros((len(self.ids), more, 3, 3))], axis=1)
 
     def _initialise(self, now: float) -> None:
         """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over."""
@@ -299,13 +349,36 @@ class GroupTracker:
         self._grow(len(kf.t))
         self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too
         self.kf_frames[:, :self.kf_count] = np.stack(kf.frames)
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(self.cfg.isam2_relinearize_threshold)
-        params.relinearizeSkip = self.cfg.isam2_relinearize_skip
-        self.isam = gtsam.ISAM2(params)
-        self.isam.update(problem.graph, result)
+        self.isam = _Smoother(self.cfg)
+        stamps = {key: self._stamp(k) for key in result.keys() if (k := keys.keyframe_of(key)) is not None}
+        self.isam.update(problem.graph, result, {**stamps, **self._kept(self._stamp(self.kf_count - 1))})
         self.rows_used += problem.n_rows
         self._refresh(result)
+
+    def _stamp(self, k: int) -> float:
+        """Keyframe k's stamp in the smoother (seconds from the start, chunked)."""
+        return self.isam.stamp(self._time(k) - self._t0()) if self.isam.lag else 0.0
+
+    def _kept(self, now: float) -> dict[int, float]:
+        """The keys that never leave the graph (floor, anchors), stamped `now`: the newest
+        keyframe's stamp, which is what the smoother takes for the current time."""
+        if not self.isam.lag:
+            return {}
+        kept = [keys.anchor(a) for a in range(len(self.anchors))]
+        if self.cfg.floor_sigma > 0:
+            kept.append(keys.floor())
+        return {key: now for key in kept}
+
+    def _retire(self, now: float) -> None:
+        """Keep the last estimate (and covariance) of the keyframes that the next update, whose
+        newest stamp is `now`, marginalises: those stamped more than the lag before it."""
+        while self.live_from < self.kf_count and self._stamp(self.live_from) < now - self.isam.lag:
+            for p in range(len(self.ids)):
+                key = keys.root(p, self.live_from)
+                self.roots[p, self.live_from] = self.isam.point(key)
+                if self.covariances:
+                    self.kf_cov[p, self.live_from] = self.isam.covariance(key)
+            self.live_from += 1
 
     def _add_keyframe(self) -> None:
         k = self.kf_count
@@ -320,16 +393,19 @@ class GroupTracker:
         rows = self.rows.take_before(self._time(k) + self._half())
         graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
                                                self.anchors, self.cfg)
-        self.isam.update(graph, values)
+        now = self._stamp(k)
+        if self.isam.lag:
+            self._retire(now)
+        self.isam.update(graph, values, {**{key: now for key in values.keys()}, **self._kept(now)})
         self.rows_used += used
         for p in range(len(self.ids)):
-            self.roots[p, k] = self.isam.calculateEstimatePoint3(keys.root(p, k))
+            self.roots[p, k] = self.isam.point(keys.root(p, k))
 
     def _refresh(self, values: gtsam.Values | None = None) -> None:
-        """Copy the current solution of every keyframe root (and sensor) into the arrays."""
-        values = values if values is not None else self.isam.calculateEstimate()
+        """Copy the current solution of every keyframe root still in the graph into the arrays."""
+        values = values if values is not None else self.isam.estimate()
         for p in range(len(self.ids)):
-            for k in range(self.kf_count):
+            for k in range(self.live_from, self.kf_count):
                 self.roots[p, k] = values.atPoint3(keys.root(p, k))
 
 
@@ -342,7 +418,7 @@ def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray
     t_start = time.perf_counter()
     order = np.argsort(ranges.t, kind="stable")
     ranges = ranges.select(order)
-    tracker = GroupTracker([p.id for p in priors], cfg, anchors)
+    tracker = GroupTracker([p.id for p in priors], cfg, anchors, covariances=covariance)
     online = [np.full((len(p.t), 3), np.nan) for p in priors]
     fed, r_fed = [0] * len(priors), 0
     clock = priors[0].t

@@ -4,7 +4,7 @@ import pytest
 
 from gipgraph.graph.config import OffsetSearchConfig, load_solver_config
 from gipgraph.graph.offsets import initial_offsets, offset_track, search_offset
-from gipgraph.graph.ranges import bin_medians, resolve_ranges
+from gipgraph.graph.ranges import bin_medians, frame_positions, resolve_ranges
 from gipgraph.io.errors import FileFormatError
 from gipgraph.pipeline import Method, make_priors, solve
 from gipgraph.priors import PriorNoise
@@ -18,6 +18,20 @@ def test_bin_medians():
     values = np.array([3.0, 10.0, 1.0, 2.0, 20.0])
     _, q, _ = bin_medians(keys, values, 0.25)
     np.testing.assert_allclose(q, [np.quantile([10.0, 20.0], 0.25), np.quantile([3.0, 1.0, 2.0], 0.25)])
+
+
+def test_frame_positions_are_np_interp_of_the_frame_index(rng):
+    t = np.cumsum(rng.uniform(0.01, 0.03, 500))
+    times = np.concatenate([rng.uniform(t[0] - 1, t[-1] + 1, 2000), t[:20]])
+    np.testing.assert_allclose(frame_positions(t, times), np.interp(times, t, np.arange(len(t))), atol=1e-12)
+    assert frame_positions(t[:1], np.array([5.0])).tolist() == [0.0]
+
+
+def test_keys_name_their_keyframe():
+    from gipgraph.graph import keys
+
+    assert keys.keyframe_of(keys.root(3, 1234)) == 1234 and keys.keyframe_of(keys.sensor(2, 77, 5)) == 77
+    assert keys.keyframe_of(keys.floor()) is None and keys.keyframe_of(keys.anchor(2)) is None
 
 
 @pytest.mark.parametrize("sep", [0.5, 3.0, 15.0])

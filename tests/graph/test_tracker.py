@@ -1,3 +1,4 @@
+import gtsam
 import numpy as np
 import pytest
 
@@ -71,9 +72,11 @@ def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
     assert first is not None and 7.0 < first < 9.5
 
 
-def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, body):
+@pytest.mark.parametrize("lag", ["0", "5"])
+def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, body, lag):
     """save at 7 s (after the warm-up), load, feed both the rest: every answer and the final
-    trajectories agree to 1e-9 m; the file holds arrays and TOML only."""
+    trajectories agree to 1e-9 m, with every keyframe in the graph and with a 5 s lag (keyframes
+    leaving it before and after the save); the file holds arrays and TOML only."""
     import h5py
 
     session, _ = gipdb_session
@@ -81,7 +84,7 @@ def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, 
     ranges = resolve_ranges(session, session.ids, "s")
     ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
     clock = priors[0].t
-    live = GroupTracker(session.ids, load_solver_config())
+    live = GroupTracker(session.ids, load_solver_config(overrides=[f"online_lag_s={lag}"]))
 
     def step(tracker, i):
         lo = 0 if i == 0 else int(np.searchsorted(ranges.t, clock[i - 1], side="right"))
@@ -108,3 +111,32 @@ def test_loading_a_file_that_is_not_a_tracker_names_it(tmp_path):
     (tmp_path / "x.h5").write_bytes(b"nope")
     with pytest.raises(FileFormatError, match="x.h5"):
         GroupTracker.load(tmp_path / "x.h5")
+
+
+def test_a_fixed_lag_keeps_the_graph_small_and_the_answer(gipdb_session, body):
+    """online_lag_s 5: keyframes leave the graph, half a lag at a time, once older than 5 s,
+    with their estimate and covariance; the smoothed result stays within 10 % of the
+    full-history tracker's."""
+    from gipgraph.graph import keys
+    from gipgraph.graph.tracker import track_session
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body, "s")
+    ranges = resolve_ranges(session, session.ids, "s")
+    full = track_session(priors, ranges, np.zeros((0, 3)), load_solver_config(overrides=["online_lag_s=0"]))
+    cfg = load_solver_config(overrides=["online_lag_s=5"])
+    tracker = GroupTracker(session.ids, cfg)
+    r0 = 0
+    for i, t in enumerate(priors[0].t):
+        r1 = int(np.searchsorted(ranges.t, t, side="right"))
+        tracker.update([[PriorFrame.of(p, i)] for p in priors], ranges.select(slice(r0, r1)))
+        r0 = r1
+    trans = tracker.finish()
+    in_graph = [k for k in tracker.isam.estimate().keys() if chr(gtsam.Symbol(k).chr()) == "r"]
+    window = int(1.5 * 5 * cfg.keyframe_hz) + 2  # the lag and one chunk (half a lag) at most
+    assert tracker.live_from > 0 and len(in_graph) <= len(priors) * window < len(priors) * tracker.kf_count
+    assert keys.root(0, 0) not in in_graph
+    lagged, whole = rel_rmse(trans, session), rel_rmse(full.trans, session)
+    assert lagged < 1.1 * whole
+    for cov in tracker.root_covariances():
+        assert len(cov) == tracker.kf_count and np.all(np.linalg.eigvalsh(cov) > 0)
