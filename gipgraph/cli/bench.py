@@ -4,7 +4,9 @@
 Each cell simulates one procedural session (gipdb noise, oracle prior), then solves it with
 every method (graph: batch LM; isam2: the online tracker replayed frame by frame, with the 95th
 percentile of its per-frame update time; lbfgs: the paper's) in a fresh child process (timing the fastest of a few runs) whose resident high-water mark is reset just before the
-solve, so the peak memory is the method's own (Linux /proc; elsewhere ru_maxrss of the child).
+solve, so the peak memory is the method's own (Linux /proc; elsewhere ru_maxrss of the child),
+the session and priors included; `added MB` is that peak less the resident size just before the
+solve: what the method itself holds (an online tracker's growth with the session's length).
 """
 
 from __future__ import annotations
@@ -30,12 +32,14 @@ def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
     session = read_session(session_path)
     priors = make_priors(session, "oracle", 0, load_body_model(), session_path)
     _reset_peak()
+    before = _rss_mb()
     times = []
     for _ in range(repeat):  # the fastest of `repeat` runs: this machine's timings wander by ~30 %
         t = time.perf_counter()
         report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
         times.append(report.stats.get("graph_s", time.perf_counter() - t))
-    queue.put({"graph_s": min(times), "peak_mb": _peak_mb(), "ranges": report.stats.get("ranges_used"),
+    peak = _peak_mb()
+    queue.put({"graph_s": min(times), "peak_mb": peak, "added_mb": peak - before, "ranges": report.stats.get("ranges_used"),
                "update_ms_p95": report.stats.get("update_ms_p95")})
 
 
@@ -45,6 +49,17 @@ def _reset_peak() -> None:
         Path("/proc/self/clear_refs").write_text("5")
     except OSError:
         pass
+
+
+def _rss_mb() -> float:
+    """VmRSS of this process in MB (Linux; elsewhere 0: the 'added' column then is the peak)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
 
 
 def _peak_mb() -> float:
@@ -90,9 +105,10 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
             cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
             row = [n, length, cells[methods[0]]["ranges"]]
             for m in methods:
-                row += [cells[m]["graph_s"], cells[m]["peak_mb"]] + ([cells[m]["update_ms_p95"]] if m == "isam2" else [])
+                row += [cells[m]["graph_s"], cells[m]["peak_mb"], cells[m]["added_mb"]] + \
+                    ([cells[m]["update_ms_p95"]] if m == "isam2" else [])
             rows.append(row)
-    headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB")
+    headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB", f"{m} added MB")
                                                  + (("isam2 update p95 ms",) if m == "isam2" else ())]
     return Table(headers, rows, f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, "
                  "else one) and peak resident memory, oracle prior, gipdb noise", digits=3)
