@@ -222,7 +222,7 @@ def _replay(session, body, cfg: SolverConfig, weights: str | None, hop: int, cov
     ranges = resolve_ranges(session, ids, source)
     ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
     own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
-    live, tracker = LivePriors(ids, body, weights, hop), GroupTracker(ids, cfg, anchors)
+    live, tracker = LivePriors(ids, body, weights, hop), GroupTracker(ids, cfg, anchors, covariances=covariance)
     emitted: list[list] = [[] for _ in ids]
     fed, own_fed, r_fed, network_s = [0] * len(ids), [0] * len(ids), 0, 0.0
     t_start = time.perf_counter()

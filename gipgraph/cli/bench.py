@@ -114,6 +114,29 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
                  "else one) and peak resident memory, oracle prior, gipdb noise", digits=3)
 
 
+def run_live_bench(lengths: list[float], people: list[int], seed: int) -> Table:
+    """`gipgraph bench --live`: the live pipeline (LivePriors, the shipped network, into a
+    GroupTracker) on each cell's recording, replayed as fast as it goes: seconds of compute in
+    the network and in the tracker, and the real-time factor (seconds of data per second of
+    compute; >= 1 keeps up)."""
+    from gipgraph.body import load_body_model
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.io.session import read_session
+    from gipgraph.pipeline import solve_live
+    from gipgraph.runtime import progress
+
+    body, rows = load_body_model(), []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n, length in progress([(n, x) for n in people for x in lengths], desc="bench live", unit="cell", delay=0.0):
+            path = str(Path(tmp) / f"s{n}_{length}.h5")
+            _scene_file(path, n, length, seed, room_m=10.0 + n)
+            _, rep = solve_live(read_session(path), body, load_solver_config(), covariance=False, source=path)
+            net, graph = rep.stats["network_s"], rep.stats["graph_s"]
+            rows.append([n, length, net, graph, length / (net + graph), rep.stats["update_ms_p95"]])
+    return Table(["people", "seconds", "network s", "tracker s", "real-time factor", "tracker update p95 ms"], rows,
+                 "Live pipeline (network + tracker, hop 10 frames), shipped weights, gipdb noise", digits=3)
+
+
 def run_batch_bench(sessions: int, jobs: list[int], seconds: float, seed: int, repeat: int = 3) -> Table:
     """`gipgraph bench --batch N`: wall time of `solve DIR` (network prior, graph) on N
     two-person sessions with each worker count, the fastest of `repeat` runs (worker start-up

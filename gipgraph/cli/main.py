@@ -91,6 +91,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--batch", type=int, default=0, metavar="N",
                    help="instead: time `solve DIR` on N two-person sessions of the first --lengths seconds "
                         "with 1 and 2 worker processes")
+    b.add_argument("--live", action="store_true",
+                   help="instead: the live pipeline's real-time factor (network + tracker) per cell")
     b.add_argument("--json", default=None, metavar="FILE", help="also write the table as JSON")
 
     y = command("study", "tables behind the claims: outliers, people (solver), network (pose net), overconfident")
@@ -186,8 +188,11 @@ def _run(args: argparse.Namespace):
                                    args.config, args.seed, covariance=not args.no_cov, weights=args.weights,
                                    live=args.live, overrides=args.overrides)
     if args.command == "bench":
-        from gipgraph.cli.bench import run_batch_bench, run_bench
+        from gipgraph.cli.bench import run_batch_bench, run_bench, run_live_bench
 
+        if args.live:
+            return [run_live_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
+                                   args.seed)]
         if args.batch:
             return [run_batch_bench(args.batch, [1, 2], float(args.lengths.split(",")[0]), args.seed, args.repeat)]
         return [run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],

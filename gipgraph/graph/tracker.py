@@ -130,6 +130,7 @@ class _Smoother:
             self.engine.update(graph, values)
 
     def point(self, key: int) -> np.ndarray:
+        """The current estimate of one key (the first call after an update back-substitutes)."""
         return self.engine.calculateEstimatePoint3(key)
 
     def estimate(self) -> gtsam.Values:
@@ -371,14 +372,27 @@ class GroupTracker:
 
     def _retire(self, now: float) -> None:
         """Keep the last estimate (and covariance) of the keyframes that the next update, whose
-        newest stamp is `now`, marginalises: those stamped more than the lag before it."""
+        newest stamp is `now`, marginalises: those stamped more than the lag before it. A
+        marginal covariance deep in the window costs milliseconds (18 ms for 8 people), so one
+        keyframe per second gets its own and the others between take the nearest one's."""
+        leaving = []
         while self.live_from < self.kf_count and self._stamp(self.live_from) < now - self.isam.lag:
-            for p in range(len(self.ids)):
-                key = keys.root(p, self.live_from)
-                self.roots[p, self.live_from] = self.isam.point(key)
-                if self.covariances:
-                    self.kf_cov[p, self.live_from] = self.isam.covariance(key)
+            leaving.append(self.live_from)
             self.live_from += 1
+        if not leaving:
+            return
+        values = self.isam.estimate()
+        for k in leaving:
+            for p in range(len(self.ids)):
+                self.roots[p, k] = values.atPoint3(keys.root(p, k))
+        if self.covariances:
+            every = max(1, int(round(self.cfg.keyframe_hz)))
+            sampled = [k for k in leaving if k % every == 0] or leaving[:1]
+            for k in sampled:
+                for p in range(len(self.ids)):
+                    self.kf_cov[p, k] = self.isam.covariance(keys.root(p, k))
+            near = np.asarray(sampled)[np.abs(np.asarray(leaving)[:, None] - np.asarray(sampled)[None]).argmin(axis=1)]
+            self.kf_cov[:, leaving] = self.kf_cov[:, near]
 
     def _add_keyframe(self) -> None:
         k = self.kf_count

@@ -1,12 +1,14 @@
 """The network prior, live: IMU frames and same-person ranges in, `PriorFrame`s out.
 
-`LivePriors` keeps each person's recent frames and, every `hop` frames, runs the estimator once
-on the last `window` frames of everybody (one batch) and emits priors for the `hop` newest of
-them. Every emitted frame thus had at least window - hop frames of context, never more than the
-training window (the network's regime: see `infer.predict`). The latency is at most `hop` frames
-(hop 10 at 60 Hz: 0.17 s). Two things differ from the offline prior, both causal versions of it:
-distances are normalised by the median of the ranges seen so far (offline: of the whole
-recording), and a pair's distance after its newest range holds that range's value.
+`LivePriors` keeps each person's recent frames and, every `hop` frames, steps the estimator
+through everybody's `hop` new frames (net/stream.py: a recurrent block per hop in two lanes
+restarting as the offline windows do, everybody in one batch) and emits their priors. Every
+emitted frame thus has what the offline pass gives it, between half a training window and one of
+context (the network's regime: see `infer.predict`), at two recurrent passes over the hop
+instead of a window's convolution per hop. The latency is at most `hop` frames (hop 10 at 60 Hz: 0.17 s).
+Two things differ from the offline prior, both causal versions of it: distances are normalised
+by the median of the ranges seen so far (offline: of the whole recording), and a pair's distance
+after its newest range holds that range's value.
 
 Feed its output to `GroupTracker.update`: together they are the live pipeline
 (`gipgraph.pipeline.solve_live` replays a recording through both). Frames must come at
@@ -20,11 +22,27 @@ import numpy as np
 from gipgraph.constants import WORKING_FPS
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import dense_distances, inputs
-from gipgraph.net.infer import context_window, estimate, load_estimator, mirror_averaged, to_prior
+from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
+from gipgraph.net.stream import StreamingEstimator
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
 _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalising median uses them)
+# A frame's distance interpolates the rows around it and needs one within 0.5 s
+# (features.dense_distances): older rows than this before a block of frames change nothing.
+_ROW_CONTEXT_S = 2.0
+
+
+def _add_rows(p, new: np.ndarray) -> None:
+    """Append range rows to a person's buffer, keeping the newest _RANGE_MEMORY (amortised:
+    the buffer doubles, and is cut back only when it holds twice the memory)."""
+    if p.n_rows + len(new) > len(p.rows):
+        keep = p.rows[max(0, p.n_rows - _RANGE_MEMORY):p.n_rows]
+        grown = np.zeros((max(2 * (len(keep) + len(new)), 1024), 4))
+        grown[:len(keep)] = keep
+        p.rows, p.n_rows = grown, len(keep)
+    p.rows[p.n_rows:p.n_rows + len(new)] = new
+    p.n_rows += len(new)
 
 
 class _Person:
@@ -35,9 +53,11 @@ class _Person:
         self.acc: list[np.ndarray] = []  # (6, 3) world
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
-        self.rows = np.zeros((0, 4))  # same-person ranges: t, sensor a, sensor b, d
+        self.rows = np.zeros((1024, 4))  # same-person ranges: t, sensor a, sensor b, d; the first n_rows used
+        self.n_rows = 0
         self.emitted = 0
         self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
+        self.last: tuple[np.ndarray, dict] | None = None  # the last emitted frame's orientations and outputs
 
 
 class LivePriors:
@@ -51,6 +71,7 @@ class LivePriors:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
         self.hop, self.body = hop, body
         self.people = [_Person(i) for i in ids]
+        self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
     def push(self, person: int, t: float, ori: np.ndarray, acc: np.ndarray, ranges: np.ndarray | None = None) -> None:
         """One IMU frame of one person: ori (6, 4) quaternions (w, x, y, z) sensor to world, acc
@@ -67,8 +88,8 @@ class LivePriors:
         p.acc.append(np.asarray(acc, dtype=np.float64))
         p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))
         if ranges is not None and len(ranges):
-            p.rows = np.concatenate([p.rows, np.asarray(ranges, dtype=np.float64).reshape(-1, 4)])[-_RANGE_MEMORY:]
-        keep = 2 * self.window  # frames older than any window to come are dropped
+            _add_rows(p, np.asarray(ranges, dtype=np.float64).reshape(-1, 4))
+        keep = 2 * self.window  # frames long emitted are dropped
         if len(p.t) > keep:
             drop = len(p.t) - keep
             p.t, p.ori, p.acc, p.pos = p.t[drop:], p.ori[drop:], p.acc[drop:], p.pos[drop:]
@@ -97,46 +118,42 @@ class LivePriors:
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(p.t[lo:hi])
         ori, acc = np.stack(p.ori[lo:hi]), np.stack(p.acc[lo:hi])
-        rows = p.rows[p.rows[:, 0] <= t[-1]]
+        seen = p.rows[:p.n_rows]
+        seen = seen[seen[:, 0] <= t[-1]]
+        # rows more than _ROW_CONTEXT_S before these frames cannot change their distances
+        rows = seen[seen[:, 0] >= t[0] - _ROW_CONTEXT_S]
         dist, mask = dense_distances(t, rows[:, 0], rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64), rows[:, 3])
         x = inputs(ori, acc, dist, mask)
-        if len(rows):  # normalise by the median of every range seen so far, not of this window only
+        if len(seen):  # normalise by the median of every range seen so far, not of these frames only
             present = dist[mask > 0]
             window_scale = float(np.median(present)) if present.size else 1.0
-            x[:, 66:81] *= window_scale / float(np.median(rows[:, 3]))
+            x[:, 66:81] *= window_scale / float(np.median(seen[-_RANGE_MEMORY:, 3]))
         return x, ori
 
     def _step(self) -> list[list[PriorFrame]]:
-        """Run the window ending `hop` frames past each person's last emitted frame."""
-
-        feats, spans = [], []
-        for p in self.people:
-            hi = p.emitted + self.hop
-            lo = max(0, hi - self.window)
-            feats.append(self._features(p, lo, hi))
-            spans.append((lo, hi))
-        width = max(x.shape[0] for x, _ in feats)
-        batch = np.stack([np.pad(x, ((0, width - len(x)), (0, 0))) for x, _ in feats])
-        raw = estimate(self.model, batch, mirror=self.mirror)
+        """Step the network through each person's next `hop` frames and emit their priors."""
+        feats = [self._features(p, p.emitted, p.emitted + self.hop) for p in self.people]
+        out = self.stream.step(np.stack([x for x, _ in feats]))  # (P, hop, .)
         emitted = []
-        for k, (p, (x, ori), (lo, hi)) in enumerate(zip(self.people, feats, spans)):
-            n = len(x)
-            # Only the new frames (and the one before them, the base of the integration) become priors.
-            a = max(0, n - self.hop - 1)
-            t = np.asarray(p.t[lo + a:hi])
-            prior = to_prior(p.pid, t, ori[a:], {key: v[k, a:n] for key, v in raw.items()}, self.body,
-                             self.ck.get("sigma_scale"))
+        for k, (p, (x, ori)) in enumerate(zip(self.people, feats)):
+            hi = p.emitted + self.hop
+            raw = {key: v[k] for key, v in out.items()}
+            if p.last is not None:  # the frame before the new ones: the base of the integration
+                ori = np.concatenate([p.last[0][None], ori])
+                raw = {key: np.concatenate([p.last[1][key][None], v]) for key, v in raw.items()}
+            t = np.asarray(p.t[hi - len(ori):hi])
+            prior = to_prior(p.pid, t, ori, raw, self.body, self.ck.get("sigma_scale"))
             first = len(t) - self.hop  # index of the first new frame: 1, or 0 at the very start
-            rot = ori[a:, PELVIS]
+            rot = ori[:, PELVIS]
             p.imu.fit(rot[first:], prior.sensor_offsets[first:, PELVIS])
             frames = []
             for i in range(first, len(t)):
                 f = PriorFrame.of(prior, i)
                 f.trans = p.trans + (prior.trans[i] - prior.trans[max(first - 1, 0)])
-                f.imu_trans = p.imu.root(t[i], p.pos[lo + a + i], rot[i])
+                f.imu_trans = p.imu.root(t[i], p.pos[hi - len(t) + i], rot[i])
                 frames.append(f)
             p.trans = frames[-1].trans
             p.emitted = hi
+            p.last = (ori[-1], {key: v[-1] for key, v in raw.items()})
             emitted.append(frames)
         return emitted
-

@@ -70,7 +70,11 @@ def predict_mirrored(model, x: np.ndarray, window: int | None = None) -> dict[st
     from gipgraph.net.infer import predict
 
     both = predict(model, np.concatenate([x, mirror_inputs(x)], axis=0), window)
-    p = len(x)
+    return mirror_average(both, len(x))
+
+
+def mirror_average(both: dict[str, np.ndarray], p: int) -> dict[str, np.ndarray]:
+    """Outputs of p inputs followed by their p mirror images (first axis) -> the average."""
     a = {k: v[:p] for k, v in both.items()}
     b = mirror_outputs({k: v[p:] for k, v in both.items()})
     out = {k: 0.5 * (a[k] + b[k]) for k in a}

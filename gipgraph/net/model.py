@@ -70,14 +70,42 @@ class PoseEstimator(nn.Module):
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         j, g = self.ssm_j(x), self.gcn(x)  # (B, L, 36) each
+        off, off_logvar, z = self._fused(x, j, g)
+        return self._outputs(j, g, off, off_logvar, self.ssm_r(z), self.ssm_v(z), self.ssm_c(z))
+
+    def _fused(self, x, j, g):
+        """SSM-J and the GCN weighed together: offsets, their log-variance, the next modules' input."""
         a = torch.sigmoid(self.fuse)
         fused = a * j + (1 - a) * g
         off, off_logvar = fused[..., :N_OFF], fused[..., N_OFF:].clamp(-12, 4)
-        z = torch.cat([x, off], dim=-1)
-        v = self.ssm_v(z)
+        return off, off_logvar, torch.cat([x, off], dim=-1)
+
+    @staticmethod
+    def _outputs(j, g, off, off_logvar, rot, v, contact) -> dict[str, torch.Tensor]:
         return {"off": off, "off_logvar": off_logvar, "off_j": j[..., :N_OFF], "off_g": g[..., :N_OFF],
-                "rot": self.ssm_r(z), "vel": v[..., :N_VEL], "vel_logvar": v[..., N_VEL:].clamp(-12, 4),
-                "contact": self.ssm_c(z)}
+                "rot": rot, "vel": v[..., :N_VEL], "vel_logvar": v[..., N_VEL:].clamp(-12, 4), "contact": contact}
+
+    def initial_state(self, batch: int) -> dict[str, list[torch.Tensor]]:
+        """Zero states of the four S4 networks for `batch` sequences (the S4 backbone streams; an
+        LSTM checkpoint runs offline only)."""
+        if self.cfg.backbone != "s4":
+            raise ValueError(f"streaming needs the S4 backbone, this checkpoint's is {self.cfg.backbone!r}")
+        return {name: getattr(self, name).initial_state(batch) for name in SSM_MODULES}
+
+    def step_block(self, x: torch.Tensor, states: dict) -> tuple[dict[str, torch.Tensor], dict]:
+        """L frames: x (B, L, 96) -> the outputs (B, L, .) that `forward` gives at those frames
+        of a sequence whose earlier frames made `states`, and the states after them."""
+        new = {}
+        j, new["ssm_j"] = self.ssm_j.step_block(x, states["ssm_j"])
+        g = self.gcn(x)
+        off, off_logvar, z = self._fused(x, j, g)
+        rot, new["ssm_r"] = self.ssm_r.step_block(z, states["ssm_r"])
+        v, new["ssm_v"] = self.ssm_v.step_block(z, states["ssm_v"])
+        contact, new["ssm_c"] = self.ssm_c.step_block(z, states["ssm_c"])
+        return self._outputs(j, g, off, off_logvar, rot, v, contact), new
+
+
+SSM_MODULES = ("ssm_j", "ssm_r", "ssm_v", "ssm_c")
 
 
 def gaussian_nll(mu: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

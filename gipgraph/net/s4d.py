@@ -6,8 +6,9 @@ A_n = -exp(log_A_real_n) + i A_imag_n with the S4D-Lin initialisation (-1/2 + i 
 zero-order-hold discretisation with step dt = exp(log_dt):
     dA = exp(dt A),  dB = (exp(dt A) - 1) / A.
 `forward` convolves the whole sequence with the kernel K_l = 2 Re(C dB dA^l) by FFT (training,
-offline inference); `step` runs the same recurrence one sample at a time (streaming). The two
-agree to float precision (tests/net/test_s4d.py).
+offline inference); `step_block` runs the same recurrence over a block of samples after a given
+state, and `step` one sample at a time (streaming). They agree to float precision
+(tests/net/test_s4d.py).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ class S4D(nn.Module):
         self.A_imag = nn.Parameter(math.pi * torch.arange(self.n).float().repeat(h, 1))  # (H, N/2)
         self.D = nn.Parameter(torch.randn(h))  # (H,)
         self._kernels: dict[int, torch.Tensor] = {}  # eval-mode cache: length -> (H, L) kernel
+        self._blocks: dict[int, tuple] = {}  # eval-mode cache: length -> `step_block`'s maps
 
     def _discrete(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(dt A, dA, dB, C), each (H, N/2) complex."""
@@ -64,10 +66,12 @@ class S4D(nn.Module):
 
     def train(self, mode: bool = True) -> "S4D":
         self._kernels.clear()  # parameters may change from here on
+        self._blocks.clear()
         return super().train(mode)
 
     def _load_from_state_dict(self, *args, **kwargs) -> None:
         self._kernels.clear()
+        self._blocks.clear()
         super()._load_from_state_dict(*args, **kwargs)
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:
@@ -82,12 +86,40 @@ class S4D(nn.Module):
     def initial_state(self, batch: int) -> torch.Tensor:
         return torch.zeros(batch, self.h, self.n, dtype=torch.complex64, device=self.D.device)
 
+    def _block_maps(self, length: int) -> tuple[torch.Tensor, ...]:
+        """What a block of `length` samples needs: the (H, L, L) causal Toeplitz matrix of the
+        kernel, C dA^(l+1) (H, N/2, L) from the state before the block to each output, dA^(L-1-l)
+        dB (H, N/2, L) from each input to the state after it, and dA^L (H, N/2). In eval mode
+        without gradients they are kept per length, like the kernels."""
+        cache = not self.training and not torch.is_grad_enabled()
+        if cache and length in self._blocks:
+            return self._blocks[length]
+        dta, _, d_b, c = self._discrete()
+        k = self.kernel(length)  # (H, L)
+        idx = torch.arange(length, device=dta.device)
+        lag = idx[:, None] - idx[None, :]  # (L, L): l - m
+        toeplitz = k[:, lag.clamp(min=0)] * (lag >= 0)  # (H, L, L)
+        to_out = c[..., None] * torch.exp(dta[..., None] * (idx + 1))  # (H, N/2, L)
+        to_state = d_b[..., None] * torch.exp(dta[..., None] * (length - 1 - idx))  # (H, N/2, L)
+        maps = (toeplitz, to_out, to_state, torch.exp(dta * length))
+        if cache:
+            self._blocks[length] = maps
+        return maps
+
+    def step_block(self, u: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """L samples after a state: u (B, H, L), state (B, H, N/2) complex -> y (B, H, L), the
+        state after them. The same recurrence as `forward` (a zero state gives its outputs), in
+        a few batched products per block instead of a loop over samples."""
+        toeplitz, to_out, to_state, decay = self._block_maps(u.shape[-1])
+        u = u.contiguous()  # einsum on a transposed view is several times slower
+        y = torch.einsum("hlm,bhm->bhl", toeplitz, u) + 2.0 * torch.einsum("hnl,bhn->bhl", to_out, state).real
+        state = decay * state + torch.einsum("hnl,bhl->bhn", to_state, u.to(to_state.dtype))
+        return y + u * self.D[:, None], state
+
     def step(self, u: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One sample: u (B, H), state (B, H, N/2) complex -> y (B, H), new state."""
-        _, d_a, d_b, c = self._discrete()
-        state = d_a * state + d_b * u[..., None]  # (B, H, N/2)
-        y = 2.0 * torch.einsum("hn,bhn->bh", c, state).real  # (B, H)
-        return y + u * self.D, state
+        y, state = self.step_block(u[..., None], state)
+        return y[..., 0], state
 
 
 class S4Block(nn.Module):
@@ -105,10 +137,10 @@ class S4Block(nn.Module):
         z = self.ssm(self.norm(x).transpose(1, 2)).transpose(1, 2)  # (B, L, H)
         return x + self.out(self.drop(nn.functional.gelu(z)))
 
-    def step(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (B, H) one sample."""
-        z, state = self.ssm.step(self.norm(x), state)
-        return x + self.out(self.drop(nn.functional.gelu(z))), state
+    def step_block(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (B, L, H): L samples after `state`."""
+        z, state = self.ssm.step_block(self.norm(x).transpose(1, 2), state)
+        return x + self.out(self.drop(nn.functional.gelu(z.transpose(1, 2)))), state
 
 
 class S4Net(nn.Module):
@@ -130,14 +162,19 @@ class S4Net(nn.Module):
     def initial_state(self, batch: int) -> list[torch.Tensor]:
         return [b.ssm.initial_state(batch) for b in self.blocks]
 
-    def step(self, x: torch.Tensor, states: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """x (B, d_in) one sample -> (B, d_out), new states."""
+    def step_block(self, x: torch.Tensor, states: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """x (B, L, d_in): L samples after `states` -> (B, L, d_out), the states after them."""
         z = self.enc(x)
         new = []
         for b, s in zip(self.blocks, states):
-            z, s = b.step(z, s)
+            z, s = b.step_block(z, s)
             new.append(s)
         return self.dec(z), new
+
+    def step(self, x: torch.Tensor, states: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """x (B, d_in) one sample -> (B, d_out), new states."""
+        y, states = self.step_block(x[:, None], states)
+        return y[:, 0], states
 
 
 class LSTMNet(nn.Module):

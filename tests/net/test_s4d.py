@@ -37,3 +37,16 @@ def test_layer_is_causal():
     v = u.clone()
     v[..., 20:] += 1.0
     torch.testing.assert_close(layer(u)[..., :20], layer(v)[..., :20])
+
+
+def test_blocks_after_a_state_continue_the_convolution():
+    torch.manual_seed(3)
+    layer = S4D(h=6, n=8)
+    u = torch.randn(2, 6, 45)
+    whole = layer(u)
+    state, parts, a = layer.initial_state(2), [], 0
+    for b in (1, 7, 8, 20, 45):
+        y, state = layer.step_block(u[..., a:b], state)
+        parts.append(y)
+        a = b
+    torch.testing.assert_close(torch.cat(parts, dim=-1), whole, atol=1e-5, rtol=1e-4)

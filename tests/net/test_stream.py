@@ -1,0 +1,28 @@
+import numpy as np
+import pytest
+import torch
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_streaming_gives_the_windowed_pass(mirror):
+    """Frame by frame in two restarting lanes = `predict` in windows of the training length
+    (and its mirror average), over 3.25 windows of a small random network, two people."""
+    from gipgraph.net.infer import estimate
+    from gipgraph.net.model import NetConfig, PoseEstimator
+    from gipgraph.net.stream import StreamingEstimator
+
+    torch.manual_seed(0)
+    model = PoseEstimator(NetConfig(hidden=16, hidden_contact=8, state=8, gcn_hidden=8)).eval()
+    rng = np.random.default_rng(0)
+    window = 40
+    x = rng.normal(size=(2, 130, 96)).astype(np.float32)
+    x[..., 81:96] = rng.random((2, 130, 15)) > 0.3  # distance masks
+    stream = StreamingEstimator(model, 2, window, mirror)
+    cuts = [0, 1, 2, 9, 20, 33, 37, 60, 61, 100, 130]  # blocks of every size, across restarts
+    got = [stream.step(x[:, a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
+    got = {key: np.concatenate([g[key] for g in got], axis=1) for key in got[0]}
+    want = estimate(model, x, window, mirror)
+    for key in want:
+        np.testing.assert_allclose(got[key], want[key], atol=1e-4, rtol=1e-3)
+    whole = estimate(model, x, None, mirror)  # one pass differs after the first window: the lanes restart
+    assert np.abs(got["vel"][:, window:] - whole["vel"][:, window:]).max() > 1e-3
