@@ -11,6 +11,9 @@ from gipgraph.geometry import interp_rows
 from gipgraph.io.errors import FileFormatError
 
 
+RANGE_FIELDS = ("t", "pa", "ja", "pb", "jb", "d")  # Ranges' columns, in order
+
+
 @dataclass
 class Ranges:
     """Range rows with both ends resolved: person index (ANCHOR for anchors) and sensor/anchor index."""

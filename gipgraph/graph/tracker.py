@@ -26,10 +26,11 @@ import numpy as np
 
 from gipgraph.factors.noise import HUBER_K
 from gipgraph.graph import keys
+from gipgraph.graph.buffers import Growing
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import UnplacedPersonError
 from gipgraph.graph.problem import Keyframes, keyframe_factors
-from gipgraph.graph.ranges import Ranges
+from gipgraph.graph.ranges import RANGE_FIELDS, Ranges
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
 
@@ -48,31 +49,29 @@ class TrackerJournal:
 
 
 class _Stream:
-    """One person's frames so far, in arrays that double when full; `prior()` is a view."""
+    """One person's frames so far (PRIOR_FIELDS columns of a growing buffer); `prior()` is a view."""
 
     def __init__(self, pid: str) -> None:
-        self.pid, self.n, self.data = pid, 0, None
+        self.pid = pid
+        self.frames = Growing({k: (bool if k == "contacts" else np.float64) for k in PRIOR_FIELDS})
+
+    @property
+    def n(self) -> int:
+        return len(self.frames)
+
+    def field(self, name: str) -> np.ndarray:
+        return self.frames.view(name)
 
     def append(self, f: PriorFrame) -> None:
-        if self.n and f.t <= self.data["t"][self.n - 1]:
-            raise ValueError(f"person {self.pid!r}: frame time {f.t} is not after {self.data['t'][self.n - 1]}")
-        values = {k: np.asarray(getattr(f, k)) for k in PRIOR_FIELDS}
-        if self.data is None or self.n == len(self.data["t"]):
-            cap = max(256, 2 * self.n)
-            grown = {k: np.zeros((cap,) + v.shape, dtype=bool if k == "contacts" else np.float64) for k, v in values.items()}
-            if self.data is not None:
-                for k in grown:
-                    grown[k][: self.n] = self.data[k][: self.n]
-            self.data = grown
-        for k, v in values.items():
-            self.data[k][self.n] = v
-        self.n += 1
+        if self.n and f.t <= self.frames.last("t"):
+            raise ValueError(f"person {self.pid!r}: frame time {f.t} is not after {self.frames.last('t')}")
+        self.frames.append(**{k: getattr(f, k) for k in PRIOR_FIELDS})
 
     def prior(self) -> PersonPrior:
-        return PersonPrior(self.pid, **{k: v[: self.n] for k, v in self.data.items()})
+        return PersonPrior(self.pid, **{k: self.frames.view(k) for k in PRIOR_FIELDS})
 
     def nearest(self, t: float) -> int:
-        ts = self.data["t"][: self.n]
+        ts = self.field("t")
         i = int(np.clip(np.searchsorted(ts, t), 1, self.n - 1)) if self.n > 1 else 0
         return i - 1 if self.n > 1 and abs(ts[i - 1] - t) <= abs(ts[i] - t) else i
 
@@ -98,7 +97,7 @@ class _Rows:
 def _concat(parts: list) -> Ranges:
     if not parts:
         return Ranges(np.zeros(0), *(np.zeros(0, np.int64) for _ in range(4)), np.zeros(0))
-    return Ranges(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "pa", "ja", "pb", "jb", "d")))
+    return Ranges(*(np.concatenate([getattr(p, f) for p in parts]) for f in RANGE_FIELDS))
 
 
 class _Smoother:
@@ -159,8 +158,9 @@ class GroupTracker:
         self._given_cfg = cfg
         # What `save` writes: per update, how many frames each person got (the frames themselves
         # are the streams' arrays) and the range rows given.
-        self._frames_per_update: list[list[int]] = []
-        self._ranges_given: list[Ranges] = []
+        self._updates = Growing({"frames": np.int64, "ranges": np.int64})
+        self._ranges_given = Growing({"t": np.float64, "pa": np.int32, "ja": np.int32, "pb": np.int32,
+                                      "jb": np.int32, "d": np.float64})
         # Keyframes join from a predicted start, never from a Huber solve as in the batch, so a
         # redescending kernel would drop the ranges that disagree with a drifting prior:
         # `online_kernel` replaces the between-person kernel (Huber: 6.5 cm rel_rmse where
@@ -195,12 +195,13 @@ class GroupTracker:
         for stream, new in zip(self.streams, frames):
             for f in new:
                 stream.append(f)
-        self._frames_per_update.append([len(new) for new in frames])
         given = ranges if ranges is not None else _concat([])
-        self._ranges_given.append(given)
+        self._updates.append(frames=[len(new) for new in frames], ranges=len(given))
+        if len(given):
+            self._ranges_given.extend(**{name: getattr(given, name) for name in RANGE_FIELDS})
         self.rows.add(given)
         if all(s.n for s in self.streams):
-            now = min(s.data["t"][s.n - 1] for s in self.streams)
+            now = min(s.frames.last("t") for s in self.streams)
             if self.isam is None:
                 if now - self._t0() >= max(self.cfg.warmup_s, self._retry_at):
                     try:
@@ -221,7 +222,7 @@ class GroupTracker:
         k = self.kf_count - 1
         out = np.empty((len(self.ids), 3))
         for p, s in enumerate(self.streams):
-            tr = s.data["trans"]
+            tr = s.field("trans")
             out[p] = self.roots[p, k] + tr[s.n - 1] - tr[self.kf_frames[p, k]]
         return out
 
@@ -240,9 +241,9 @@ class GroupTracker:
     def finish(self) -> list[np.ndarray]:
         """Add the keyframes that were waiting for their ranges, then `estimate()`."""
         if self.isam is None and all(s.n > 1 for s in self.streams):
-            self._initialise(min(s.data["t"][s.n - 1] for s in self.streams) + self._half())
+            self._initialise(min(s.frames.last("t") for s in self.streams) + self._half())
         elif self.isam is not None:
-            end = min(s.data["t"][s.n - 1] for s in self.streams)
+            end = min(s.frames.last("t") for s in self.streams)
             while self._time(self.kf_count) <= end + 1e-9:
                 self._add_keyframe()
         return self.estimate()
@@ -250,11 +251,12 @@ class GroupTracker:
     def journal(self) -> "TrackerJournal":
         """Everything this tracker was given, as arrays: `GroupTracker.replay` of it rebuilds a
         tracker in the same state (gipgraph/io/tracker_file.py writes it)."""
-        counts = np.asarray(self._frames_per_update, dtype=np.int64).reshape(-1, len(self.ids))
-        frames = [{k: (s.data[k][: s.n] if s.n else np.zeros(0)) for k in PRIOR_FIELDS} for s in self.streams]
-        return TrackerJournal(self._given_cfg, list(self.ids), self.anchors, counts,
-                              np.array([len(r) for r in self._ranges_given], dtype=np.int64),
-                              _concat(self._ranges_given), frames)
+        none = not len(self._updates)
+        counts = np.zeros((0, len(self.ids)), np.int64) if none else self._updates.view("frames")
+        per_update = np.zeros(0, np.int64) if none else self._updates.view("ranges")
+        rows = Ranges(*(self._ranges_given.view(f) for f in RANGE_FIELDS)) if len(self._ranges_given) else _concat([])
+        frames = [{k: (s.field(k) if s.n else np.zeros(0)) for k in PRIOR_FIELDS} for s in self.streams]
+        return TrackerJournal(self._given_cfg, list(self.ids), self.anchors, counts, per_update, rows, frames)
 
     @classmethod
     def replay(cls, journal: "TrackerJournal") -> "GroupTracker":
@@ -311,7 +313,7 @@ class GroupTracker:
 
     # -- internals ------------------------------------------------------------------------
     def _t0(self) -> float:
-        return max(s.data["t"][0] for s in self.streams)
+        return max(s.field("t")[0] for s in self.streams)
 
     def _half(self) -> float:
         return 0.5 / self.cfg.keyframe_hz

@@ -10,10 +10,10 @@ import tomllib
 
 import numpy as np
 
+from gipgraph.graph.ranges import RANGE_FIELDS
 from gipgraph.io.errors import FileFormatError, open_h5
 
 FORMAT, VERSION = "gipgraph.tracker", 1
-RANGE_FIELDS = ("t", "pa", "ja", "pb", "jb", "d")
 
 
 def save_tracker(tracker, path) -> None:
