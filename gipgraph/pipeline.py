@@ -220,7 +220,7 @@ def _replay(session, body, cfg: SolverConfig, weights: str | None, hop: int, cov
     ids = list(session.ids)
     anchors = _anchors(session)
     ranges = resolve_ranges(session, ids, source)
-    ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
+    ranges = ranges.by_time()
     own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
     live, tracker = LivePriors(ids, body, weights, hop), GroupTracker(ids, cfg, anchors, covariances=covariance)
     emitted: list[list] = [[] for _ in ids]

@@ -25,6 +25,12 @@ class Ranges:
     jb: np.ndarray
     d: np.ndarray  # (K,) metres
 
+    def by_time(self) -> "Ranges":
+        """The rows in time order (stable); itself, without a copy, where they already are."""
+        if np.all(self.t[1:] >= self.t[:-1]):
+            return self
+        return self.select(np.argsort(self.t, kind="stable"))
+
     def select(self, mask: np.ndarray) -> "Ranges":
         return Ranges(*(getattr(self, f)[mask] for f in ("t", "pa", "ja", "pb", "jb", "d")))
 

@@ -432,8 +432,7 @@ def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray
     Returns a graph.solve.Solution of the final (smoothed) estimate; its stats hold the online
     estimate (`online_trans`, what `update` returned at each frame) and per-call update times."""
     t_start = time.perf_counter()
-    order = np.argsort(ranges.t, kind="stable")
-    ranges = ranges.select(order)
+    ranges = ranges.by_time()
     tracker = GroupTracker([p.id for p in priors], cfg, anchors, covariances=covariance)
     online = [np.full((len(p.t), 3), np.nan) for p in priors]
     fed, r_fed = [0] * len(priors), 0
