@@ -25,6 +25,15 @@ def floor_height(joints: np.ndarray) -> np.ndarray:
     return np.max(JOINT_CLEARANCE_M - joints[..., 2], axis=-1)
 
 
+def nearest_index(t: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Index of the sample of the sorted clock t nearest each of `times` (the earlier on a tie)."""
+    times = np.asarray(times, dtype=np.float64)
+    if len(t) < 2:
+        return np.zeros(times.shape, dtype=np.int64)
+    i = np.searchsorted(t, times).clip(1, len(t) - 1)
+    return np.where(times - t[i - 1] <= t[i] - times, i - 1, i)
+
+
 def interp_rows(points: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """Linear interpolation of points (T, G, 3) at fractional frame indices (K,), one column each (K,)."""
     f = np.clip(frame, 0.0, len(points) - 1.0)

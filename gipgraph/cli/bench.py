@@ -51,26 +51,26 @@ def _reset_peak() -> None:
         pass
 
 
-def _rss_mb() -> float:
-    """VmRSS of this process in MB (Linux; elsewhere 0: the 'added' column then is the peak)."""
+def _status_mb(field: str) -> float | None:
+    """A memory field of /proc/self/status (VmRSS, VmHWM) in MB; None off Linux."""
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+            if line.startswith(f"{field}:"):
                 return float(line.split()[1]) / 1024.0
     except OSError:
         pass
-    return 0.0
+    return None
+
+
+def _rss_mb() -> float:
+    """Resident MB now (Linux; elsewhere 0: the 'added' column then is the peak)."""
+    return _status_mb("VmRSS") or 0.0
 
 
 def _peak_mb() -> float:
-    """VmHWM of this process in MB (Linux), else ru_maxrss."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return float(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Resident high-water mark in MB (Linux), else ru_maxrss."""
+    peak = _status_mb("VmHWM")
+    return peak if peak is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _run_child(session_path: str, method: str, repeat: int) -> dict:

@@ -25,6 +25,7 @@ import gtsam
 import numpy as np
 
 from gipgraph.factors.noise import HUBER_K
+from gipgraph.geometry import nearest_index
 from gipgraph.graph import keys
 from gipgraph.graph.buffers import Growing
 from gipgraph.graph.config import SolverConfig
@@ -71,9 +72,7 @@ class _Stream:
         return PersonPrior(self.pid, **{k: self.frames.view(k) for k in PRIOR_FIELDS})
 
     def nearest(self, t: float) -> int:
-        ts = self.field("t")
-        i = int(np.clip(np.searchsorted(ts, t), 1, self.n - 1)) if self.n > 1 else 0
-        return i - 1 if self.n > 1 and abs(ts[i - 1] - t) <= abs(ts[i] - t) else i
+        return int(nearest_index(self.field("t"), np.array([t]))[0])
 
 
 @dataclass

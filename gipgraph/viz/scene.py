@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gipgraph.geometry import nearest_index
+
 OUTLIER_SIGMAS = 3.0  # a between-person range this far from the solved sensors carries < 1 % weight
 
 
@@ -68,14 +70,6 @@ def between_sigma(result) -> float:
         return SolverConfig().between.sigma
 
 
-def nearest(t: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Index of the sample of the sorted clock t nearest each of `times`."""
-    if len(t) < 2:
-        return np.zeros(len(times), dtype=int)
-    i = np.searchsorted(t, times).clip(1, len(t) - 1)
-    return np.where(times - t[i - 1] <= t[i] - times, i - 1, i)
-
-
 def range_links(result, session, shift: np.ndarray | None = None) -> Links:
     """Every between-person range of the session against the result's solved sensors (plus shift)."""
     from gipgraph.graph.ranges import resolve_ranges
@@ -87,7 +81,7 @@ def range_links(result, session, shift: np.ndarray | None = None) -> Links:
     for k, person in enumerate(result.people):
         for end, who, col in ((a, pa, ja), (b, pb, jb)):
             mine = who == k
-            end[mine] = person.sensors[nearest(person.t, t[mine]), col[mine]]
+            end[mine] = person.sensors[nearest_index(person.t, t[mine]), col[mine]]
     if shift is not None:
         a, b = a + shift, b + shift
     residual = np.abs(d - np.linalg.norm(a - b, axis=1)) / between_sigma(result)
@@ -110,7 +104,7 @@ def scene_frames(result, session=None, fps: float = 30.0, body=None) -> SceneFra
     shift = truth[0].trans[0] - people[0].trans[0] if truth else np.zeros(3)
     joints, sensors, truth_joints, covs = [], [], [], []
     for k, p in enumerate(people):
-        i = nearest(p.t, t)
+        i = nearest_index(p.t, t)
         joints.append(body.joints_np(p.pose[i], p.trans[i] + shift))
         sensors.append(p.sensors[i] + shift)
         if truth:
@@ -120,4 +114,4 @@ def scene_frames(result, session=None, fps: float = 30.0, body=None) -> SceneFra
     return SceneFrames([p.id for p in people], t, np.stack(joints), np.stack(sensors),
                        np.stack(truth_joints) if truth else None,
                        None if any(c is None for c in covs) else np.stack(covs), links,
-                       None if links is None else nearest(t, links.t), shift)
+                       None if links is None else nearest_index(t, links.t), shift)

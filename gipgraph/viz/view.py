@@ -198,9 +198,9 @@ def write_still(frames: SceneFrames, path: str | Path, at_s: float | None) -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gipgraph.viz.scene import nearest
+    from gipgraph.geometry import nearest_index
 
-    f = len(frames.t) // 2 if at_s is None else int(nearest(frames.t, np.array([at_s]))[0])
+    f = len(frames.t) // 2 if at_s is None else int(nearest_index(frames.t, np.array([at_s]))[0])
     fig = plt.figure(figsize=(6.4, 4.8), dpi=100)
     ax = fig.add_subplot(projection="3d")
     ax.view_init(elev=25, azim=-60)
@@ -216,7 +216,8 @@ def view_result(result, session=None, rrd: str | Path | None = None, video: str 
                 still: str | Path | None = None, at_s: float | None = None) -> list[Path]:
     """`gipgraph view`: the recording, the video and/or one still of a result; returns the paths written."""
     from gipgraph.body import load_body_model
-    from gipgraph.viz.scene import nearest, scene_frames
+    from gipgraph.geometry import nearest_index
+    from gipgraph.viz.scene import scene_frames
 
     if rrd is None and video is None and still is None:
         raise ViewerMissing("view: nothing to write; give -o FILE.rrd, --video FILE.mp4 or --still FILE.png")
@@ -226,7 +227,7 @@ def view_result(result, session=None, rrd: str | Path | None = None, video: str 
         frames = scene_frames(result, session, fps, body)
         meshes = None
         if mesh:
-            at = [nearest(p.t, frames.t) for p in result.people]
+            at = [nearest_index(p.t, frames.t) for p in result.people]
             meshes = [body.forward_np(p.pose[i], p.trans[i] + frames.shift).vertices for p, i in zip(result.people, at)]
         written.append(record_rrd(frames, rrd, meshes, body.faces))
     if video is not None or still is not None:
