@@ -10,6 +10,7 @@ graph, the online tracker (iSAM2) and the paper's L-BFGS, and the oracle prior w
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from gipgraph.cli import commands
@@ -40,8 +41,9 @@ def run_demo(out_dir: str) -> str:
     lines.append(f"plot: {plot}")
     lines.append(commands.plot(results[0], session, str(out / "plot.png")))  # gipgraph plot of the first run
     try:
+        viewer = Path(sys.executable).with_name("rerun")  # the rerun-sdk's viewer, beside this Python
         lines.append(commands.view(results[0], session, str(out / "view.rrd"), None, 30.0, False)
-                     + "   (open with: rerun " + str(out / "view.rrd") + ")")
+                     + f"   (open with: {viewer if viewer.exists() else 'rerun'} {out / 'view.rrd'})")
     except ViewerMissing as exc:
         lines.append(f"(no view.rrd: {exc})")
     lines.append("(body model: generated stand-in, not SMPL; oracle prior = truth + prior noise)")

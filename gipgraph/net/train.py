@@ -33,6 +33,17 @@ class TrainConfig:
     mirror_tta: bool = True  # inference averages each input with its mirror image (net/mirror.py)
 
 
+SSM_PARAMETERS = ("log_dt", "log_A_real", "A_imag")  # S4D's state matrix and step
+
+
+def parameter_groups(model, lr: float) -> list[dict]:
+    """AdamW groups as the S4 recipe has them: the SSMs' state matrices and steps (`log_dt`,
+    `A`) without weight decay and at most 1e-3 learning rate, everything else as given."""
+    ssm = [p for n, p in model.named_parameters() if n.rsplit(".", 1)[-1] in SSM_PARAMETERS]
+    rest = [p for n, p in model.named_parameters() if n.rsplit(".", 1)[-1] not in SSM_PARAMETERS]
+    return [{"params": rest}, {"params": ssm, "weight_decay": 0.0, "lr": min(lr, 1e-3)}]
+
+
 def _batch(seqs, cfg: TrainConfig, rng: np.random.Generator):
     import torch
 
@@ -148,14 +159,22 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
     data_s = time.perf_counter() - t0
     net_cfg = net_cfg or NetConfig()
     model = PoseEstimator(net_cfg)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=1e-4)
+    opt = torch.optim.AdamW(parameter_groups(model, cfg.lr), lr=cfg.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(1, cfg.steps // 4), gamma=0.33)
     rng = np.random.default_rng(cfg.seed)
     history = {"step": [], "train": [], "val": [], "val_real": [], "data_s": data_s, "train_s": 0.0}
     start = 0
     if resume and Path(out).is_file():
+        from gipgraph.net.checkpoint import WeightsError
+
         ck = load_checkpoint(out)
-        model.load_state_dict(ck["model"]), opt.load_state_dict(ck["opt"]), sched.load_state_dict(ck["sched"])
+        model.load_state_dict(ck["model"])
+        try:
+            opt.load_state_dict(ck["opt"])
+        except ValueError:
+            raise WeightsError(f"{out}: opt: an optimiser state of another layout (one parameter group: "
+                               "before the SSM group); train a new checkpoint instead of --resume") from None
+        sched.load_state_dict(ck["sched"])
         rng.bit_generator.state, start, history = ck["rng"], ck["step"], ck["history"]
         torch.set_rng_state(ck["torch_rng"])
     mean = mean_pose(train_seqs)

@@ -78,3 +78,20 @@ def test_a_checkpoint_that_carries_code_is_refused(tmp_path, capsys):
     torch.save({"model": {}}, other)
     with pytest.raises(WeightsError, match="no format"):
         read_estimator(str(other))
+
+
+def test_ssm_state_matrices_get_no_weight_decay():
+    """The S4 recipe: log_dt and A in their own AdamW group, no weight decay; every parameter once."""
+    import torch
+
+    from gipgraph.net.model import NetConfig, PoseEstimator
+    from gipgraph.net.train import parameter_groups
+
+    model = PoseEstimator(NetConfig(hidden=16, hidden_contact=8, state=8, gcn_hidden=8))
+    rest, ssm = parameter_groups(model, 3e-3)
+    names = {id(p): n for n, p in model.named_parameters()}
+    assert sorted({names[id(p)].rsplit(".", 1)[-1] for p in ssm["params"]}) == ["A_imag", "log_A_real", "log_dt"]
+    assert ssm["weight_decay"] == 0.0 and ssm["lr"] == 1e-3
+    assert len(rest["params"]) + len(ssm["params"]) == len(list(model.parameters()))
+    opt = torch.optim.AdamW([rest, ssm], lr=3e-3, weight_decay=1e-4)
+    assert [g["weight_decay"] for g in opt.param_groups] == [1e-4, 0.0]
