@@ -140,3 +140,18 @@ def test_a_fixed_lag_keeps_the_graph_small_and_the_answer(gipdb_session, body):
     assert lagged < 1.1 * whole
     for cov in tracker.root_covariances():
         assert len(cov) == tracker.kf_count and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_anchors_stay_in_a_fixed_lag_graph(gipdb_session, body):
+    """Two fixed anchors (never marginalised) and a 5 s lag: people placed in the anchors' frame
+    as well as with every keyframe kept (absolute rmse, not only relative)."""
+    from gipgraph.pipeline import evaluate_result, solve_session
+    from tests.io.test_columns import _with_anchors
+
+    session = _with_anchors(gipdb_session[0], body)
+    rmse = {}
+    for lag in ("0", "5"):
+        result = solve_session(session, prior="oracle", method="isam2", body=body,
+                               config=load_solver_config(overrides=[f"online_lag_s={lag}"]))
+        rmse[lag] = evaluate_result(result, session, body, with_pose=False)["mean"]["rmse_cm"]
+    assert rmse["5"] < 1.1 * rmse["0"] and rmse["5"] < 15.0
