@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.io.errors import FileFormatError
+from gipgraph.io.errors import FileFormatError, check_finite, check_shape
 from gipgraph.rotations import Y_UP_TO_Z_UP
 
 FPS = 60.0
@@ -78,8 +78,7 @@ def _filled(x: np.ndarray, path: Path, field: str) -> np.ndarray:
 
 def _array(data: dict, key: str, path: Path, shape: tuple) -> np.ndarray:
     a = np.asarray(data[key], dtype=np.float64)
-    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
-        raise FileFormatError(path, key, f"shape {a.shape}, expected {tuple('N' if s is None else s for s in shape)}")
+    check_shape(path, key, a, shape)
     return a
 
 
@@ -93,8 +92,7 @@ def read_dip(path: str | Path):
     n = len(ori)
     acc = _array(data, "imu_acc", path, (n, 17, 3))
     pose = _array(data, "gt", path, (n, 72)).reshape(n, 24, 3)
-    if not np.isfinite(pose).all():
-        raise FileFormatError(path, "gt", "holds NaN or inf")
+    check_finite(path, "gt", pose)
     ori = _filled(ori[:, DIP_SENSORS], path, "imu_ori")
     acc = _filled(acc[:, DIP_SENSORS], path, "imu_acc")
     pose = pose.copy()

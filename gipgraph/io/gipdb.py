@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gipgraph.constants import SENSOR_NAMES
-from gipgraph.io.errors import FileFormatError
+from gipgraph.io.errors import FileFormatError, check_finite, check_shape
 from gipgraph.rotations import Y_UP_TO_Z_UP
 
 FPS = 60.0
@@ -60,10 +60,8 @@ def _sequences(data, path: Path) -> list[dict]:
 
 def _array(x, path: Path, field: str, shape: tuple) -> np.ndarray:
     a = np.asarray(x.numpy() if hasattr(x, "numpy") else x, dtype=np.float64)
-    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
-        raise FileFormatError(path, field, f"shape {a.shape}, expected {tuple('N' if s is None else s for s in shape)}")
-    if not np.isfinite(a).all():
-        raise FileFormatError(path, field, "holds NaN or inf")
+    check_shape(path, field, a, shape)
+    check_finite(path, field, a)
     return a
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from gipgraph.constants import ANCHOR, SENSOR_NAMES, UNTRACKED
 from gipgraph.io.atomic import atomic_path
-from gipgraph.io.errors import FileFormatError, open_h5
+from gipgraph.io.errors import FileFormatError, check_finite, check_shape, open_h5
 
 FORMAT, VERSION = "gipgraph.session", 1
 
@@ -100,22 +100,6 @@ class Session:
 
 # --- validation --------------------------------------------------------------------------
 
-def _shape(path, name: str, x: np.ndarray, shape: tuple) -> None:
-    ok = x.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, x.shape))
-    if not ok:
-        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-        raise FileFormatError(path, name, f"shape {tuple(x.shape)}, expected {want}")
-
-
-def _finite(path, name: str, x: np.ndarray) -> None:
-    if not np.issubdtype(x.dtype, np.number):
-        raise FileFormatError(path, name, f"dtype {x.dtype} is not numeric")
-    bad = ~np.isfinite(x)
-    if bad.any():
-        row = int(np.argwhere(bad)[0][0])
-        raise FileFormatError(path, name, f"NaN or inf at row {row}")
-
-
 def _increasing(path, name: str, t: np.ndarray, strict: bool) -> None:
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0 if strict else dt < 0)
@@ -129,8 +113,8 @@ def _validate_truth(path, base: str, truth: Truth) -> None:
     m = len(truth.t)
     for name, x, shape in (("t", truth.t, (m,)), ("pose", truth.pose, (m, 24, 3)),
                            ("trans", truth.trans, (m, 3)), ("betas", truth.betas, (10,))):
-        _shape(path, f"{base}/truth/{name}", x, shape)
-        _finite(path, f"{base}/truth/{name}", x)
+        check_shape(path, f"{base}/truth/{name}", x, shape)
+        check_finite(path, f"{base}/truth/{name}", x)
     _increasing(path, f"{base}/truth/t", truth.t, strict=True)
 
 
@@ -140,8 +124,8 @@ def _validate_person(path, p: PersonData) -> None:
     if n < 2:
         raise FileFormatError(path, f"{base}/imu/t", f"needs at least 2 samples, has {n}")
     for name, x, shape in (("t", p.t, (n,)), ("ori", p.ori, (n, 6, 4)), ("acc", p.acc, (n, 6, 3))):
-        _shape(path, f"{base}/imu/{name}", x, shape)
-        _finite(path, f"{base}/imu/{name}", x)
+        check_shape(path, f"{base}/imu/{name}", x, shape)
+        check_finite(path, f"{base}/imu/{name}", x)
     _increasing(path, f"{base}/imu/t", p.t, strict=True)
     norms = np.linalg.norm(p.ori, axis=-1)
     if np.abs(norms - 1).max() > 1e-3:
@@ -170,8 +154,8 @@ def _validate_uwb(path, session: Session) -> None:
     u = session.uwb
     k = len(u.t)
     for name, x in (("t", u.t), ("a", u.a), ("b", u.b), ("d", u.d)):
-        _shape(path, f"/uwb/{name}", x, (k,))
-        _finite(path, f"/uwb/{name}", x)
+        check_shape(path, f"/uwb/{name}", x, (k,))
+        check_finite(path, f"/uwb/{name}", x)
     for name, x in (("a", u.a), ("b", u.b)):
         if not np.issubdtype(x.dtype, np.integer):
             raise FileFormatError(path, f"/uwb/{name}", f"dtype {x.dtype} is not an integer type")
@@ -197,8 +181,8 @@ def validate_session(session: Session, path: object = "<session>") -> None:
             raise FileFormatError(path, "/people", f"person id {p.id!r} is not a usable name")
         _validate_person(path, p)
     for name, pos in session.anchors.items():
-        _shape(path, f"/anchors/pos[{name}]", np.asarray(pos), (3,))
-        _finite(path, f"/anchors/pos[{name}]", np.asarray(pos))
+        check_shape(path, f"/anchors/pos[{name}]", np.asarray(pos), (3,))
+        check_finite(path, f"/anchors/pos[{name}]", np.asarray(pos))
     _validate_uwb(path, session)
 
 
@@ -232,7 +216,7 @@ def read_session(path: str | Path) -> Session:
         if "anchors" in f:
             names = _strings(_read(path, f["anchors"], "name", "/anchors/name"))
             pos = _read(path, f["anchors"], "pos", "/anchors/pos")
-            _shape(path, "/anchors/pos", pos, (len(names), 3))
+            check_shape(path, "/anchors/pos", pos, (len(names), 3))
             anchors = dict(zip(names, pos.astype(np.float64)))
     session = Session(people, uwb, anchors)
     validate_session(session, path)
