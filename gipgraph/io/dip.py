@@ -117,12 +117,11 @@ def find_recordings(paths: list[str | Path]) -> list[Path]:
 
 def dip_session(paths: list[Path], noise, seed: int, places: list[tuple[float, float, float]], body):
     """One session of the recordings `paths` (a person each), ranges synthesised under `noise`."""
-    from gipgraph.constants import SENSOR_NAMES
-    from gipgraph.io.session import PersonData, Session, Truth, UwbTable
+    from gipgraph.io.session import PersonData, Truth
     from gipgraph.motion.augment import place
     from gipgraph.motion.types import Motion
     from gipgraph.rotations import matrix_to_quat, rot_z
-    from gipgraph.synth.uwb import synthesize_ranges
+    from gipgraph.synth.simulate import with_ranges
 
     recordings = [read_dip(p) for p in paths]
     n = min(len(r[0]) for r in recordings)
@@ -139,10 +138,7 @@ def dip_session(paths: list[Path], noise, seed: int, places: list[tuple[float, f
         state = body.forward_np(motion.pose, motion.trans, motion.betas, mesh=False)
         points.append(state.sensors)
         joints.append(state.joints)
-    rows = synthesize_ranges(np.concatenate(points, axis=1), np.stack(joints, axis=1), FPS, noise.uwb,
-                             np.random.default_rng(seed))
-    sensors = [f"{p.id}/{s}" for p in people for s in SENSOR_NAMES]
-    return Session(people, UwbTable(rows.t, rows.a, rows.b, rows.d, sensors))
+    return with_ranges(people, points, joints, FPS, noise.uwb, np.random.default_rng(seed))[0]
 
 
 def _name(path: Path, root: Path | None) -> str:

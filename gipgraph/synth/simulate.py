@@ -9,7 +9,7 @@ from gipgraph.io.session import PersonData, Session, Truth, UwbTable
 from gipgraph.motion.types import Motion
 from gipgraph.synth.imu import synthesize_imu
 from gipgraph.synth.mount import mounted
-from gipgraph.synth.noise import NoiseModel
+from gipgraph.synth.noise import NoiseModel, UwbNoise
 from gipgraph.synth.uwb import RangeRows, synthesize_ranges
 
 
@@ -45,6 +45,13 @@ def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=N
         people.append(PersonData(pid, t.copy(), ori, acc, truth))
         points.append(pts)
         joints.append(st.joints)
-    rows = synthesize_ranges(np.concatenate(points, axis=1), np.stack(joints, axis=1), fps, noise.uwb, rng)
-    sensors = [f"{pid}/{s}" for pid in ids for s in SENSOR_NAMES]
+    return with_ranges(people, points, joints, fps, noise.uwb, rng)
+
+
+def with_ranges(people: list[PersonData], points: list[np.ndarray], joints: list[np.ndarray], fps: float,
+                uwb: UwbNoise, rng: np.random.Generator) -> tuple[Session, RangeRows]:
+    """The session of `people` with UWB ranges synthesised among everybody's sensor points
+    (per person (N, 6, 3)), their joints (N, 24, 3) blocking the paths; columns person-major."""
+    rows = synthesize_ranges(np.concatenate(points, axis=1), np.stack(joints, axis=1), fps, uwb, rng)
+    sensors = [f"{p.id}/{s}" for p in people for s in SENSOR_NAMES]
     return Session(people, UwbTable(rows.t, rows.a, rows.b, rows.d, sensors)), rows
