@@ -25,13 +25,15 @@ def floor_height(joints: np.ndarray) -> np.ndarray:
     return np.max(JOINT_CLEARANCE_M - joints[..., 2], axis=-1)
 
 
-def nearest_index(t: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Index of the sample of the sorted clock t nearest each of `times` (the earlier on a tie)."""
+def nearest_index(t: np.ndarray, times: np.ndarray, later_on_tie: bool = False) -> np.ndarray:
+    """Index of the sample of the sorted clock t nearest each of `times` (on a tie the earlier,
+    or with `later_on_tie` the later)."""
     times = np.asarray(times, dtype=np.float64)
     if len(t) < 2:
         return np.zeros(times.shape, dtype=np.int64)
     i = np.searchsorted(t, times).clip(1, len(t) - 1)
-    return np.where(times - t[i - 1] <= t[i] - times, i - 1, i)
+    earlier = times - t[i - 1] < t[i] - times if later_on_tie else times - t[i - 1] <= t[i] - times
+    return np.where(earlier, i - 1, i)
 
 
 def interp_rows(points: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ from itertools import combinations
 import numpy as np
 
 from gipgraph.constants import IGNORED_JOINTS, SIP_JOINTS
+from gipgraph.geometry import nearest_index
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations
 
 DIST_SECONDS = (4, 8, 12, 16, 20)
@@ -93,9 +94,7 @@ def trans_window_error(trans_p: np.ndarray, trans_t: np.ndarray, window_m: float
 def _frame_at(track: Track, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(index of the frame of `track` nearest each time t, whether it lies within half a frame
     step of t): a person whose stream has a gap has no frame there."""
-    idx = np.clip(np.searchsorted(track.t, t), 0, len(track.t) - 1)
-    prev = np.clip(idx - 1, 0, len(track.t) - 1)
-    idx = np.where(np.abs(track.t[prev] - t) < np.abs(track.t[idx] - t), prev, idx)
+    idx = nearest_index(track.t, t, later_on_tie=True)
     step = float(np.median(np.diff(track.t))) if len(track.t) > 1 else np.inf
     return idx, np.abs(track.t[idx] - t) <= 0.5 * step + 1e-9
 
