@@ -51,6 +51,10 @@ class PersonPrior:
         """(N, 6, 3) prior sensor positions in the person's own frame."""
         return self.trans[:, None] + self.sensor_offsets
 
+    def sensors_at(self, frames: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """`sensors[frames, columns]` (K, 3) without building the whole (N, 6, 3) array."""
+        return self.trans[frames] + self.sensor_offsets[frames, columns]
+
     def cut(self, start: int = 0, stop: int | None = None) -> "PersonPrior":
         """Frames start .. stop-1 (views of these arrays, trans not re-zeroed)."""
         return PersonPrior(self.id, **{k: v[start:stop] for k, v in self.frame_arrays().items()})

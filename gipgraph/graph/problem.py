@@ -131,8 +131,7 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
             if rows.size:
                 kk, j = k[rows], sensors[rows]
                 # The keyframe variable stands for the prior frame nearest the keyframe time.
-                at_kf = kf.frames[p][kk]
-                delta[rows] += sign * (prior_points(prior, ranges.t[rows], j) - (prior.trans[at_kf] + prior.sensor_offsets[at_kf, j]))
+                delta[rows] += sign * (prior_points(prior, ranges.t[rows], j) - prior.sensors_at(kf.frames[p][kk], j))
                 end[rows] = sensors0[p, kk, j]
     anc = ranges.pb == ANCHOR
     end_b[anc] = anchors[ranges.jb[anc]] if anc.any() else end_b[anc]

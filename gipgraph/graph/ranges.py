@@ -32,7 +32,7 @@ class Ranges:
         return self.select(np.argsort(self.t, kind="stable"))
 
     def select(self, mask: np.ndarray) -> "Ranges":
-        return Ranges(*(getattr(self, f)[mask] for f in ("t", "pa", "ja", "pb", "jb", "d")))
+        return Ranges(*(getattr(self, f)[mask] for f in RANGE_FIELDS))
 
     @property
     def between(self) -> np.ndarray:
@@ -101,8 +101,7 @@ class _PriorSensors:
         return len(self.prior.t)
 
     def __getitem__(self, index):
-        frames, columns = index
-        return self.prior.trans[frames] + self.prior.sensor_offsets[frames, columns]
+        return self.prior.sensors_at(*index)
 
 
 def _group_ids(keys: np.ndarray) -> np.ndarray:
