@@ -90,14 +90,21 @@ METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_
                   ("mae_cm", "mae")]
 
 
+def _output_folder(out_dir: str) -> None:
+    """-o names a folder to write into: refuse an existing file there, in one line."""
+    from gipgraph.io.errors import FileFormatError
+
+    if Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise FileFormatError(out_dir, "-o", "exists and is not a folder")
+
+
 def import_dataset(dataset: str, paths: list[str], out_dir: str, split: str = "test", noise: str = "gipdb",
                    seed: int = 0, people: int = 1, places: list[str] | None = None) -> str:
     """`gipgraph import gipdb DIR` or `import dip PATH ...`: one session file per sequence (dip:
     per run of --people sequences); prints the files written."""
     from gipgraph.io.errors import FileFormatError
 
-    if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise FileFormatError(out_dir, "-o", "exists and is not a folder")
+    _output_folder(out_dir)
     if dataset == "gipdb":
         from gipgraph.io.gipdb import import_gipdb
 
@@ -121,12 +128,10 @@ def import_dataset(dataset: str, paths: list[str], out_dir: str, split: str = "t
 
 def export(result_path: str, fmt: str, out_dir: str) -> str:
     """`gipgraph export`: one file per person of the result; prints the paths written."""
-    from gipgraph.io.errors import FileFormatError
     from gipgraph.io.export import export_result
     from gipgraph.io.result import read_result
 
-    if Path(out_dir).exists() and not Path(out_dir).is_dir():
-        raise FileFormatError(out_dir, "-o", "exists and is not a folder")
+    _output_folder(out_dir)
     return "\n".join(str(p) for p in export_result(read_result(result_path), fmt, out_dir))
 
 

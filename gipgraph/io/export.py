@@ -79,7 +79,7 @@ def _bvh(person, path: Path, rest: np.ndarray) -> None:
         if parent >= 0:
             joints[parent].Children.append(joint)
     for j in range(len(joints)):
-        if not joints[j].Children:  # an end site one bone's length on, along the parent's bone
+        if not joints[j].Children:  # an end site half the joint's own offset on, along its bone
             joints[j].EndSite = joints[j].Offset * 0.5
     container = bvhio.BvhContainer(joints[0], len(person.t), 1.0 / _frame_rate(person.t))
     with atomic_path(path) as tmp:
