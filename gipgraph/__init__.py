@@ -4,7 +4,7 @@ The Python API, for notebooks and scripts (each name is imported on first use, s
 gipgraph` stays light):
 
 - `solve_session(session_or_path, people=None, prior="network", method="graph", config=None)
-  -> Result` and `evaluate(result, truth) -> dict` (gipgraph.pipeline);
+  -> Result` (gipgraph.pipeline) and `evaluate(result, truth) -> dict` (gipgraph.evaluation);
 - `read_session`, `write_session` (gipgraph.io.session), `read_result`, `write_result`, `Result`
   (gipgraph.io.result);
 - `GroupTracker` for live tracking (gipgraph.graph.tracker), fed `PriorFrame`s (gipgraph.priors)
@@ -16,7 +16,7 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "solve_session": ("gipgraph.pipeline", "solve_session"),
-    "evaluate": ("gipgraph.pipeline", "evaluate_result"),
+    "evaluate": ("gipgraph.evaluation", "evaluate_result"),
     "read_session": ("gipgraph.io.session", "read_session"),
     "write_session": ("gipgraph.io.session", "write_session"),
     "read_result": ("gipgraph.io.result", "read_result"),

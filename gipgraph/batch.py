@@ -58,6 +58,7 @@ def session_files(folder: str | Path) -> list[Path]:
 def solve_one(session_path: str | Path, out_path: str | Path, opts: SolveOptions, name: str | None = None) -> BatchItem:
     """Solve one session file into `out_path` on one torch thread; any error becomes a FAILED
     item carrying its one-line message (the batch goes on)."""
+    from gipgraph.errors import naming
     from gipgraph.graph.config import load_solver_config
     from gipgraph.io.result import write_result
     from gipgraph.pipeline import solve_session
@@ -69,8 +70,9 @@ def solve_one(session_path: str | Path, out_path: str | Path, opts: SolveOptions
     t0 = time.perf_counter()
     try:
         cfg = load_solver_config(opts.config, opts.overrides)
-        result = solve_session(str(session_path), opts.people, opts.prior, opts.method, cfg, seed=opts.seed,
-                               covariance=opts.covariance, weights=opts.weights)
+        with naming(session_path):
+            result = solve_session(str(session_path), opts.people, opts.prior, opts.method, cfg, seed=opts.seed,
+                                   covariance=opts.covariance, weights=opts.weights)
         write_result(result, out_path)
     except Exception as exc:  # noqa: BLE001 - reported per session; the batch finishes the rest
         from gipgraph.errors import one_line
@@ -160,15 +162,19 @@ def evaluate_folder(results: str | Path, truth: str | Path, body=None) -> dict:
     {"sessions": {name: eval --json of it}, "mean": {...}, "std": {...}} where mean and std run
     over sessions (each session's own mean over people), metrics that are null skipped."""
     from gipgraph.body import load_body_model
+    from gipgraph.errors import naming
+    from gipgraph.evaluation import evaluate_result
     from gipgraph.metrics import mean_std
-    from gipgraph.pipeline import evaluate_result
 
     body = body or load_body_model()
     files = session_files(results)
     missing = [f.name for f in files if not (Path(truth) / f.name).is_file()]
     if missing:
         raise FileNotFoundError(f"{Path(truth) / missing[0]}: no session for result {Path(results) / missing[0]}")
-    sessions = {f.name: evaluate_result(f, Path(truth) / f.name, body) for f in files}
+    sessions = {}
+    for f in files:
+        with naming(Path(truth) / f.name):
+            sessions[f.name] = evaluate_result(f, Path(truth) / f.name, body)
 
     keys = [k for k in next(iter(sessions.values()))["mean"] if k != "dist_err_cm"]
     cells = {k: mean_std(m["mean"][k] for m in sessions.values()) for k in keys}

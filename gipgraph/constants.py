@@ -39,6 +39,9 @@ DEMO_SEED = 20_007
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 WORKING_FPS = 60.0
+# A clock within this fraction of a rate runs at it (`geometry.runs_at`): the network takes a
+# stream at WORKING_FPS as it is (offline, others are resampled; live, others are refused).
+RATE_TOLERANCE = 0.02
 
 
 def sensor_index(name: str) -> int:

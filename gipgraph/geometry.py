@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gipgraph.constants import RATE_TOLERANCE
+
 # Capsules that stand for a body when deciding whether a UWB path is blocked:
 # (joint a, joint b, radius in metres). The radii are a little inside the skin, where the
 # sensors sit, so that a path leaving a sensor outwards is not blocked by its own limb.
@@ -23,6 +25,16 @@ def floor_height(joints: np.ndarray) -> np.ndarray:
     """(..., 24, 3) joints relative to the root translation -> (...,) height of the root above
     the floor that the body rests on (its lowest point, by JOINT_CLEARANCE_M)."""
     return np.max(JOINT_CLEARANCE_M - joints[..., 2], axis=-1)
+
+
+def clock_rate(t: np.ndarray, default: float) -> float:
+    """Frames per second of a clock (its median step); `default` for fewer than two frames."""
+    return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else default
+
+
+def runs_at(t: np.ndarray, fps: float) -> bool:
+    """Whether clock `t` runs at `fps` Hz (its median step, within RATE_TOLERANCE)."""
+    return abs(clock_rate(t, fps) - fps) < RATE_TOLERANCE * fps
 
 
 def nearest_index(t: np.ndarray, times: np.ndarray, later_on_tie: bool = False) -> np.ndarray:

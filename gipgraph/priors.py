@@ -158,14 +158,14 @@ def oracle_prior(pid: str, t: np.ndarray, pose: np.ndarray, trans: np.ndarray, b
 def oracle_priors(session, noise: PriorNoise, seed: int, body) -> list[PersonPrior]:
     """Oracle priors of every person in the session (each must carry truth), with the root motion
     of their pelvis IMU (`imu_trans`)."""
+    from gipgraph.errors import SessionError
     from gipgraph.inertial import with_imu
-    from gipgraph.io.errors import FileFormatError
 
     rng = np.random.default_rng(seed)
     out = []
     for p in session.people:
         if p.truth is None:
-            raise FileFormatError("<session>", f"/people/{p.id}/truth", "missing: --prior oracle needs ground truth")
+            raise SessionError(f"/people/{p.id}/truth", "missing: the oracle prior needs ground truth")
         idx = np.clip(np.searchsorted(p.truth.t, p.t), 0, len(p.truth.t) - 1)
         out.append(oracle_prior(p.id, p.t, p.truth.pose[idx].astype(np.float64), p.truth.trans[idx].astype(np.float64),
                                 p.truth.betas.astype(np.float64), noise, rng, body))

@@ -12,26 +12,27 @@ from __future__ import annotations
 
 import numpy as np
 
+from gipgraph.evaluation import evaluate_result, online_rel_rmse_cm
 from gipgraph.graph.config import load_solver_config
 from gipgraph.metrics import evaluate, mean_of, mean_std, tracks, truth_tracks
-from gipgraph.pipeline import Method, make_priors, solve
+from gipgraph.pipeline import Method, make_priors, make_result, solve
 from gipgraph.priors import PriorNoise
 from gipgraph.runtime import progress
 
 
 def _solved(session, priors, method: Method, cfg, body):
-    """One solve without covariances, and its translation metrics: (report, `evaluate`'s dict)."""
-    report = solve(session, priors, method, cfg, covariance=False)
-    return report, evaluate(tracks(report.result.people), truth_tracks(session), body, 60.0, with_pose=False)
+    """One solve without covariances, and its translation metrics: (Solution, `evaluate`'s dict)."""
+    sol = solve(session, priors, method, cfg, covariance=False)
+    return sol, evaluate_result(make_result(priors, sol, method, cfg), session, body, with_pose=False)
 
 
 def _metrics(session, method: Method, body, cfg) -> dict:
     """One solve (oracle prior, seed 0): mean rel_rmse_cm, mean Dist Err over 4-20 s, and
     pair12_cm, person 2's rel_rmse against person 1."""
-    report, out = _solved(session, make_priors(session, "oracle", 0, body, "<study>"), method, cfg, body)
+    sol, out = _solved(session, make_priors(session, "oracle", 0, body), method, cfg, body)
     return {"rel_rmse_cm": out["mean"]["rel_rmse_cm"], "dist_err_cm": mean_of(out["mean"]["dist_err_cm"].values()),
             "dist_by_s": out["mean"]["dist_err_cm"],
-            "pair12_cm": out["people"][session.people[1].id]["rel_rmse_cm"], "graph_s": report.stats.get("graph_s")}
+            "pair12_cm": out["people"][session.people[1].id]["rel_rmse_cm"], "graph_s": sol.stats.get("graph_s")}
 
 
 def _rel_rmse_cm(session, priors, method: Method, cfg, body) -> float:
@@ -99,16 +100,6 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
     return rows
 
 
-def online_rel_rmse_cm(online: list[np.ndarray], session) -> float:
-    """rel_rmse of what the tracker answered live (each frame's estimate when it arrived), over the
-    frames after its warm-up; every person against the first, averaged, as `evaluate` does."""
-    truth = [p.truth.trans for p in session.people]
-    ready = np.all([np.isfinite(o[:, 0]) for o in online], axis=0)
-    errs = [np.sqrt(np.mean(np.sum(((o - online[0]) - (t - truth[0]))[ready] ** 2, axis=1))) * 100
-            for o, t in zip(online[1:], truth[1:])]
-    return float(np.mean(errs))
-
-
 def _calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
     """Fractions of |error| inside 1 and 2 predicted sigmas (Gaussian: 0.683, 0.954)."""
     z = np.abs(err) / sigma
@@ -140,7 +131,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     for seed in progress(seeds, desc="study", unit="seed"):
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
         truth = truth_tracks(session)
-        model.eval()  # drops the cached S4 kernels: each timing includes computing them
+        model.clear_cache()  # each timing includes computing the S4 kernels
         t = time.perf_counter()
         net = network_priors(session, body, weights)
         add("network_s", time.perf_counter() - t)
@@ -155,12 +146,12 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
             y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)
             add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))
             add("vel_cal", _calibration(out["vel"] - y["vel"], scale["vel"] * np.exp(0.5 * out["vel_logvar"])))
-        for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body, "<study>"))):
+        for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body))):
             for method in (Method.GRAPH, Method.ISAM2, Method.LBFGS):
-                report, out = _solved(session, priors, method, cfg, body)
+                sol, out = _solved(session, priors, method, cfg, body)
                 add(f"{prior_name}.{method.value}.rel_rmse_cm", out["mean"]["rel_rmse_cm"])
                 if method == Method.ISAM2:
-                    add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(report.stats["online_trans"], session))
+                    add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(sol.online, session))
     return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else mean_std(v)) for k, v in acc.items()}
 
 
@@ -222,7 +213,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
         runs = []
         for seed in seeds:
             session, _ = simulate_session([motion], model, seed, body=body)
-            prior = make_priors(session, "network", seed, body, "<study>", weights)[0]
+            prior = make_priors(session, "network", seed, body, weights)[0]
             m = evaluate(tracks([prior]), truth_tracks(session), body, 60.0)["mean"]
             runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, session.people[0], body)})
         split = "validation" if f.stem in VALIDATION_CLIPS else "train"
@@ -232,7 +223,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     def scene_rel(names, places, seed, runs):
         motions = [place(clips[n], x, y, yaw, body.rest_joints(clips[n].betas)[0]) for n, (x, y, yaw) in zip(names, places)]
         session, _ = simulate_session(motions, model, seed, body=body)
-        return [_rel_rmse_cm(session, make_priors(session, kind, seed, body, "<study>", weights), method, cfg, body)
+        return [_rel_rmse_cm(session, make_priors(session, kind, seed, body, weights), method, cfg, body)
                 for kind, method in runs]
 
     pair_rows = []

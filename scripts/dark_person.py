@@ -15,9 +15,10 @@ import numpy as np
 
 from gipgraph.body import load_body_model
 from gipgraph.graph.config import load_solver_config
-from gipgraph.metrics import evaluate, on_clock, tracks, truth_tracks
+from gipgraph.evaluation import evaluate_result
+from gipgraph.metrics import on_clock, truth_tracks
 from gipgraph.motion import generate_scene
-from gipgraph.pipeline import Method, make_priors, solve
+from gipgraph.pipeline import Method, solve_session
 from gipgraph.synth import load_noise, simulate_session
 from gipgraph.synth.faults import apply_faults, parse_fault
 
@@ -45,9 +46,8 @@ def main(seeds: list[int]) -> None:
         for method in (Method.GRAPH, Method.ISAM2):
             others, result = [], None
             for session in (full, dark):
-                result = solve(session, make_priors(session, "oracle", 0, body, "<dev>"), method, cfg,
-                               covariance=False).result
-                people = evaluate(tracks(result.people), truth_tracks(session), body, 60.0, with_pose=False)["people"]
+                result = solve_session(session, prior="oracle", method=method, config=cfg, covariance=False, body=body)
+                people = evaluate_result(result, session, body, with_pose=False)["people"]
                 others.append(np.mean([people[i]["rel_rmse_cm"] for i in ("p2", "p4")]))
             back = back_after_s(result, dark)
             rows.setdefault(method.value, []).append((others[0], others[1], back))

@@ -54,7 +54,7 @@ def main(kind: str, which: str, n_seeds: int, variants: list[str]) -> None:
     rel = {v: [] for v in variants}
     for seed, name, motions in scenes(which, n_seeds, body):
         session, _ = simulate_session(motions, noise, seed, body=body)
-        priors = make_priors(session, kind, seed, body, "<dev>")
+        priors = make_priors(session, kind, seed, body)
         row = [_rel_rmse_cm(session, priors, Method.GRAPH, c, body) for c in cfgs]
         for v, r in zip(variants, row):
             rel[v].append(r)

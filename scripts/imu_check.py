@@ -21,7 +21,7 @@ def second_differences(x: np.ndarray, t: np.ndarray, frames: np.ndarray) -> np.n
 
 
 def report(session, name: str, body) -> None:
-    for person, prior in zip(session.people, make_priors(session, "network", 0, body, "<dev>")):
+    for person, prior in zip(session.people, make_priors(session, "network", 0, body)):
         idx = np.clip(np.searchsorted(person.truth.t, person.t), 0, len(person.truth.t) - 1)
         truth = person.truth.trans[idx].astype(np.float64)
         frames = np.arange(0, len(person.t), 12)  # 5 Hz keyframes at 60 Hz

@@ -63,7 +63,7 @@ def test_solve_live_names_an_imu_rate_it_cannot_run(tmp_path, session_file, caps
     write_session(session, fast)
     assert main(["solve", str(fast), "--method", "isam2", "--live", "-o", str(tmp_path / "r.h5")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "/people/p1/imu/t" in err and "100.0 Hz" in err
+    assert len(err.splitlines()) == 1 and f"{fast}: /people/p1/imu/t: 100.0 Hz" in err
 
 
 def read_session_times(path):
@@ -101,7 +101,7 @@ def test_known_errors_are_one_line_and_exit_2(tmp_path, monkeypatch, capsys, arg
 
 def test_too_many_people(tmp_path, session_file, capsys):
     assert main(["solve", str(session_file), "--people", "3", "-o", str(tmp_path / "r.h5")]) == 2
-    assert "--people 3" in capsys.readouterr().err
+    assert f"{session_file}: /people: 3 people asked for; the session has 2" in capsys.readouterr().err
 
 
 def test_failed_solve_keeps_an_existing_result(tmp_path, session_file):

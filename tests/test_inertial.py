@@ -63,7 +63,7 @@ def test_the_graph_takes_its_second_differences_from_the_imu(gipdb_session, body
     from gipgraph.pipeline import Method, make_priors, solve
 
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     assert all(np.isfinite(p.imu_trans).all() for p in priors)
     wobble = 0.05 * np.sin(2 * np.pi * 1.5 * (priors[1].t - priors[1].t[0]))[:, None] * np.array([[1.0, 1.0, 0.0]])
     priors[1] = dataclasses.replace(priors[1], trans=priors[1].trans + wobble)
@@ -72,7 +72,7 @@ def test_the_graph_takes_its_second_differences_from_the_imu(gipdb_session, body
     cfg = load_solver_config()
 
     def second_difference_error_mm(c):
-        x = solve(session, priors, Method.GRAPH, c, covariance=False).result.people[1].trans
+        x = solve(session, priors, Method.GRAPH, c, covariance=False).trans[1]
         f = np.arange(0, len(x), 12)  # the 5 Hz keyframes
         err = np.diff(x[f] - truth[f], n=2, axis=0)[:, :2]
         return 1000 * np.sqrt(np.mean(np.sum(err**2, axis=1)))

@@ -103,3 +103,11 @@ def opt_zero(x) -> None:
 
 def priors_offsets(priors, n: int) -> np.ndarray:
     return np.stack([p.sensor_offsets[:n] for p in priors])
+
+
+def lbfgs_solution(priors, ranges, anchors: np.ndarray, cfg, covariance: bool = True):
+    """`solve_lbfgs` as a fusion method (pipeline.fuser): anchors, the solver config and
+    covariances do not exist in the paper's fusion and are ignored; no covariance comes back."""
+    from gipgraph.graph.solve import Solution
+
+    return Solution(solve_lbfgs(priors, ranges), [None] * len(priors), None)

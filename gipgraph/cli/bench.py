@@ -16,7 +16,7 @@ import resource
 import tempfile
 from pathlib import Path
 
-from gipgraph.cli.tables import Table
+from gipgraph.tables import Table
 
 
 def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
@@ -30,17 +30,17 @@ def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
 
     configure_torch()
     session = read_session(session_path)
-    priors = make_priors(session, "oracle", 0, load_body_model(), session_path)
+    priors = make_priors(session, "oracle", 0, load_body_model())
     _reset_peak()
     before = _rss_mb()
     times = []
     for _ in range(repeat):  # the fastest of `repeat` runs: this machine's timings wander by ~30 %
         t = time.perf_counter()
-        report = solve(session, priors, Method(method), load_solver_config(), session_path, covariance=False)
-        times.append(report.stats.get("graph_s", time.perf_counter() - t))
+        stats = solve(session, priors, Method(method), load_solver_config(), covariance=False).stats
+        times.append(stats.get("graph_s", time.perf_counter() - t))
     peak = _peak_mb()
-    queue.put({"graph_s": min(times), "peak_mb": peak, "added_mb": peak - before, "ranges": report.stats.get("ranges_used"),
-               "update_ms_p95": report.stats.get("update_ms_p95")})
+    queue.put({"graph_s": min(times), "peak_mb": peak, "added_mb": peak - before, "ranges": stats.get("ranges_used"),
+               "update_ms_p95": stats.get("update_ms_p95")})
 
 
 def _reset_peak() -> None:
@@ -130,9 +130,9 @@ def run_live_bench(lengths: list[float], people: list[int], seed: int) -> Table:
         for n, length in progress([(n, x) for n in people for x in lengths], desc="bench live", unit="cell", delay=0.0):
             path = str(Path(tmp) / f"s{n}_{length}.h5")
             _scene_file(path, n, length, seed, room_m=10.0 + n)
-            _, rep = solve_live(read_session(path), body, load_solver_config(), covariance=False, source=path)
-            net, graph = rep.stats["network_s"], rep.stats["graph_s"]
-            rows.append([n, length, net, graph, length / (net + graph), rep.stats["update_ms_p95"]])
+            stats = solve_live(read_session(path), body, load_solver_config(), covariance=False)[1].stats
+            net, graph = stats["network_s"], stats["graph_s"]
+            rows.append([n, length, net, graph, length / (net + graph), stats["update_ms_p95"]])
     return Table(["people", "seconds", "network s", "tracker s", "real-time factor", "tracker update p95 ms"], rows,
                  "Live pipeline (network + tracker, hop 10 frames), shipped weights, gipdb noise", digits=3)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.cli.tables import Table, fmt, table
+from gipgraph.tables import Table, fmt, table
 
 
 def parse_placements(places: list[str], n_files: int, what: str = "--motion files") -> list[tuple[float, float, float]]:
@@ -66,11 +66,13 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
 
 def evaluate_files(result_path: str, truth_path: str, json_path: str | None) -> str:
     """`gipgraph eval RESULT --truth SESSION`: the metrics table; `json_path` gets the metrics."""
+    from gipgraph.errors import naming
+    from gipgraph.evaluation import evaluate_result, metrics_table
     from gipgraph.io.result import read_result
-    from gipgraph.pipeline import evaluate_result
 
     result = read_result(result_path)
-    metrics = evaluate_result(result, truth_path)
+    with naming(truth_path):
+        metrics = evaluate_result(result, truth_path)
     if json_path:
         write_json(json_path, metrics)
     return metrics_table(metrics, f"{result_path} ({result.method}, prior {result.prior})")
@@ -82,12 +84,6 @@ def write_json(path: str, data: object) -> None:
 
     with atomic_path(path) as tmp:
         Path(tmp).write_text(json.dumps(data, indent=2))
-
-
-METRIC_COLUMNS = [("sip_err_deg", "SIP°"), ("angle_err_deg", "ang°"), ("joint_err_cm", "joint"),
-                  ("vertex_err_cm", "vert"), ("jitter_km_s3", "jitter"), ("trans_err_3m_cm", "T@3m"),
-                  ("trans_err_6m_cm", "T@6m"), ("rel_rmse_cm", "rel_rmse"), ("rmse_cm", "rmse"),
-                  ("mae_cm", "mae")]
 
 
 def _output_folder(out_dir: str) -> None:
@@ -162,25 +158,19 @@ def view(result_path: str, truth_path: str | None, rrd: str | None, video: str |
                                                                   still=still, at_s=at_s))
 
 
-def metrics_table(metrics: dict, title: str) -> str:
-    rows = [[pid] + [m.get(k) for k, _ in METRIC_COLUMNS] for pid, m in metrics["people"].items()]
-    rows.append(["mean"] + [metrics["mean"].get(k) for k, _ in METRIC_COLUMNS])
-    dist = metrics["mean"]["dist_err_cm"]
-    dist_line = "Dist Err (cm): " + "  ".join(f"{s}s {dist[s]:.1f}" if dist[s] is not None else f"{s}s -" for s in dist)
-    return f"{title}\n" + table(["person"] + [h for _, h in METRIC_COLUMNS], rows) + "\n" + dist_line
-
-
 def solve_file(session_path: str, out: str, people: int | None, prior: str, method: str,
                config: str | None, seed: int, covariance: bool = True, weights: str | None = None,
                live: bool = False, overrides: list[str] | None = None) -> str:
     """`gipgraph solve SESSION -o RESULT`: solve, write the result atomically, summarise."""
+    from gipgraph.errors import naming
     from gipgraph.graph.config import load_solver_config
     from gipgraph.io.result import write_result
     from gipgraph.pipeline import solve_session
 
     cfg = load_solver_config(config, overrides or ())
-    result = solve_session(session_path, people, prior, method, cfg, seed=seed, covariance=covariance,
-                           weights=weights, live=live)
+    with naming(session_path):
+        result = solve_session(session_path, people, prior, method, cfg, seed=seed, covariance=covariance,
+                               weights=weights, live=live)
     write_result(result, out)
     return solve_summary(out, result)
 
@@ -220,6 +210,7 @@ def solve_folder(args) -> tuple[list[Table], int]:
 def evaluate_folders(results: str, truth: str, json_path: str | None) -> Table:
     """`gipgraph eval OUTDIR --truth DIR`: one row per session and mean +- std over sessions."""
     from gipgraph.batch import evaluate_folder
+    from gipgraph.evaluation import METRIC_COLUMNS
 
     metrics = evaluate_folder(results, truth)
     if json_path:

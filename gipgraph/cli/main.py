@@ -237,7 +237,7 @@ def _usage_errors(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
 
 
 def _print(output, json_path: str | None) -> None:
-    from gipgraph.cli.tables import Table
+    from gipgraph.tables import Table
 
     if isinstance(output, list):  # tables: text on stdout, and JSON where asked
         print("\n\n".join(t.text() for t in output))

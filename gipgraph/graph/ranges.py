@@ -8,7 +8,7 @@ import numpy as np
 
 from gipgraph.constants import ANCHOR
 from gipgraph.geometry import interp_rows
-from gipgraph.io.errors import FileFormatError
+from gipgraph.errors import SessionError
 
 
 RANGE_FIELDS = ("t", "pa", "ja", "pb", "jb", "d")  # Ranges' columns, in order
@@ -50,9 +50,10 @@ class Ranges:
         return len(self.t)
 
 
-def resolve_ranges(session, ids: list[str], source: object = "<session>") -> Ranges:
+def resolve_ranges(session, ids: list[str]) -> Ranges:
     """Rows touching only the tracked people (and anchors), ends resolved by column name
-    (`Session.columns`); anchor ends are put in column b. Anchor indices follow /anchors."""
+    (`Session.columns`); anchor ends are put in column b. Anchor indices follow /anchors.
+    SessionError where a tracked person has no ranges to anybody else (nothing can place them)."""
     oa, ja, ob, jb = session.columns(ids).rows(session.uwb)
     u = session.uwb
     keep = (oa >= ANCHOR) & (ob >= ANCHOR) & ~((oa == ANCHOR) & (ob == ANCHOR))
@@ -61,16 +62,16 @@ def resolve_ranges(session, ids: list[str], source: object = "<session>") -> Ran
     oa[swap], ob[swap] = ob[swap], ANCHOR
     ja[swap], jb[swap] = jb[swap], ja[swap]
     r = Ranges(u.t[keep].astype(np.float64), oa, ja, ob, jb, u.d[keep].astype(np.float64))
-    _check_connected(r, ids, source)
+    _check_connected(r, ids)
     return r
 
 
-def _check_connected(r: Ranges, ids: list[str], source: object) -> None:
+def _check_connected(r: Ranges, ids: list[str]) -> None:
     """Every tracked person needs ranges to another person (or an anchor) to be placed."""
     for p, pid in enumerate(ids):
         linked = ((r.pa == p) | (r.pb == p)) & (r.between | r.to_anchor)
         if len(ids) > 1 and not linked.any():
-            raise FileFormatError(source, "/uwb", f"person {pid!r} has no ranges to another person or anchor; cannot place them")
+            raise SessionError("/uwb", f"person {pid!r} has no ranges to another person or anchor; cannot place them")
 
 
 def prior_points(prior, times: np.ndarray, sensors: np.ndarray) -> np.ndarray:

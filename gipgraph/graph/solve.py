@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -20,12 +21,22 @@ from gipgraph.graph.ranges import Ranges
 
 @dataclass
 class Solution:
-    """Per person, on the prior's own frames: trans (N, 3) and its covariance (N, 3, 3) or None."""
+    """What every fusion method returns (pipeline.fuser), per person on the prior's own frames:
+    trans (N, 3) and its covariance (N, 3, 3) or None. `stats` holds scalars only (seconds,
+    counts, errors: they go to the result's timings); `online`, from the online tracker, what it
+    answered for each frame as it arrived (NaN before the warm-up and where a newer frame came
+    in the same update)."""
 
     trans: list[np.ndarray]
     trans_cov: list[np.ndarray | None]
-    offsets: np.ndarray  # (P, 3) from the global search
-    stats: dict = field(default_factory=dict)
+    offsets: np.ndarray | None  # (P, 3) from the global search (None: the method has none)
+    stats: dict[str, float] = field(default_factory=dict)
+    online: list[np.ndarray] | None = None
+
+    def __post_init__(self) -> None:
+        arrays = [k for k, v in self.stats.items() if not isinstance(v, numbers.Real) or isinstance(v, bool)]
+        if arrays:
+            raise TypeError(f"Solution.stats holds scalars only; {arrays[0]!r} is a {type(self.stats[arrays[0]]).__name__}")
 
 
 def _to_frames(prior, frames: np.ndarray, kf_t: np.ndarray, roots: np.ndarray) -> np.ndarray:

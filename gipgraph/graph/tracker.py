@@ -422,37 +422,3 @@ class GroupTracker:
         for p in range(len(self.ids)):
             for k in range(self.live_from, self.kf_count):
                 self.roots[p, k] = values.atPoint3(keys.root(p, k))
-
-
-def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
-                  covariance: bool = True, progress=None):
-    """A recording replayed through a GroupTracker as if live: the first person's frames are the
-    clock; at each, everybody's new frames and the ranges since the last call go to `update`.
-    Returns a graph.solve.Solution of the final (smoothed) estimate; its stats hold the online
-    estimate (`online_trans`, what `update` returned at each frame) and per-call update times."""
-    t_start = time.perf_counter()
-    ranges = ranges.by_time()
-    tracker = GroupTracker([p.id for p in priors], cfg, anchors, covariances=covariance)
-    online = [np.full((len(p.t), 3), np.nan) for p in priors]
-    fed, r_fed = [0] * len(priors), 0
-    clock = priors[0].t
-    for i, t in enumerate(clock):
-        last = i == len(clock) - 1
-        frames = []
-        for p, pr in enumerate(priors):
-            hi = len(pr.t) if last else int(np.searchsorted(pr.t, t, side="right"))
-            frames.append([PriorFrame.of(pr, j) for j in range(fed[p], hi)])
-            fed[p] = hi
-        r_hi = len(ranges.t) if last else int(np.searchsorted(ranges.t, t, side="right"))
-        out = tracker.update(frames, ranges.select(slice(r_fed, r_hi)))
-        r_fed = r_hi
-        for p in range(len(priors)):
-            if fed[p]:
-                online[p][fed[p] - 1] = out[p]
-        if progress is not None:
-            progress(i + 1, len(clock))
-    online_s = time.perf_counter() - t_start
-    trans = tracker.finish()
-    sol = tracker.solution(priors, trans, covariance)
-    sol.stats.update(graph_s=time.perf_counter() - t_start, online_s=online_s, online_trans=online)
-    return sol

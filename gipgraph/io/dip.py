@@ -156,10 +156,10 @@ def import_dip(paths: list[str | Path], out_dir: str | Path, noise="gipdb", seed
     from gipgraph.synth import load_noise
 
     if people < 1:
-        raise ValueError(f"--people must be >= 1, got {people}")
+        raise ValueError(f"people must be >= 1, got {people}")
     places = places or [(SPACING_M * k, 0.0, 0.0) for k in range(people)]
     if len(places) != people:
-        raise ValueError(f"--place: given {len(places)} times for {people} people per session; give one per person")
+        raise ValueError(f"places: {len(places)} given for {people} people per session; give one per person")
     body = body or load_body_model()
     noise = load_noise(noise) if isinstance(noise, str) else noise
     found = find_recordings(paths)

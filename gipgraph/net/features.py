@@ -16,6 +16,12 @@ import numpy as np
 PAIRS = tuple(combinations(range(6), 2))  # the 15 same-person sensor pairs
 N_IN, N_OFF, N_ROT, N_VEL, N_CONTACT = 96, 18, 138, 3, 2
 ACC_SCALE = 10.0
+# Where each input sits among a frame's N_IN features (the order `inputs` concatenates them in)
+REL_ORI = slice(0, 45)  # the five other sensors' orientations relative to the pelvis sensor, 3x3 row-major
+GRAVITY = slice(45, 48)  # gravity's direction in the pelvis sensor's frame
+ACC = slice(48, 66)  # the six accelerations in the pelvis frame / ACC_SCALE, (6, 3)
+DIST = slice(66, 81)  # the 15 PAIRS' distances / the person's median distance
+DIST_MASK = slice(81, 96)  # 1 where that pair was measured
 
 
 def dense_distances(t: np.ndarray, rows_t: np.ndarray, ja: np.ndarray, jb: np.ndarray, d: np.ndarray):
@@ -46,7 +52,9 @@ def inputs(ori: np.ndarray, acc: np.ndarray, dist: np.ndarray, mask: np.ndarray)
     a = np.einsum("nji,nsj->nsi", root, acc).reshape(len(ori), 18) / ACC_SCALE
     present = dist[mask > 0]
     scale = float(np.median(present)) if present.size else 1.0
-    return np.concatenate([rel, gravity, a, dist / scale, mask], axis=1).astype(np.float32)
+    x = np.empty((len(ori), N_IN), dtype=np.float32)
+    x[:, REL_ORI], x[:, GRAVITY], x[:, ACC], x[:, DIST], x[:, DIST_MASK] = rel, gravity, a, dist / scale, mask
+    return x
 
 
 def rot_to_6d(r: np.ndarray) -> np.ndarray:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.constants import FOOT_JOINTS
-from gipgraph.geometry import floor_height
+from gipgraph.constants import FOOT_JOINTS, WORKING_FPS
+from gipgraph.geometry import floor_height, runs_at
 from gipgraph.inertial import with_imu
 from gipgraph.priors import PersonPrior
 from gipgraph.rotations import matrix_to_aa
@@ -141,14 +141,9 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
                        drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION))
 
 
-def imu_rate(t: np.ndarray, default: float) -> float:
-    """Frames per second of a clock (its median step); `default` for fewer than two frames."""
-    return 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else default
-
-
 def _at_rate(person, fps: float):
     """The person's IMU stream on a uniform clock at `fps` (orientations by slerp, accelerations
-    linearly), or the person itself when its clock already runs at that rate (within 2 %)."""
+    linearly), or the person itself when its clock already runs at `fps` (`geometry.runs_at`)."""
     from types import SimpleNamespace
 
     from scipy.spatial.transform import Rotation
@@ -156,7 +151,7 @@ def _at_rate(person, fps: float):
     from gipgraph.rotations import matrix_to_quat, quat_to_matrix, resample_rotvecs
 
     t = person.t
-    if abs(imu_rate(t, fps) - fps) < 0.02 * fps:
+    if runs_at(t, fps):
         return person
     grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * fps)) + 1) / fps
     rotvec = Rotation.from_matrix(quat_to_matrix(person.ori.astype(np.float64)).reshape(-1, 3, 3)).as_rotvec()
@@ -177,7 +172,6 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
     IMU streams at another rate than the network's (WORKING_FPS, 60 Hz) are resampled to it for
     the network and its outputs interpolated back to the person's own clock (GIP-DB records at
     104 Hz)."""
-    from gipgraph.constants import WORKING_FPS
     from gipgraph.net.data import person_features
     from gipgraph.rotations import quat_to_matrix
 

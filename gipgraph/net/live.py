@@ -17,11 +17,14 @@ the network's rate (60 Hz); `network_priors` resamples other rates offline, this
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from gipgraph.constants import WORKING_FPS
+from gipgraph.geometry import clock_rate, runs_at
 from gipgraph.inertial import PELVIS, LiveInertial
-from gipgraph.net.features import dense_distances, inputs
+from gipgraph.net.features import DIST, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
 from gipgraph.net.stream import StreamingEstimator
 from gipgraph.priors import PriorFrame
@@ -80,9 +83,9 @@ class LivePriors:
         p = self.people[person]
         if p.t and t <= p.t[-1]:
             raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.t[-1]}")
-        if len(p.t) == 20 and abs(20.0 / (t - p.t[0]) - WORKING_FPS) > 0.05 * WORKING_FPS:  # 20 intervals so far
-            raise ValueError(f"person {p.pid!r}: IMU at {20.0 / (t - p.t[0]):.1f} Hz; LivePriors runs the network "
-                             f"at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
+        if len(p.t) == 20 and not runs_at(np.append(p.t, t), WORKING_FPS):  # 20 intervals so far
+            raise ValueError(f"person {p.pid!r}: IMU at {clock_rate(np.append(p.t, t), WORKING_FPS):.1f} Hz; "
+                             f"LivePriors runs the network at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
         p.t.append(float(t))
         p.ori.append(quat_to_matrix(np.asarray(ori, dtype=np.float64)))
         p.acc.append(np.asarray(acc, dtype=np.float64))
@@ -127,7 +130,7 @@ class LivePriors:
         if len(seen):  # normalise by the median of every range seen so far, not of these frames only
             present = dist[mask > 0]
             window_scale = float(np.median(present)) if present.size else 1.0
-            x[:, 66:81] *= window_scale / float(np.median(seen[-_RANGE_MEMORY:, 3]))
+            x[:, DIST] *= window_scale / float(np.median(seen[-_RANGE_MEMORY:, 3]))
         return x, ori
 
     def _step(self) -> list[list[PriorFrame]]:
@@ -157,3 +160,45 @@ class LivePriors:
             p.last = (ori[-1], {key: v[-1] for key, v in raw.items()})
             emitted.append(frames)
         return emitted
+
+
+class RecordingFeed:
+    """A recording's IMU frames and same-person ranges pushed into LivePriors as the replay clock
+    reaches them (graph/replay.Feed): each tick hands over the priors emitted, and ranges go up
+    to the newest frame that everybody has. `network_s`: the time spent in the network so far;
+    `priors()`: everything emitted, one PersonPrior per person."""
+
+    def __init__(self, session, live: LivePriors) -> None:
+        from gipgraph.errors import SessionError
+
+        for person in session.people:
+            if not runs_at(person.t, WORKING_FPS):
+                raise SessionError(f"/people/{person.id}/imu/t",
+                                   f"{clock_rate(person.t, WORKING_FPS):.1f} Hz: the live network runs at "
+                                   f"{WORKING_FPS:g} Hz only (offline, other rates are resampled)")
+        self.session, self.live = session, live
+        self.own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
+        self.fed, self.own_fed = [0] * len(session.people), [0] * len(session.people)
+        self.emitted: list[list[PriorFrame]] = [[] for _ in session.people]
+        self.network_s = 0.0
+
+    def until(self, t: float, last: bool) -> tuple[list[list[PriorFrame]], float]:
+        for k, person in enumerate(self.session.people):
+            hi = len(person.t) if last else int(np.searchsorted(person.t, t, side="right"))
+            for j in range(self.fed[k], hi):
+                r_hi = int(np.searchsorted(self.own[k][:, 0], person.t[j], side="right"))
+                self.live.push(k, person.t[j], person.ori[j], person.acc[j], self.own[k][self.own_fed[k]:r_hi])
+                self.own_fed[k] = r_hi
+            self.fed[k] = hi
+        start = time.perf_counter()
+        frames = self.live.flush() if last else self.live.ready()
+        self.network_s += time.perf_counter() - start
+        for k, new in enumerate(frames):
+            self.emitted[k] += new
+        return frames, min((f[-1].t for f in frames if f), default=-np.inf)
+
+    def priors(self) -> list:
+        """Every frame emitted so far as one PersonPrior per person (priors.stack_frames)."""
+        from gipgraph.priors import stack_frames
+
+        return [stack_frames(p.id, frames) for p, frames in zip(self.session.people, self.emitted)]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gipgraph.net.features import PAIRS
+from gipgraph.net.features import ACC, DIST, DIST_MASK, GRAVITY, PAIRS, REL_ORI
 
 SENSOR_SWAP = np.array([1, 0, 3, 2, 4, 5])  # lwrist <-> rwrist, lknee <-> rknee
 _M = np.array([-1.0, 1.0, 1.0])
@@ -31,11 +31,13 @@ _JOINT_SWAP = np.array([2, 1, 3, 5, 4, 6, 8, 7, 9, 11, 10, 12, 14, 13, 15, 17, 1
 def mirror_inputs(x: np.ndarray) -> np.ndarray:
     """Features (..., 96) of the mirror image of the person."""
     lead = x.shape[:-1]
-    rel = x[..., :45].reshape(lead + (5, 3, 3))[..., SENSOR_SWAP[:5], :, :] * _M[:, None] * _M[None, :]
-    gravity = x[..., 45:48] * _M
-    acc = x[..., 48:66].reshape(lead + (6, 3))[..., SENSOR_SWAP, :] * _M
-    dist, mask = x[..., 66:81][..., _PAIR_SWAP], x[..., 81:96][..., _PAIR_SWAP]
-    return np.concatenate([rel.reshape(lead + (45,)), gravity, acc.reshape(lead + (18,)), dist, mask], axis=-1)
+    out = np.empty_like(x)
+    rel = x[..., REL_ORI].reshape(lead + (5, 3, 3))[..., SENSOR_SWAP[:5], :, :] * _M[:, None] * _M[None, :]
+    out[..., REL_ORI] = rel.reshape(lead + (45,))
+    out[..., GRAVITY] = x[..., GRAVITY] * _M
+    out[..., ACC] = (x[..., ACC].reshape(lead + (6, 3))[..., SENSOR_SWAP, :] * _M).reshape(lead + (18,))
+    out[..., DIST], out[..., DIST_MASK] = x[..., DIST][..., _PAIR_SWAP], x[..., DIST_MASK][..., _PAIR_SWAP]
+    return out
 
 
 def _sensors(v: np.ndarray, sign: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from gipgraph.net.features import N_CONTACT, N_IN, N_OFF, N_ROT, N_VEL, PAIRS
+from gipgraph.net.features import ACC, DIST, DIST_MASK, N_CONTACT, N_IN, N_OFF, N_ROT, N_VEL, PAIRS, REL_ORI
 from gipgraph.net.s4d import LSTMNet, S4Net
 
 
@@ -41,10 +41,10 @@ class SensorGCN(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x (B, L, 96) -> (B, L, 36): per sensor offset (3) then log-var (3)."""
         b, l = x.shape[:2]
-        rel = x[..., :45].reshape(b, l, 5, 9)
+        rel = x[..., REL_ORI].reshape(b, l, 5, 9)
         eye = torch.eye(3, device=x.device).reshape(1, 1, 1, 9).expand(b, l, 1, 9)
-        nodes = torch.cat([torch.cat([rel, eye], dim=2), x[..., 48:66].reshape(b, l, 6, 3)], dim=3)  # (B, L, 6, 12)
-        w = torch.exp(-x[..., 66:81]) * x[..., 81:96]  # (B, L, 15): edge weights, 0 where missing
+        nodes = torch.cat([torch.cat([rel, eye], dim=2), x[..., ACC].reshape(b, l, 6, 3)], dim=3)  # (B, L, 6, 12)
+        w = torch.exp(-x[..., DIST]) * x[..., DIST_MASK]  # (B, L, 15): edge weights, 0 where missing
         adj = torch.eye(6, device=x.device).expand(b, l, 6, 6).clone()
         adj[..., self.pi, self.pj] = w
         adj[..., self.pj, self.pi] = w
@@ -84,6 +84,12 @@ class PoseEstimator(nn.Module):
     def _outputs(j, g, off, off_logvar, rot, v, contact) -> dict[str, torch.Tensor]:
         return {"off": off, "off_logvar": off_logvar, "off_j": j[..., :N_OFF], "off_g": g[..., :N_OFF],
                 "rot": rot, "vel": v[..., :N_VEL], "vel_logvar": v[..., N_VEL:].clamp(-12, 4), "contact": contact}
+
+    def clear_cache(self) -> None:
+        """Forget the S4 kernels kept in eval mode (a timing that should include computing them)."""
+        for module in self.modules():
+            if module is not self and hasattr(module, "clear_cache"):
+                module.clear_cache()
 
     def initial_state(self, batch: int) -> dict[str, list[torch.Tensor]]:
         """Zero states of the four S4 networks for `batch` sequences (the S4 backbone streams; an

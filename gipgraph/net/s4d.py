@@ -64,14 +64,17 @@ class S4D(nn.Module):
             self._kernels[length] = k
         return k
 
-    def train(self, mode: bool = True) -> "S4D":
-        self._kernels.clear()  # parameters may change from here on
+    def clear_cache(self) -> None:
+        """Forget the kernels and block maps kept in eval mode."""
+        self._kernels.clear()
         self._blocks.clear()
+
+    def train(self, mode: bool = True) -> "S4D":
+        self.clear_cache()  # parameters may change from here on
         return super().train(mode)
 
     def _load_from_state_dict(self, *args, **kwargs) -> None:
-        self._kernels.clear()
-        self._blocks.clear()
+        self.clear_cache()
         super()._load_from_state_dict(*args, **kwargs)
 
     def forward(self, u: torch.Tensor) -> torch.Tensor:

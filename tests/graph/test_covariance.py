@@ -14,7 +14,7 @@ from gipgraph.priors import PriorNoise, oracle_priors
 def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatch):
     session, _ = gipdb_session
     priors = oracle_priors(session, PriorNoise(), 0, body)
-    ranges = resolve_ranges(session, session.ids, "<test>")
+    ranges = resolve_ranges(session, session.ids)
     seen = {}
 
     def keep(problem, result, n_people):

@@ -5,7 +5,7 @@ import pytest
 from gipgraph.graph.config import OffsetSearchConfig, load_solver_config
 from gipgraph.graph.offsets import initial_offsets, offset_track, search_offset
 from gipgraph.graph.ranges import bin_medians, frame_positions, resolve_ranges
-from gipgraph.io.errors import FileFormatError
+from gipgraph.errors import SessionError
 from gipgraph.pipeline import Method, make_priors, solve
 from gipgraph.priors import PriorNoise
 from tests.graph import rel_rmse
@@ -52,10 +52,10 @@ def test_offset_track_follows_a_drifting_prior(gipdb_session, body):
     import copy
 
     session, _ = gipdb_session
-    priors = copy.deepcopy(make_priors(session, "oracle", 0, body, "s"))
+    priors = copy.deepcopy(make_priors(session, "oracle", 0, body))
     drift = np.outer(priors[1].t - priors[1].t[0], [0.1, -0.05, 0.0])  # 1.3 m off after 12 s
     priors[1].trans = priors[1].trans + drift
-    ranges = resolve_ranges(session, session.ids, "s")
+    ranges = resolve_ranges(session, session.ids)
     cfg = load_solver_config().offsets
     start = initial_offsets(priors, ranges, np.zeros((0, 3)), cfg)
     centres, track = offset_track(priors, ranges, np.zeros((0, 3)), cfg, start)
@@ -77,8 +77,8 @@ def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
     from gipgraph.graph.problem import build_problem
 
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, "s")
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
     start = [p.truth.trans for p in session.people]
     cfg = load_solver_config()
     every = build_problem(priors, ranges, start, np.zeros((0, 3)), cfg)
@@ -102,10 +102,10 @@ def test_range_factor_record_matches_the_graph(gipdb_session, body):
     from gipgraph.graph.problem import build_problem
 
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     start = [p.trans + (p0.truth.trans[0] - p.trans[0]) for p, p0 in zip(priors, session.people)]
     start[1] = start[1] + np.array([0.4, -0.3, 0.0])  # off the truth, so that some ranges disagree
-    problem = build_problem(priors, resolve_ranges(session, session.ids, "s"), start, np.zeros((0, 3)),
+    problem = build_problem(priors, resolve_ranges(session, session.ids), start, np.zeros((0, 3)),
                             load_solver_config())
     table = problem.range_factors
     graph, values = problem.graph, problem.initial
@@ -119,16 +119,16 @@ def test_range_factor_record_matches_the_graph(gipdb_session, body):
 
 def test_graph_beats_the_prior_and_lbfgs(gipdb_session, body):
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     cfg = load_solver_config()
     graph = solve(session, priors, Method.GRAPH, cfg)
     drift = solve(session, priors, Method.NONE, cfg)
     lbfgs = solve(session, priors, Method.LBFGS, cfg)
-    rel = {name: rel_rmse([p.trans for p in r.result.people], session)
+    rel = {name: rel_rmse(r.trans, session)
            for name, r in (("graph", graph), ("none", drift), ("lbfgs", lbfgs))}
     assert rel["graph"] < 0.12
     assert rel["graph"] < rel["lbfgs"] and rel["graph"] < rel["none"]
-    cov = graph.result.people[1].trans_cov
+    cov = graph.trans_cov[1]
     assert cov is not None and np.all(np.linalg.eigvalsh(cov) > 0)
 
 
@@ -140,8 +140,8 @@ def test_a_person_without_ranges_is_named(gipdb_session):
     keep = owner[session.uwb.a] == owner[session.uwb.b]
     for f in ("t", "a", "b", "d"):
         setattr(session.uwb, f, getattr(session.uwb, f)[keep])
-    with pytest.raises(FileFormatError, match="person 'p1' has no ranges to another person"):
-        resolve_ranges(session, session.ids, "s.h5")
+    with pytest.raises(SessionError, match="/uwb: person 'p1' has no ranges to another person"):
+        resolve_ranges(session, session.ids)
 
 
 def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, body):
@@ -151,14 +151,15 @@ def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, bod
     import dataclasses
 
     from gipgraph.graph.problem import blind_steps, make_keyframes, motion_terms
-    from gipgraph.metrics import evaluate, tracks, truth_tracks
+    from gipgraph.evaluation import evaluate_result
+    from gipgraph.pipeline import make_result
 
     import copy
 
     from gipgraph.synth.faults import apply_faults, parse_fault
 
     session = apply_faults(copy.deepcopy(gipdb_session[0]), [parse_fault("dark:1:3:9")])
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     after = priors[1].t > 9.0
     priors[1] = dataclasses.replace(priors[1], trans=priors[1].trans + np.outer(after, [1.0, 0.0, 0.0]))
     cfg = load_solver_config()
@@ -168,14 +169,14 @@ def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, bod
     assert (blind == inside).all() and not blind_steps(priors[0], kf.frames[0], cfg.gap_s).any()
     disp, sigma = motion_terms(priors[1], kf.frames[1], cfg)
     assert np.all(disp[blind] == 0.0) and np.allclose(sigma[blind], cfg.gap_speed / cfg.keyframe_hz)
-    result = solve(session, priors, Method.GRAPH, cfg, covariance=False).result
-    rel = evaluate(tracks(result.people), truth_tracks(session), body, 60.0, with_pose=False)["mean"]["rel_rmse_cm"]
+    result = make_result(priors, solve(session, priors, Method.GRAPH, cfg, covariance=False), Method.GRAPH, cfg)
+    rel = evaluate_result(result, session, body, with_pose=False)["mean"]["rel_rmse_cm"]
     assert rel < 10.0  # measured 8.0 (the 1 m did not stick)
 
 
 def test_oracle_prior_drifts_like_an_inertial_estimator(gipdb_session, body):
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     p, truth = priors[0], session.people[0].truth
     travelled = np.sum(np.linalg.norm(np.diff(truth.trans[:, :2], axis=0), axis=1))
     end_err = np.linalg.norm((p.trans[-1] - p.trans[0]) - (truth.trans[-1] - truth.trans[0]))
@@ -190,6 +191,20 @@ def test_graph_shrugs_off_gross_outliers(scene, body):
     rel = {}
     for noise in ("gipdb", "gipdb_outliers"):
         session, _ = simulate_session(scene, load_noise(noise), 1, body=body)
-        priors = make_priors(session, "oracle", 0, body, "s")
-        rel[noise] = rel_rmse([p.trans for p in solve(session, priors, Method.GRAPH, cfg).result.people], session)
+        priors = make_priors(session, "oracle", 0, body)
+        rel[noise] = rel_rmse(solve(session, priors, Method.GRAPH, cfg).trans, session)
     assert rel["gipdb_outliers"] < 1.5 * rel["gipdb"] + 0.01
+
+
+def test_a_solution_holds_scalar_stats_only():
+    from gipgraph.graph.solve import Solution
+
+    Solution([np.zeros((2, 3))], [None], None, {"graph_s": 1.0, "factors": np.int64(3)})
+    with pytest.raises(TypeError, match="'online_trans' is a list"):
+        Solution([np.zeros((2, 3))], [None], None, {"online_trans": [np.zeros(3)]})
+
+
+def test_every_method_but_none_has_a_fusion_function():
+    from gipgraph.pipeline import fuser
+
+    assert all(callable(fuser(m)) for m in Method if m != Method.NONE)

@@ -26,7 +26,7 @@ def _scales(session, priors, cfg):
 def test_an_honest_prior_keeps_its_weight(gipdb_session, body):
     session, _ = gipdb_session
     cfg = load_solver_config()
-    scales = _scales(session, make_priors(session, "oracle", 0, body, "s"), cfg)
+    scales = _scales(session, make_priors(session, "oracle", 0, body), cfg)
     for off, disp in scales:
         assert np.median(off) == 1.0 and np.median(disp) == 1.0
 
@@ -34,7 +34,7 @@ def test_an_honest_prior_keeps_its_weight(gipdb_session, body):
 def test_the_ranges_overrule_a_prior_that_drifts_more_than_it_says(gipdb_session, body):
     session, _ = gipdb_session
     cfg = load_solver_config()
-    priors = copy.deepcopy(make_priors(session, "oracle", 0, body, "s"))
+    priors = copy.deepcopy(make_priors(session, "oracle", 0, body))
     t = priors[1].t - priors[1].t[0]
     # from 4 s on, person 2's prior walks off sideways at 0.5 m/s, sigmas unchanged
     priors[1].trans = priors[1].trans + np.maximum(t - 4.0, 0.0)[:, None] * np.array([0.0, 0.5, 0.0])
@@ -42,7 +42,7 @@ def test_the_ranges_overrule_a_prior_that_drifts_more_than_it_says(gipdb_session
     k_late = len(scales[1][1]) // 2
     assert scales[1][1][k_late:].mean() > 2.0 and scales[0][1].mean() < scales[1][1].mean()
     off = dataclasses.replace(cfg, prior_check=dataclasses.replace(cfg.prior_check, rounds=0))
-    rel = {name: rel_rmse([p.trans for p in solve(session, priors, Method.GRAPH, c).result.people], session)
+    rel = {name: rel_rmse(solve(session, priors, Method.GRAPH, c).trans, session)
            for name, c in (("on", cfg), ("off", off))}
     assert rel["on"] < 0.8 * rel["off"]
 

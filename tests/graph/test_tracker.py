@@ -12,25 +12,25 @@ from tests.graph import rel_rmse
 
 def test_isam2_tracks_as_well_as_it_should(gipdb_session, body):
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     cfg = load_solver_config()
     online = solve(session, priors, Method.ISAM2, cfg)
     alone = solve(session, priors, Method.NONE, cfg)
     st = online.stats
-    smoothed = rel_rmse([p.trans for p in online.result.people], session)
-    live = rel_rmse(st["online_trans"], session)
+    smoothed = rel_rmse(online.trans, session)
+    live = rel_rmse(online.online, session)
     assert smoothed < 0.12 and live < 0.15
-    assert smoothed < rel_rmse([p.trans for p in alone.result.people], session)
+    assert smoothed < rel_rmse(alone.trans, session)
     assert st["updates"] == len(priors[0].t) and st["update_ms_mean"] > 0 and st["update_ms_p95"] <= st["update_ms_max"]
     assert st["keyframes"] == int(np.floor((priors[0].t[-1] - priors[0].t[0]) * cfg.keyframe_hz)) + 1
-    cov = online.result.people[1].trans_cov
+    cov = online.trans_cov[1]
     assert cov is not None and np.all(np.linalg.eigvalsh(cov) > 0)
 
 
 def test_tracker_answers_nan_until_warm_then_every_frame(gipdb_session, body):
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, "s")
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
     tracker = GroupTracker(session.ids, load_solver_config())
     seen, r0 = [], 0
     for i, t in enumerate(priors[0].t[:400]):
@@ -48,7 +48,7 @@ def test_tracker_answers_nan_until_warm_then_every_frame(gipdb_session, body):
 
 def test_tracker_refuses_time_going_backwards(gipdb_session, body):
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
+    priors = make_priors(session, "oracle", 0, body)
     tracker = GroupTracker(session.ids, load_solver_config())
     tracker.update([[PriorFrame.of(p, 5)] for p in priors])
     with pytest.raises(ValueError, match="person 'p1': frame time"):
@@ -57,8 +57,8 @@ def test_tracker_refuses_time_going_backwards(gipdb_session, body):
 
 def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, "s")
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
     late = ~(ranges.between & (ranges.t < priors[0].t[0] + 7.0))  # no between-person ranges for 7 s
     ranges = ranges.select(late)
     tracker = GroupTracker(session.ids, load_solver_config())
@@ -80,8 +80,8 @@ def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, 
     import h5py
 
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, "s")
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
     ranges = ranges.select(np.argsort(ranges.t, kind="stable"))
     clock = priors[0].t
     live = GroupTracker(session.ids, load_solver_config(overrides=[f"online_lag_s={lag}"]))
@@ -118,11 +118,11 @@ def test_a_fixed_lag_keeps_the_graph_small_and_the_answer(gipdb_session, body):
     with their estimate and covariance; the smoothed result stays within 10 % of the
     full-history tracker's."""
     from gipgraph.graph import keys
-    from gipgraph.graph.tracker import track_session
+    from gipgraph.graph.replay import track_session
 
     session, _ = gipdb_session
-    priors = make_priors(session, "oracle", 0, body, "s")
-    ranges = resolve_ranges(session, session.ids, "s")
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
     full = track_session(priors, ranges, np.zeros((0, 3)), load_solver_config(overrides=["online_lag_s=0"]))
     cfg = load_solver_config(overrides=["online_lag_s=5"])
     tracker = GroupTracker(session.ids, cfg)
@@ -145,7 +145,8 @@ def test_a_fixed_lag_keeps_the_graph_small_and_the_answer(gipdb_session, body):
 def test_anchors_stay_in_a_fixed_lag_graph(gipdb_session, body):
     """Two fixed anchors (never marginalised) and a 5 s lag: people placed in the anchors' frame
     as well as with every keyframe kept (absolute rmse, not only relative)."""
-    from gipgraph.pipeline import evaluate_result, solve_session
+    from gipgraph.evaluation import evaluate_result
+    from gipgraph.pipeline import solve_session
     from tests.io.test_columns import _with_anchors
 
     session = _with_anchors(gipdb_session[0], body)

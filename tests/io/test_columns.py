@@ -85,11 +85,11 @@ def test_a_permuted_table_gives_the_same_network_prior_and_solution(sessions, bo
 
     out = []
     for s in sessions:
-        priors = make_priors(s, "network", 0, body, "s")
+        priors = make_priors(s, "network", 0, body)
         out.append((priors, solve(s, priors, Method.GRAPH, load_solver_config(), covariance=False)))
     (pa, ga), (pb, gb) = out
     for x, y in zip(pa, pb):
         np.testing.assert_allclose(x.sensor_offsets, y.sensor_offsets, atol=1e-6)
         np.testing.assert_allclose(x.trans, y.trans, atol=1e-6)
-    for x, y in zip(ga.result.people, gb.result.people):
-        np.testing.assert_allclose(x.trans, y.trans, atol=1e-4)
+    for x, y in zip(ga.trans, gb.trans):
+        np.testing.assert_allclose(x, y, atol=1e-4)

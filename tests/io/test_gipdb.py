@@ -58,7 +58,8 @@ def test_gipdb_import_turns_the_world_z_up_and_keeps_every_range(tmp_path, gipdb
     n = len(session.people[0].t)
     assert len(got.uwb.t) == int(np.count_nonzero(np.triu(uwb.numpy()[:n], k=1) > 0))
     assert got.uwb.sensors[:2] == ["person1/lwrist", "person1/rwrist"] and got.uwb.sensors[11] == "person2/pelvis"
-    from gipgraph.pipeline import evaluate_result, solve_session
+    from gipgraph.evaluation import evaluate_result
+    from gipgraph.pipeline import solve_session
 
     solved = solve_session(paths[0], prior="oracle", body=body)  # and the imported session solves
     assert evaluate_result(solved, paths[0], body)["mean"]["rel_rmse_cm"] < 15.0

@@ -13,7 +13,7 @@ def test_live_network_and_tracker_end_to_end(gipdb_session, body):
     offline = network_priors(session, body)
     live = LivePriors(session.ids, body, hop=10)
     tracker = GroupTracker(session.ids, load_solver_config())
-    ranges = resolve_ranges(session, session.ids, "s")
+    ranges = resolve_ranges(session, session.ids)
     own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
     clock = session.people[0].t
     got, r0, answers = [[] for _ in session.people], 0, []

@@ -47,8 +47,7 @@ def test_network_prior_from_a_checkpoint(tmp_path, gipdb_session, body):
     from gipgraph.rotations import aa_to_matrix, quat_to_matrix
 
     np.testing.assert_allclose(aa_to_matrix(p.pose[:, 0]), quat_to_matrix(session.people[0].ori[:, 5]), atol=1e-5)
-    report = solve(session, priors, Method.GRAPH, load_solver_config(), covariance=False)
-    assert np.isfinite(report.result.people[1].trans).all()
+    assert np.isfinite(solve(session, priors, Method.GRAPH, load_solver_config(), covariance=False).trans[1]).all()
 
 
 def test_missing_weights_are_named(tmp_path, gipdb_session, body):
