@@ -1,5 +1,6 @@
 """TOML presets shipped with gipgraph (installed as the package `gipgraph.configs`):
-`solver.toml` (gipgraph.graph.config) and `noise/*.toml` (gipgraph.synth.noise). Read them with
+the sensor noise presets `noise/*.toml` (gipgraph.synth.noise; the solver's defaults live in
+gipgraph.graph.config, `gipgraph config` prints them). Read them with
 `gipgraph.configs.preset(name)`, which works the same from a checkout and from an installed wheel."""
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ class SolveOptions:
     people: int | None = None
     prior: str = "network"
     method: str = "graph"
-    config: str | None = None  # solver TOML path (None: configs/solver.toml)
+    config: str | None = None  # solver TOML path (None: the defaults)
     overrides: tuple[str, ...] = ()  # --set section.key=value
     seed: int = 0
     covariance: bool = True

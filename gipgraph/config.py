@@ -22,12 +22,12 @@ class ConfigError(ValueError):
     """A configuration value that does not fit; the message names the key."""
 
 
-def _check(value: Any, tp: Any, where: str) -> Any:
+def _check(value: Any, tp: Any, where: str, default: Any = None) -> Any:
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a table, got {type(value).__name__}")
-        return from_dict(tp, value, where)
+        return from_dict(tp, value, where, default)
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{where}: expected a list, got {type(value).__name__}")
@@ -50,18 +50,29 @@ def _check(value: Any, tp: Any, where: str) -> Any:
     return value
 
 
-def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
-    """Build dataclass `cls` from a dict; missing keys keep their defaults."""
+def from_dict(cls: type[T], data: dict, where: str = "config", base: T | None = None) -> T:
+    """Build dataclass `cls` from a dict; missing keys keep their values in `base` (None: the
+    defaults of `cls`). A nested table missing keys keeps those of its field's default, so
+    `[between] sigma = 0.2` leaves the between-person kernel as SolverConfig declares it."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     hints = typing.get_type_hints(cls)
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ConfigError(f"{where}.{unknown[0]}: unknown key (known: {', '.join(fields)})")
-    values = {k: _check(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    values = {k: _check(v, hints[k], f"{where}.{k}", _field_value(fields[k], base)) for k, v in data.items()}
     try:
-        return cls(**values)
+        return dataclasses.replace(base, **values) if base is not None else cls(**values)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def _field_value(f: dataclasses.Field, base: Any) -> Any:
+    """The value field `f` has in `base`, or its default (None where it has none)."""
+    if base is not None:
+        return getattr(base, f.name)
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None if f.default is dataclasses.MISSING else f.default
 
 
 def with_overrides(data: dict, overrides: Sequence[str]) -> dict:
@@ -87,16 +98,19 @@ def with_overrides(data: dict, overrides: Sequence[str]) -> dict:
 
 
 def load_toml(cls: type[T], path, overrides: Sequence[str] = ()) -> T:
-    """Read a TOML file (a path, or a shipped preset's Traversable) into dataclass `cls`, then
-    apply `--set` overrides; errors name the file and key, or the override."""
-    path = path if hasattr(path, "read_text") else Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    base = from_dict(cls, data, where=str(path))
+    """Read a TOML file (a path, or a shipped preset's Traversable; None: none, `cls`'s defaults)
+    into dataclass `cls`, keys it leaves out at their defaults, then apply `--set` overrides;
+    errors name the file and key, or the override."""
+    data: dict = {}
+    if path is not None:
+        path = path if hasattr(path, "read_text") else Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    base = from_dict(cls, data, where=str(path) if path is not None else "config")
     if not overrides:
         return base
     try:

@@ -82,7 +82,7 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     people: track the first N people (default all). prior: "network" (the shipped or `weights`
     checkpoint), "oracle" (truth + prior noise, seeded by `seed`; studies only) or "mean".
     method: a `Method` value. live: run the network as the frames arrive (isam2 and the network
-    prior only). config: a SolverConfig, a solver TOML path, or None for configs/solver.toml.
+    prior only). config: a SolverConfig, a solver TOML path, or None for the defaults.
     `result.timings` holds total_s, network_s, graph_s and the method's statistics
     (ranges_used, outliers, ...). A file that cannot be read raises FileFormatError naming it;
     a session that cannot serve the job, SessionError naming the field.

@@ -33,3 +33,22 @@ def test_resolved_config_round_trips(tmp_path):
 def test_unknown_preset():
     with pytest.raises(ConfigError, match="unknown preset"):
         load_noise("loud")
+
+
+def test_one_source_of_solver_defaults_and_partial_tables_keep_the_rest(tmp_path):
+    """No file: SolverConfig's defaults. A table that sets one key keeps the others as the
+    field's default declares them (the between-person kernel stays Geman-McClure), from a file
+    and from --set alike; `gipgraph config` prints what a solve would use and it reads back."""
+    import tomllib
+
+    from gipgraph.cli.commands import solver_settings
+    from gipgraph.config import from_dict
+    from gipgraph.graph.config import SolverConfig, load_solver_config
+
+    assert load_solver_config() == SolverConfig()
+    by_set = load_solver_config(None, ["between.sigma=0.2"])
+    assert by_set.between.sigma == 0.2 and by_set.between.kernel == SolverConfig().between.kernel != "huber"
+    (tmp_path / "mine.toml").write_text("[between]\nsigma = 0.2\n")
+    assert load_solver_config(tmp_path / "mine.toml") == by_set
+    text = solver_settings(None, ["between.sigma=0.2"])
+    assert from_dict(SolverConfig, tomllib.loads(text)) == by_set

@@ -39,7 +39,7 @@ def test_wheel_holds_one_package_with_its_data(installed):
     wheel, _ = installed
     names = zipfile.ZipFile(wheel).namelist()
     assert {n.split("/")[0] for n in names} == {"gipgraph", f"{wheel.name.split('-')[0]}-{wheel.name.split('-')[1]}.dist-info"}
-    for data in ("gipgraph/configs/solver.toml", "gipgraph/configs/noise/gipdb.toml", "gipgraph/net/weights/default.pt",
+    for data in ("gipgraph/configs/noise/gipdb.toml", "gipgraph/net/weights/default.pt",
                  "gipgraph/factors/range.py"):
         assert data in names
     packages = {str(p.parent.relative_to(ROOT)).replace("/", ".") for p in (ROOT / "gipgraph").rglob("__init__.py")}

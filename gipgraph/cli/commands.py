@@ -175,6 +175,16 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     return solve_summary(out, result)
 
 
+def solver_settings(config: str | None, overrides: list[str]) -> str:
+    """`gipgraph config`: the resolved solver settings as TOML (what a result file stores)."""
+    from gipgraph.config import to_toml
+    from gipgraph.graph.config import load_solver_config
+
+    head = f"# solver settings: defaults (gipgraph/graph/config.py){f', {config}' if config else ''}"
+    head += "".join(f", --set {o}" for o in overrides)
+    return head + "\n" + to_toml(load_solver_config(config, overrides)).rstrip()
+
+
 def solve_summary(out: str, result) -> str:
     """The table `gipgraph solve` prints for one result."""
     st = result.timings

@@ -69,7 +69,8 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--method", default="graph", choices=["graph", "isam2", "lbfgs", "none"],
                    help="graph: batch LM; isam2: online GroupTracker replayed frame by frame; lbfgs: the paper's; "
                         "none: priors alone at the true start")
-    v.add_argument("--config", default=None, help="solver TOML (default: the shipped configs/solver.toml)")
+    v.add_argument("--config", default=None,
+                   help="solver TOML: the keys it sets replace the defaults (`gipgraph config` prints them all)")
     v.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
                    help="override one solver key, e.g. between.sigma=0.2 or keyframe_hz=10 (repeatable)")
     v.add_argument("--seed", type=int, default=0, help="seed of the oracle prior's noise")
@@ -170,6 +171,11 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--mesh", action="store_true", help="the recording shows the body model's mesh, not only the skeleton")
     v.add_argument("--fps", type=float, default=30.0, help="frames per second of the recording (default 30)")
 
+    c = command("config", "print every solver setting as a solve would use it (TOML: a start for --config)")
+    c.add_argument("--config", default=None, help="solver TOML whose keys replace the defaults")
+    c.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
+                   help="override one solver key (repeatable)")
+
     d = command("demo", "simulate a built-in scene, solve it every way, evaluate, plot")
     d.add_argument("-o", "--output", "--out", default="demo_out", help="folder for the demo's files")
     return p
@@ -215,6 +221,8 @@ def _run(args: argparse.Namespace):
         return commands.export(args.result, args.format, args.output)
     if args.command == "plot":
         return commands.plot(args.result, args.truth, args.output)
+    if args.command == "config":
+        return commands.solver_settings(args.config, args.overrides)
     if args.command == "demo":
         from gipgraph.cli.demo import run_demo
 

@@ -1,4 +1,9 @@
-"""Solver settings (configs/solver.toml): keyframes, factor noise, offset search, optimiser."""
+"""Solver settings: keyframes, factor noise, offset search, optimiser, online tracker.
+
+The dataclasses below are the one source of the defaults, each key commented (and where it was
+measured, why it has its value) where it is declared. A solver TOML (`--config`) sets any of
+them, the rest keep their defaults; `gipgraph config` prints every key as a solve would use it.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gipgraph.config import load_toml
-from gipgraph.configs import preset
 from gipgraph.factors.noise import HUBER_K
 
-DEFAULT_PATH = preset("solver.toml")  # configs/solver.toml, shipped as package data
 KERNELS = ("none", "huber", "cauchy", "geman_mcclure", "tukey")
 
 
@@ -65,9 +68,9 @@ class PriorCheckConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """Every setting of the graph and the online tracker (the keys of configs/solver.toml,
-    each commented where it is declared). Build one with `load_solver_config(path, overrides)`
-    or `dataclasses.replace` of another; values are validated on construction."""
+    """Every setting of the graph and the online tracker (the keys of a solver TOML, each
+    commented where it is declared). Build one with `load_solver_config(path, overrides)` or
+    `dataclasses.replace` of another; values are validated on construction."""
 
     keyframe_hz: float = 5.0
     range_reduce: str = "median"  # "median": one factor per pair and keyframe (its range_quantile); "none": every row
@@ -167,5 +170,6 @@ def between_stride(cfg: SolverConfig, people: int) -> int:
 
 
 def load_solver_config(path: str | Path | None = None, overrides=()) -> SolverConfig:
-    """The solver TOML at `path` (default configs/solver.toml) with `--set key=value` overrides."""
-    return load_toml(SolverConfig, path or DEFAULT_PATH, overrides)
+    """SolverConfig's defaults, with the keys the solver TOML at `path` sets (None: none) and the
+    `--set key=value` overrides."""
+    return load_toml(SolverConfig, path, overrides)
