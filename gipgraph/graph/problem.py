@@ -65,6 +65,38 @@ class RangeFactors:
         return int(np.count_nonzero(r > self.k))
 
 
+@dataclass(frozen=True)
+class ReducedRanges:
+    """Range rows reduced to one per sensor pair and keyframe (or kept one by one), each a
+    factor to be: its ends (person pa, sensor ja; person pb or ANCHOR, sensor or anchor jb), its
+    keyframe k, distance d (the range_quantile of the rows, motion-corrected) and row count."""
+
+    pa: np.ndarray
+    ja: np.ndarray
+    pb: np.ndarray
+    jb: np.ndarray
+    k: np.ndarray
+    d: np.ndarray
+    count: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.d)
+
+    def select(self, mask: np.ndarray) -> "ReducedRanges":
+        return ReducedRanges(*(getattr(self, f.name)[mask] for f in dataclasses.fields(self)))
+
+    @property
+    def between(self) -> np.ndarray:
+        return (self.pa != self.pb) & (self.pb != ANCHOR)
+
+    def sensor_points(self) -> np.ndarray:
+        """(M, 3) the distinct (person, keyframe, sensor) variables these rows touch."""
+        person = self.pb != ANCHOR
+        ends = np.concatenate([np.stack([self.pa, self.k, self.ja], axis=1),
+                               np.stack([self.pb[person], self.k[person], self.jb[person]], axis=1)])
+        return np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
+
+
 @dataclass
 class Problem:
     graph: gtsam.NonlinearFactorGraph
@@ -73,10 +105,10 @@ class Problem:
     range_factors: RangeFactors  # the robust range factors in graph
     n_rows: int  # range rows used
     # For `reweighted`: the graph without its between-person ranges, the range factors in it,
-    # and the reduced between-person rows (rows (M, 5), distances, counts).
+    # and the reduced between-person rows.
     base: gtsam.NonlinearFactorGraph
     base_ranges: RangeFactors
-    between: tuple[np.ndarray, np.ndarray, np.ndarray]
+    between: ReducedRanges
     sensor_points: np.ndarray  # (M, 3) person, keyframe, sensor of every sensor variable
 
 
@@ -140,12 +172,14 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     return k, ranges.d - np.einsum("ki,ki->k", u, delta)
 
 
-def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float):
-    """(rows (M, 5): pa, ja, pb, jb, keyframe; distances (M,); counts (M,))."""
+def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float) -> ReducedRanges:
+    """The rows at keyframes k with distances d, one per pair and keyframe (their q-quantile) or,
+    with how "none", each on its own."""
     rows = np.stack([ranges.pa, ranges.ja, ranges.pb, ranges.jb, k], axis=1)
     if how == "none":
-        return rows, d, np.ones(len(d), dtype=np.int64)
-    return bin_medians(rows, d, q)
+        return ReducedRanges(*rows.T, d, np.ones(len(d), dtype=np.int64))
+    rows, d, counts = bin_medians(rows, d, q)
+    return ReducedRanges(*rows.T, d, counts)
 
 
 def _range_noise(cfg: RangeNoiseConfig, count: int):
@@ -153,9 +187,9 @@ def _range_noise(cfg: RangeNoiseConfig, count: int):
     return fnoise.robust(1, sigma, cfg.kernel, cfg.k), sigma
 
 
-def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, cfg: SolverConfig) -> RangeFactors:
+def _add_ranges(graph, rows: ReducedRanges, cfg: SolverConfig) -> RangeFactors:
     """One robust RangeFactor3 per reduced row; returns them as a RangeFactors."""
-    pa, ja, pb, jb, k = rows.T
+    pa, ja, pb, jb, k, dists = rows.pa, rows.ja, rows.pb, rows.jb, rows.k, rows.d
     anchor_end = pb == ANCHOR
     key_a = keys.sensor_array(pa, k, ja)
     key_b = keys.sensor_array(np.where(anchor_end, 0, pb), k, jb)
@@ -165,7 +199,7 @@ def _add_ranges(graph, rows: np.ndarray, dists: np.ndarray, counts: np.ndarray, 
     configs = (cfg.same, cfg.between, cfg.anchor)
     cache = {}
     sigma, limit = np.empty(len(dists)), np.empty(len(dists))
-    for i, (ka, kb, d, n, c) in enumerate(zip(key_a, key_b, dists.tolist(), counts.tolist(), kind.tolist())):
+    for i, (ka, kb, d, n, c) in enumerate(zip(key_a, key_b, dists.tolist(), rows.count.tolist(), kind.tolist())):
         if (c, n) not in cache:
             cache[(c, n)] = _range_noise(configs[c], n)
         model, sigma[i] = cache[(c, n)]
@@ -266,12 +300,6 @@ def initial_floor(priors, kf: Keyframes, roots0: np.ndarray) -> np.ndarray:
     return np.array([0.0, 0.0, float(np.median(np.concatenate(below)))])
 
 
-def _sensor_points(rows: np.ndarray) -> np.ndarray:
-    """(M, 3) distinct (person, keyframe, sensor) that the reduced rows touch."""
-    ends = np.concatenate([rows[:, [0, 4, 1]], rows[rows[:, 2] != ANCHOR][:, [2, 4, 3]]])
-    return np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
-
-
 def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray, scales: list | None = None) -> None:
     for p, kk, j in needed.tolist():
         frame = kf.frames[p][kk]
@@ -290,9 +318,9 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
     use = _usable(ranges, cfg)
     rng_used = ranges.select(use)
     kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
-    rows, dists, counts = _reduce(rng_used, np.full_like(kk, k), d, cfg.range_reduce, cfg.range_quantile)
-    _add_ranges(graph, rows, dists, counts, cfg)
-    needed = _sensor_points(rows)
+    rows = _reduce(rng_used, np.full_like(kk, k), d, cfg.range_reduce, cfg.range_quantile)
+    _add_ranges(graph, rows, cfg)
+    needed = rows.sensor_points()
     _add_offsets(graph, priors, kf, needed)
     _add_motion(graph, priors, kf, roots0, cfg, first=k)
     _add_floor(graph, priors, kf, cfg, first=k)
@@ -315,11 +343,10 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
     rng_used = ranges.select(use)
     k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, between_stride(cfg, len(priors)))
-    rows, dists, counts = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
+    rows = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
     graph = gtsam.NonlinearFactorGraph()
-    between = (rows[:, 0] != rows[:, 2]) & (rows[:, 2] != ANCHOR)
-    robust = _add_ranges(graph, rows[~between], dists[~between], counts[~between], cfg)
-    needed = _sensor_points(rows)
+    robust = _add_ranges(graph, rows.select(~rows.between), cfg)
+    needed = rows.sensor_points()
     _add_offsets(graph, priors, kf, needed, scales)
     _add_motion(graph, priors, kf, roots0, cfg, scales=scales)
     if cfg.floor_sigma > 0:
@@ -342,8 +369,8 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         initial.insert(keys.floor(), floor0)
     base, base_ranges = gtsam.NonlinearFactorGraph(), robust
     base.push_back(graph)
-    between_rows = (rows[between], dists[between], counts[between])
-    robust += _add_ranges(graph, *between_rows, cfg)
+    between_rows = rows.select(rows.between)
+    robust += _add_ranges(graph, between_rows, cfg)
     # The floor joins after the convex (Huber) stage, which solves `base` plus thinned ranges: a
     # start metres off escapes through the vertical, which the floor would close (a 4-person
     # scene from real clips ended 6 m off with the floor in that stage, 0.3 m without it).
@@ -358,9 +385,8 @@ def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values, thin:
     With thin m > 1, only every m-th between-person factor (staggered over pairs and keyframes) is kept."""
     graph = gtsam.NonlinearFactorGraph()
     graph.push_back(problem.base)
-    rows, dists, counts = problem.between
+    rows = problem.between
     if thin > 1:
-        keep = (_pair_phase(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]) + rows[:, 4]) % thin == 0
-        rows, dists, counts = rows[keep], dists[keep], counts[keep]
-    robust = problem.base_ranges + _add_ranges(graph, rows, dists, counts, cfg)
+        rows = rows.select((_pair_phase(rows.pa, rows.ja, rows.pb, rows.jb) + rows.k) % thin == 0)
+    robust = problem.base_ranges + _add_ranges(graph, rows, cfg)
     return dataclasses.replace(problem, graph=graph, initial=initial, range_factors=robust)

@@ -101,12 +101,22 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, in
     return final, first + second, final if result is None else result
 
 
+@dataclass
+class LocalSolve:
+    """What `local_solve` ends with: the last problem built, its solution, the LM iterations of
+    every round and the seconds spent building graphs."""
+
+    problem: Problem
+    result: gtsam.Values
+    iterations: int
+    build_s: float
+
+
 def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray,
-                cfg: SolverConfig) -> tuple[Problem, gtsam.Values, int, float]:
+                cfg: SolverConfig) -> LocalSolve:
     """LM from `start`, then up to `cfg.prior_check.rounds` re-solves with each person's prior
     sigmas scaled per window by how far the ranges pulled the solution from them
-    (graph/prior_check.py), each from the last solution:
-    (problem, solution, LM iterations, seconds spent building graphs)."""
+    (graph/prior_check.py), each from the last solution."""
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
@@ -126,7 +136,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         build_s += time.perf_counter() - t
         result, more, convex = _robust_solve(problem, cfg)
         iterations += more
-    return problem, result, iterations, build_s
+    return LocalSolve(problem, result, iterations, build_s)
 
 
 def _same_scales(scales, used, rtol: float = 0.1) -> bool:
@@ -153,8 +163,9 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     t0 = time.perf_counter()
     start, offsets = start_positions(priors, ranges, anchors, cfg)
     t1 = time.perf_counter()
-    problem, result, iterations, build_s = local_solve(priors, ranges, start, anchors, cfg)
-    t2 = t1 + build_s
+    local = local_solve(priors, ranges, start, anchors, cfg)
+    problem, result = local.problem, local.result
+    t2 = t1 + local.build_s
     t3 = time.perf_counter()
     trans = _trans(priors, problem, result)
     kf = problem.keyframes
@@ -162,7 +173,7 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     covs = frame_covariances(priors, kf, covs_kf) if covs_kf is not None else [None] * len(priors)
     t4 = time.perf_counter()
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
-             "graph_s": t3 - t0, "iterations": iterations, "factors": problem.graph.size(),
+             "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.graph.size(),
              "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
              "range_factors": len(problem.range_factors), "outliers": problem.range_factors.outliers(result),
              "error_initial": problem.graph.error(problem.initial), "error_final": problem.graph.error(result)}

@@ -346,7 +346,8 @@ class GroupTracker:
         ends = [min(s.nearest(self._time(count - 1)) + 2, s.n) for s in self.streams]  # one frame past it
         batch = [pr.cut(0, e) for pr, e in zip(priors, ends)]
         start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
-        problem, result, _, _ = local_solve(batch, ranges, start, self.anchors, self.cfg)
+        local = local_solve(batch, ranges, start, self.anchors, self.cfg)
+        problem, result = local.problem, local.result
         kf = problem.keyframes
         self._grow(len(kf.t))
         self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too

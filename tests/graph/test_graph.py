@@ -83,17 +83,16 @@ def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
     cfg = load_solver_config()
     every = build_problem(priors, ranges, start, np.zeros((0, 3)), cfg)
     strided = build_problem(priors, ranges, start, np.zeros((0, 3)), dataclasses.replace(cfg, between_stride=2))
-    rows1, _, n1 = every.between
-    rows2, _, n2 = strided.between
-    assert n1.sum() == n2.sum()  # no row dropped
-    assert 0.45 < len(n2) / len(n1) < 0.55
+    rows1, rows2 = every.between, strided.between
+    assert rows1.count.sum() == rows2.count.sum()  # no row dropped
+    assert 0.45 < len(rows2) / len(rows1) < 0.55
     # each sensor pair is active on every other keyframe only (the last keyframe takes the rows
     # past it), and every keyframe keeps some pairs
-    pair = rows2[:, 1] * 6 + rows2[:, 3]
-    inner = rows2[:, 4] < len(every.keyframes.t) - 1
+    pair = rows2.ja * 6 + rows2.jb
+    inner = rows2.k < len(every.keyframes.t) - 1
     for j in np.unique(pair):
-        assert len(np.unique(rows2[(pair == j) & inner, 4] % 2)) == 1
-    assert len(np.unique(rows2[:, 4])) == len(every.keyframes.t)
+        assert len(np.unique(rows2.k[(pair == j) & inner] % 2)) == 1
+    assert len(np.unique(rows2.k)) == len(every.keyframes.t)
 
 
 def test_range_factor_record_matches_the_graph(gipdb_session, body):
