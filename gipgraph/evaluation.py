@@ -38,6 +38,15 @@ def evaluate_result(result, truth, body=None, with_pose: bool = True) -> dict:
     return evaluate(pred, truth, body or load_body_model(), fps, with_pose)
 
 
+def evaluate_priors(priors, session, body) -> dict:
+    """`evaluate`'s metrics of priors alone (the network's pose and integrated trans, before any
+    fusion) against the session's truth."""
+    from gipgraph.constants import WORKING_FPS
+    from gipgraph.geometry import clock_rate
+
+    return evaluate(tracks(priors), truth_tracks(session), body, clock_rate(priors[0].t, WORKING_FPS))
+
+
 def online_rel_rmse_cm(online: list[np.ndarray], session) -> float:
     """The mean rel_rmse (cm) of what the tracker answered live (`Solution.online`: each frame's
     estimate when it arrived), on the frames where everybody had an answer (after the warm-up).
@@ -46,6 +55,27 @@ def online_rel_rmse_cm(online: list[np.ndarray], session) -> float:
     blank = np.zeros((int(ready.sum()), 24, 3))  # poses are not scored here
     pred = {p.id: Track(p.t[ready], blank, o[ready]) for p, o in zip(session.people, online)}
     return evaluate(pred, truth_tracks(session), None, 0.0, with_pose=False)["mean"]["rel_rmse_cm"]
+
+
+def calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
+    """Fractions of |error| inside 1 and 2 stated sigmas, per element (Gaussian: 0.683, 0.954)."""
+    z = np.abs(err) / sigma
+    return float(np.mean(z <= 1.0)), float(np.mean(z <= 2.0))
+
+
+def prior_calibration(prior, person, body) -> dict[str, tuple[float, float]]:
+    """How honest a prior's sigmas are, per axis: the fractions (inside 1, inside 2 sigma) of its
+    sensor offsets' errors (sensor minus trans, world) against offset_sigma ("off") and of its
+    per-frame root displacements' against disp_sigma ("vel"): what the graph is told, against
+    what the person's truth says."""
+    tr = person.truth
+    idx = np.clip(np.searchsorted(tr.t, prior.t), 0, len(tr.t) - 1)
+    trans = tr.trans[idx].astype(np.float64)
+    st = body.forward_np(tr.pose[idx].astype(np.float64), trans, tr.betas.astype(np.float64), mesh=False)
+    off_err = prior.sensor_offsets - (st.sensors - trans[:, None])  # (N, 6, 3)
+    disp_err = np.diff(prior.trans, axis=0) - np.diff(trans, axis=0)  # (N-1, 3)
+    return {"off": calibration(off_err, prior.offset_sigma[:, :, None]),
+            "vel": calibration(disp_err, prior.disp_sigma[1:, None])}
 
 
 def metrics_table(metrics: dict, title: str) -> str:

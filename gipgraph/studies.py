@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from gipgraph.evaluation import evaluate_result, online_rel_rmse_cm
+from gipgraph.evaluation import evaluate_priors, evaluate_result, online_rel_rmse_cm, prior_calibration
 from gipgraph.graph.config import load_solver_config
-from gipgraph.metrics import evaluate, mean_of, mean_std, tracks, truth_tracks
+from gipgraph.metrics import mean_of, mean_std
 from gipgraph.pipeline import Method, make_priors, make_result, solve
 from gipgraph.priors import PriorNoise
 from gipgraph.runtime import progress
@@ -100,29 +100,19 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
     return rows
 
 
-def _calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
-    """Fractions of |error| inside 1 and 2 predicted sigmas (Gaussian: 0.683, 0.954)."""
-    z = np.abs(err) / sigma
-    return float(np.mean(z <= 1.0)), float(np.mean(z <= 2.0))
-
-
 def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0) -> dict:
     """Held-out procedural sessions (2 people, gipdb): pose metrics of the network and of the
-    mean-pose baseline, calibration of the predicted sigmas, inference time, and the solver's
-    rel_rmse with network / oracle priors (graph, isam2 smoothed and live, lbfgs, on identical priors).
+    mean-pose baseline, calibration of the network prior's sigmas (`evaluation.prior_calibration`,
+    as for the real clips), inference time, and the solver's rel_rmse with network / oracle
+    priors (graph, isam2 smoothed and live, lbfgs, on identical priors).
     Scalars are (mean, std) over seeds; the calibration fractions are means."""
     import time
 
     from gipgraph.body import load_body_model
-    from gipgraph.net.data import person_features
-    from gipgraph.net.features import targets
-    from gipgraph.net.infer import (context_window, estimate, load_estimator, mean_pose_priors, mirror_averaged,
-                                    network_priors)
-    from gipgraph.rotations import aa_to_matrix
+    from gipgraph.net.infer import load_estimator, mean_pose_priors, network_priors
 
     body, cfg = load_body_model(), load_solver_config()
-    model, ck = load_estimator(weights)
-    scale = ck.get("sigma_scale") or {"off": 1.0, "vel": 1.0}
+    model, _ = load_estimator(weights)
     acc: dict[str, list] = {}
 
     def add(key, value):
@@ -130,22 +120,18 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
 
     for seed in progress(seeds, desc="study", unit="seed"):
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
-        truth = truth_tracks(session)
         model.clear_cache()  # each timing includes computing the S4 kernels
         t = time.perf_counter()
         net = network_priors(session, body, weights)
         add("network_s", time.perf_counter() - t)
         for name, priors in (("network", net), ("mean", mean_pose_priors(session, body, weights))):
-            m = evaluate(tracks(priors), truth, body, 60.0)["mean"]
+            m = evaluate_priors(priors, session, body)["mean"]
             for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
                 add(f"{name}.{k}", m[k])
-        for person, own in zip(session.people, session.own_ranges()):
-            x, ori = person_features(person, own)
-            out = {key: v[0] for key, v in estimate(model, x[None], context_window(ck), mirror_averaged(ck)).items()}
-            st = body.forward_np(person.truth.pose, person.truth.trans, person.truth.betas, mesh=False)
-            y = targets(st.sensor_rots[:, 5], st.joints, st.sensors, aa_to_matrix(person.truth.pose), 60.0)
-            add("off_cal", _calibration(out["off"] - y["off"], scale["off"] * np.exp(0.5 * out["off_logvar"])))
-            add("vel_cal", _calibration(out["vel"] - y["vel"], scale["vel"] * np.exp(0.5 * out["vel_logvar"])))
+        for prior, person in zip(net, session.people):
+            cal = prior_calibration(prior, person, body)
+            add("off_cal", cal["off"])
+            add("vel_cal", cal["vel"])
         for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body))):
             for method in (Method.GRAPH, Method.ISAM2, Method.LBFGS):
                 sol, out = _solved(session, priors, method, cfg, body)
@@ -153,21 +139,6 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
                 if method == Method.ISAM2:
                     add(f"{prior_name}.isam2.online_cm", online_rel_rmse_cm(sol.online, session))
     return {k: (np.mean(np.array(v), axis=0).tolist() if isinstance(v[0], tuple) else mean_std(v)) for k, v in acc.items()}
-
-
-def prior_calibration(prior, person, body) -> dict[str, float]:
-    """Fractions of a prior's errors inside 1 sigma, per axis (Gaussian: 0.683): sensor offsets
-    (sensor minus trans, world) against offset_sigma, and the per-frame root displacement
-    against disp_sigma; what the graph is told against what the truth says."""
-    tr = person.truth
-    idx = np.clip(np.searchsorted(tr.t, prior.t), 0, len(tr.t) - 1)
-    trans = tr.trans[idx].astype(np.float64)
-    st = body.forward_np(tr.pose[idx].astype(np.float64), trans, tr.betas.astype(np.float64), mesh=False)
-    off_err = prior.sensor_offsets - (st.sensors - trans[:, None])  # (N, 6, 3)
-    disp_err = np.diff(prior.trans, axis=0) - np.diff(trans, axis=0)  # (N-1, 3)
-    return {"off_1sigma": _calibration(off_err, prior.offset_sigma[:, :, None])[0],
-            "vel_1sigma": _calibration(disp_err, prior.disp_sigma[1:, None])[0]}
-
 
 
 def _group_placements(n: int, rng: np.random.Generator) -> list[tuple[float, float, float]]:
@@ -214,8 +185,9 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
         for seed in seeds:
             session, _ = simulate_session([motion], model, seed, body=body)
             prior = make_priors(session, "network", seed, body, weights)[0]
-            m = evaluate(tracks([prior]), truth_tracks(session), body, 60.0)["mean"]
-            runs.append({**{k: m[k] for k in keys}, **prior_calibration(prior, session.people[0], body)})
+            m = evaluate_priors([prior], session, body)["mean"]
+            cal = prior_calibration(prior, session.people[0], body)
+            runs.append({**{k: m[k] for k in keys}, "off_1sigma": cal["off"][0], "vel_1sigma": cal["vel"][0]})
         split = "validation" if f.stem in VALIDATION_CLIPS else "train"
         clip_rows.append([f.stem, split] + [mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])
     clips = {f.stem: extend_to(load_amass(f), int(pair_s * 60)) for f in val}

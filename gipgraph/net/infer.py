@@ -16,6 +16,7 @@ import numpy as np
 from gipgraph.constants import FOOT_JOINTS, WORKING_FPS
 from gipgraph.geometry import floor_height, runs_at
 from gipgraph.inertial import with_imu
+from gipgraph.net.output import NetOutput
 from gipgraph.priors import PersonPrior
 from gipgraph.rotations import matrix_to_aa
 
@@ -44,7 +45,7 @@ def context_window(ck: dict) -> int | None:
     return (ck.get("train_config") or {}).get("window")
 
 
-def predict(model, x: np.ndarray, window: int | None = None) -> dict[str, np.ndarray]:
+def predict(model, x: np.ndarray, window: int | None = None) -> NetOutput:
     """x (P, N, 96) -> network outputs as numpy (P, N, .).
 
     With `window`, the sequence goes through in overlapping windows of that many frames (each
@@ -58,7 +59,7 @@ def predict(model, x: np.ndarray, window: int | None = None) -> dict[str, np.nda
     def run(chunk):
         with torch.no_grad():
             out = model(torch.as_tensor(chunk, dtype=torch.float32))
-        return {k: v.numpy().astype(np.float64) for k, v in out.items()}
+        return out.map(lambda v: v.numpy().astype(np.float64))
 
     n = x.shape[1]
     if window is None or n <= window:
@@ -73,12 +74,10 @@ def predict(model, x: np.ndarray, window: int | None = None) -> dict[str, np.nda
     chunks = [np.pad(x[:, lo:lo + window], ((0, 0), (0, max(0, lo + window - n)), (0, 0))) for lo in lows]
     out = run(np.concatenate(chunks, axis=0))
     p = x.shape[0]
-    merged = {k: np.zeros((p, n) + v.shape[2:]) for k, v in out.items()}
-    for w, lo in enumerate(lows):
-        first, last = (0 if w == 0 else warm), min(window, n - lo)
-        for k, v in out.items():
-            merged[k][:, lo + first:lo + last] = v[w * p:(w + 1) * p, first:last]
-    return merged
+    # what each window writes: frames lo + first .. lo + last, one after the other in time
+    spans = [(w, 0 if w == 0 else warm, min(window, n - lo)) for w, lo in enumerate(lows)]
+    pieces = [out.map(lambda v, w=w, a=a, b=b: v[w * p:(w + 1) * p, a:b]) for w, a, b in spans]
+    return NetOutput.combine(lambda *vs: np.concatenate(vs, axis=1), *pieces)
 
 
 def mirror_averaged(ck: dict) -> bool:
@@ -88,7 +87,7 @@ def mirror_averaged(ck: dict) -> bool:
     return bool((ck.get("train_config") or {}).get("mirror_tta", False))
 
 
-def estimate(model, x: np.ndarray, window: int | None = None, mirror: bool = False) -> dict[str, np.ndarray]:
+def estimate(model, x: np.ndarray, window: int | None = None, mirror: bool = False) -> NetOutput:
     """Outputs for x (P, N, 96): `predict`, or with `mirror` (a checkpoint's `mirror_averaged`)
     the average over x and its mirror image (net/mirror.py)."""
     if mirror:
@@ -117,7 +116,7 @@ def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
 NETWORK_DRIFT_FRACTION = 0.3
 
 
-def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray], body,
+def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
              sigma_scale: dict[str, float] | None = None) -> PersonPrior:
     """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
     sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`; the
@@ -125,26 +124,27 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: dict[str, np.ndarray
     n = len(t)
     scale = sigma_scale or {"off": 1.0, "vel": 1.0}
     root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
-    local = np.concatenate([root[:, None], _local_rotations(out["rot"])], axis=1)  # (N, 24, 3, 3)
+    local = np.concatenate([root[:, None], _local_rotations(out.rot)], axis=1)  # (N, 24, 3, 3)
     pose = matrix_to_aa(local)
     j0 = body.rest_joints()[0]  # world root joint = trans + J0 (mean shape)
-    off = np.einsum("nij,nsj->nsi", root, out["off"].reshape(n, 6, 3)) + j0
-    off_sigma = scale["off"] * np.sqrt(np.exp(out["off_logvar"]).reshape(n, 6, 3).mean(axis=2))
-    vel = np.einsum("nij,nj->ni", root, out["vel"])
+    off = np.einsum("nij,nsj->nsi", root, out.off.reshape(n, 6, 3)) + j0
+    off_sigma = scale["off"] * np.sqrt(np.exp(out.off_logvar).reshape(n, 6, 3).mean(axis=2))
+    vel = np.einsum("nij,nj->ni", root, out.vel)
     dt = np.diff(t, prepend=t[0])
     trans = np.cumsum(vel * dt[:, None], axis=0)
     trans -= trans[0]
-    disp_sigma = scale["vel"] * np.sqrt(np.exp(out["vel_logvar"]).mean(axis=1)) * dt
+    disp_sigma = scale["vel"] * np.sqrt(np.exp(out.vel_logvar).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
-    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out["contact"] > 0.0,
+    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out.contact > 0.0,
                        joints[:, list(FOOT_JOINTS)], floor_height(joints),
                        drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION))
 
 
 def _at_rate(person, fps: float):
-    """The person's IMU stream on a uniform clock at `fps` (orientations by slerp, accelerations
-    linearly), or the person itself when its clock already runs at `fps` (`geometry.runs_at`)."""
-    from types import SimpleNamespace
+    """The person (a session's PersonData) with its IMU stream on a uniform clock at `fps`
+    (orientations by slerp, accelerations linearly), or the person itself when its clock already
+    runs at `fps` (`geometry.runs_at`)."""
+    import dataclasses
 
     from scipy.spatial.transform import Rotation
 
@@ -157,14 +157,15 @@ def _at_rate(person, fps: float):
     rotvec = Rotation.from_matrix(quat_to_matrix(person.ori.astype(np.float64)).reshape(-1, 3, 3)).as_rotvec()
     mats = Rotation.from_rotvec(resample_rotvecs(t, rotvec.reshape(len(t), 6, 3), grid).reshape(-1, 3)).as_matrix()
     acc = np.stack([np.interp(grid, t, col) for col in person.acc.reshape(len(t), -1).T], axis=1)
-    return SimpleNamespace(t=grid, ori=matrix_to_quat(mats.reshape(len(grid), 6, 3, 3)), acc=acc.reshape(len(grid), 6, 3))
+    return dataclasses.replace(person, t=grid, ori=matrix_to_quat(mats.reshape(len(grid), 6, 3, 3)),
+                               acc=acc.reshape(len(grid), 6, 3))
 
 
-def _to_clock(out: dict[str, np.ndarray], t_from: np.ndarray, t_to: np.ndarray) -> dict[str, np.ndarray]:
+def _to_clock(out: NetOutput, t_from: np.ndarray, t_to: np.ndarray) -> NetOutput:
     """Network outputs (N, C) from one clock to another, linearly per channel."""
     if len(t_from) == len(t_to) and np.array_equal(t_from, t_to):
         return out
-    return {k: np.stack([np.interp(t_to, t_from, col) for col in v.T], axis=1) for k, v in out.items()}
+    return out.map(lambda v: np.stack([np.interp(t_to, t_from, col) for col in v.T], axis=1))
 
 
 def network_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
@@ -184,7 +185,7 @@ def network_priors(session, body, weights: str | None = None) -> list[PersonPrio
     out = estimate(model, batch, context_window(ck), mirror_averaged(ck))
     priors = []
     for k, (person, stream, x) in enumerate(zip(session.people, streams, feats)):
-        own = _to_clock({key: v[k, :len(x)] for key, v in out.items()}, stream.t, person.t)
+        own = _to_clock(out.map(lambda v, k=k, n=len(x): v[k, :n]), stream.t, person.t)
         ori = quat_to_matrix(person.ori.astype(np.float64))
         priors.append(to_prior(person.id, person.t, ori, own, body, ck.get("sigma_scale")))
     return with_imu(priors, session)
@@ -204,8 +205,8 @@ def mean_pose_priors(session, body, weights: str | None = None) -> list[PersonPr
         mean = np.broadcast_to(rot_to_6d(ck["mean_pose"][1:]).reshape(1, -1), (n, 138))
         pose = matrix_to_aa(np.concatenate([ori[:, 5][:, None], _local_rotations(mean)], axis=1))
         st = body.forward_np(pose, None, None, mesh=False)
-        out = {"rot": mean, "off": np.einsum("nji,nsj->nsi", ori[:, 5], st.sensors - st.joints[:, :1]).reshape(n, 18),
-               "off_logvar": np.full((n, 18), np.log(0.1**2)), "vel": np.zeros((n, 3)),
-               "vel_logvar": np.full((n, 3), np.log(0.5**2)), "contact": np.ones((n, 2))}
+        out = NetOutput(off=np.einsum("nji,nsj->nsi", ori[:, 5], st.sensors - st.joints[:, :1]).reshape(n, 18),
+                        off_logvar=np.full((n, 18), np.log(0.1**2)), rot=mean, vel=np.zeros((n, 3)),
+                        vel_logvar=np.full((n, 3), np.log(0.5**2)), contact=np.ones((n, 2)))
         priors.append(to_prior(person.id, person.t, ori, out, body))
     return with_imu(priors, session)

@@ -26,6 +26,7 @@ from gipgraph.geometry import clock_rate, runs_at
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
+from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
@@ -60,7 +61,7 @@ class _Person:
         self.n_rows = 0
         self.emitted = 0
         self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
-        self.last: tuple[np.ndarray, dict] | None = None  # the last emitted frame's orientations and outputs
+        self.last: tuple[np.ndarray, NetOutput] | None = None  # the last emitted frame's orientations and outputs
 
 
 class LivePriors:
@@ -103,7 +104,7 @@ class LivePriors:
         everybody has `hop` new frames)."""
         out: list[list[PriorFrame]] = [[] for _ in self.people]
         while all(len(p.t) - p.emitted >= self.hop for p in self.people):
-            for k, frames in enumerate(self._step()):
+            for k, frames in enumerate(self._step(self.hop)):
                 out[k] += frames
         return out
 
@@ -111,11 +112,8 @@ class LivePriors:
         """At the end of a recording: `ready()`, then the last frames that did not fill a hop."""
         out = self.ready()
         if all(len(p.t) > p.emitted for p in self.people):
-            hop = self.hop
-            self.hop = min(len(p.t) - p.emitted for p in self.people)
-            for k, frames in enumerate(self._step()):
+            for k, frames in enumerate(self._step(min(len(p.t) - p.emitted for p in self.people))):
                 out[k] += frames
-            self.hop = hop
         return out
 
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
@@ -133,20 +131,20 @@ class LivePriors:
             x[:, DIST] *= window_scale / float(np.median(seen[-_RANGE_MEMORY:, 3]))
         return x, ori
 
-    def _step(self) -> list[list[PriorFrame]]:
+    def _step(self, hop: int) -> list[list[PriorFrame]]:
         """Step the network through each person's next `hop` frames and emit their priors."""
-        feats = [self._features(p, p.emitted, p.emitted + self.hop) for p in self.people]
+        feats = [self._features(p, p.emitted, p.emitted + hop) for p in self.people]
         out = self.stream.step(np.stack([x for x, _ in feats]))  # (P, hop, .)
         emitted = []
         for k, (p, (x, ori)) in enumerate(zip(self.people, feats)):
-            hi = p.emitted + self.hop
-            raw = {key: v[k] for key, v in out.items()}
+            hi = p.emitted + hop
+            raw = out.map(lambda v, k=k: v[k])
             if p.last is not None:  # the frame before the new ones: the base of the integration
                 ori = np.concatenate([p.last[0][None], ori])
-                raw = {key: np.concatenate([p.last[1][key][None], v]) for key, v in raw.items()}
+                raw = NetOutput.combine(lambda last, v: np.concatenate([last[None], v]), p.last[1], raw)
             t = np.asarray(p.t[hi - len(ori):hi])
             prior = to_prior(p.pid, t, ori, raw, self.body, self.ck.get("sigma_scale"))
-            first = len(t) - self.hop  # index of the first new frame: 1, or 0 at the very start
+            first = len(t) - hop  # index of the first new frame: 1, or 0 at the very start
             rot = ori[:, PELVIS]
             p.imu.fit(rot[first:], prior.sensor_offsets[first:, PELVIS])
             frames = []
@@ -157,7 +155,7 @@ class LivePriors:
                 frames.append(f)
             p.trans = frames[-1].trans
             p.emitted = hi
-            p.last = (ori[-1], {key: v[-1] for key, v in raw.items()})
+            p.last = (ori[-1], raw.map(lambda v: v[-1]))
             emitted.append(frames)
         return emitted
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.net.features import ACC, DIST, DIST_MASK, GRAVITY, PAIRS, REL_ORI
+from gipgraph.net.output import NetOutput
 
 SENSOR_SWAP = np.array([1, 0, 3, 2, 4, 5])  # lwrist <-> rwrist, lknee <-> rknee
 _M = np.array([-1.0, 1.0, 1.0])
@@ -45,28 +46,21 @@ def _sensors(v: np.ndarray, sign: np.ndarray) -> np.ndarray:
     return (v.reshape(lead + (6, 3))[..., SENSOR_SWAP, :] * sign).reshape(lead + (18,))
 
 
-def mirror_outputs(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Network outputs of a mirrored input -> outputs for the original person (an involution)."""
-    ones = np.ones(3)
-    res = {}
-    for key, v in out.items():
-        if key in ("off", "off_j", "off_g"):
-            res[key] = _sensors(v, _M)
-        elif key == "off_logvar":
-            res[key] = _sensors(v, ones)
-        elif key == "vel":
-            res[key] = v * _M
-        elif key == "rot":
-            r = v.reshape(v.shape[:-1] + (23, 6))[..., _JOINT_SWAP, :]
-            res[key] = (r * np.concatenate([-_M, _M])).reshape(v.shape)
-        elif key == "contact":
-            res[key] = v[..., ::-1]
-        else:  # vel_logvar: a variance per axis, unchanged by a sign
-            res[key] = v
-    return res
+def _rotations(v: np.ndarray) -> np.ndarray:
+    r = v.reshape(v.shape[:-1] + (23, 6))[..., _JOINT_SWAP, :]
+    return (r * np.concatenate([-_M, _M])).reshape(v.shape)
 
 
-def predict_mirrored(model, x: np.ndarray, window: int | None = None) -> dict[str, np.ndarray]:
+def mirror_outputs(out: NetOutput) -> NetOutput:
+    """Network outputs of a mirrored input -> outputs for the original person (an involution).
+    The velocity's log-variance, a variance per axis, is unchanged by a sign."""
+    offsets = lambda v: None if v is None else _sensors(v, _M)  # noqa: E731
+    return NetOutput(off=offsets(out.off), off_logvar=_sensors(out.off_logvar, np.ones(3)), rot=_rotations(out.rot),
+                     vel=out.vel * _M, vel_logvar=out.vel_logvar, contact=out.contact[..., ::-1],
+                     off_j=offsets(out.off_j), off_g=offsets(out.off_g))
+
+
+def predict_mirrored(model, x: np.ndarray, window: int | None = None) -> NetOutput:
     """`infer.predict` on x and on its mirror image in one batch: the mean of the two answers,
     log-variances of (mean variance + (half the difference)^2) for offsets and velocity."""
     from gipgraph.net.infer import predict
@@ -75,12 +69,11 @@ def predict_mirrored(model, x: np.ndarray, window: int | None = None) -> dict[st
     return mirror_average(both, len(x))
 
 
-def mirror_average(both: dict[str, np.ndarray], p: int) -> dict[str, np.ndarray]:
+def mirror_average(both: NetOutput, p: int) -> NetOutput:
     """Outputs of p inputs followed by their p mirror images (first axis) -> the average."""
-    a = {k: v[:p] for k, v in both.items()}
-    b = mirror_outputs({k: v[p:] for k, v in both.items()})
-    out = {k: 0.5 * (a[k] + b[k]) for k in a}
-    for key in ("off", "vel"):
-        var = 0.5 * (np.exp(a[f"{key}_logvar"]) + np.exp(b[f"{key}_logvar"])) + 0.25 * (a[key] - b[key]) ** 2
-        out[f"{key}_logvar"] = np.log(var)
+    a, b = both.map(lambda v: v[:p]), mirror_outputs(both.map(lambda v: v[p:]))
+    out = NetOutput.combine(lambda x, y: 0.5 * (x + y), a, b)
+    spread = lambda mu_a, mu_b, lv_a, lv_b: np.log(0.5 * (np.exp(lv_a) + np.exp(lv_b)) + 0.25 * (mu_a - mu_b) ** 2)  # noqa: E731
+    out.off_logvar = spread(a.off, b.off, a.off_logvar, b.off_logvar)
+    out.vel_logvar = spread(a.vel, b.vel, a.vel_logvar, b.vel_logvar)
     return out

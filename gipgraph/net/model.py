@@ -1,7 +1,8 @@
 """GIP's individual pose estimator: SSM-J and a GCN fused, then SSM-R, SSM-V and SSM-C.
 
-Shapes: x (B, L, 96) features (gipgraph.net.features). Outputs (B, L, .): offsets (18) and their
-log-variance (18), rotations 6D (138), root velocity (3) and its log-variance (3), contact logits (2).
+Shapes: x (B, L, 96) features (gipgraph.net.features). Outputs, a `NetOutput` (net/output.py) of
+(B, L, .): offsets (18) and their log-variance (18), rotations 6D (138), root velocity (3) and its
+log-variance (3), contact logits (2).
 The log-variances are trained by Gaussian negative log-likelihood; they become the graph's
 per-frame prior sigmas.
 """
@@ -14,7 +15,9 @@ import torch
 from torch import nn
 
 from gipgraph.net.features import ACC, DIST, DIST_MASK, N_CONTACT, N_IN, N_OFF, N_ROT, N_VEL, PAIRS, REL_ORI
-from gipgraph.net.s4d import LSTMNet, S4Net
+from gipgraph.net.lstm import LSTMNet
+from gipgraph.net.output import NetOutput
+from gipgraph.net.s4d import S4Net
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,7 @@ class PoseEstimator(nn.Module):
         self.ssm_v = make(d, 2 * N_VEL, h=cfg.hidden, **kw)
         self.ssm_c = make(d, N_CONTACT, h=cfg.hidden_contact, **kw)
 
-    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, x: torch.Tensor) -> NetOutput:
         j, g = self.ssm_j(x), self.gcn(x)  # (B, L, 36) each
         off, off_logvar, z = self._fused(x, j, g)
         return self._outputs(j, g, off, off_logvar, self.ssm_r(z), self.ssm_v(z), self.ssm_c(z))
@@ -81,9 +84,9 @@ class PoseEstimator(nn.Module):
         return off, off_logvar, torch.cat([x, off], dim=-1)
 
     @staticmethod
-    def _outputs(j, g, off, off_logvar, rot, v, contact) -> dict[str, torch.Tensor]:
-        return {"off": off, "off_logvar": off_logvar, "off_j": j[..., :N_OFF], "off_g": g[..., :N_OFF],
-                "rot": rot, "vel": v[..., :N_VEL], "vel_logvar": v[..., N_VEL:].clamp(-12, 4), "contact": contact}
+    def _outputs(j, g, off, off_logvar, rot, v, contact) -> NetOutput:
+        return NetOutput(off=off, off_logvar=off_logvar, rot=rot, vel=v[..., :N_VEL], vel_logvar=v[..., N_VEL:].clamp(-12, 4),
+                         contact=contact, off_j=j[..., :N_OFF], off_g=g[..., :N_OFF])
 
     def clear_cache(self) -> None:
         """Forget the S4 kernels kept in eval mode (a timing that should include computing them)."""
@@ -98,7 +101,7 @@ class PoseEstimator(nn.Module):
             raise ValueError(f"streaming needs the S4 backbone, this checkpoint's is {self.cfg.backbone!r}")
         return {name: getattr(self, name).initial_state(batch) for name in SSM_MODULES}
 
-    def step_block(self, x: torch.Tensor, states: dict) -> tuple[dict[str, torch.Tensor], dict]:
+    def step_block(self, x: torch.Tensor, states: dict) -> tuple[NetOutput, dict]:
         """L frames: x (B, L, 96) -> the outputs (B, L, .) that `forward` gives at those frames
         of a sequence whose earlier frames made `states`, and the states after them."""
         new = {}
@@ -137,20 +140,20 @@ def displacement_loss(vel: torch.Tensor, target: torch.Tensor, root_rot: torch.T
     return total
 
 
-def loss_terms(out: dict[str, torch.Tensor], tgt: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """The training losses; their sum is optimised. Targets without `root_rot` (older data)
-    skip the displacement term."""
+def loss_terms(out: NetOutput, tgt: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The training losses; their sum is optimised. Targets (features.targets) without
+    `root_rot` (older data) skip the displacement term."""
     mse = nn.functional.mse_loss
     terms = {
-        "off_nll": gaussian_nll(out["off"], out["off_logvar"], tgt["off"]),
-        "off_mse": mse(out["off_j"], tgt["off"]) + mse(out["off_g"], tgt["off"]),
-        "rot": mse(out["rot"], tgt["rot"]) * 10.0,
-        "vel_nll": gaussian_nll(out["vel"], out["vel_logvar"], tgt["vel"]),
-        "contact": nn.functional.binary_cross_entropy_with_logits(out["contact"], tgt["contact"]),
+        "off_nll": gaussian_nll(out.off, out.off_logvar, tgt["off"]),
+        "off_mse": mse(out.off_j, tgt["off"]) + mse(out.off_g, tgt["off"]),
+        "rot": mse(out.rot, tgt["rot"]) * 10.0,
+        "vel_nll": gaussian_nll(out.vel, out.vel_logvar, tgt["vel"]),
+        "contact": nn.functional.binary_cross_entropy_with_logits(out.contact, tgt["contact"]),
     }
     if "root_rot" in tgt:
-        terms["vel_mse"] = mse(out["vel"], tgt["vel"])
-        terms["disp"] = displacement_loss(out["vel"], tgt["vel"], tgt["root_rot"]) * 10.0
+        terms["vel_mse"] = mse(out.vel, tgt["vel"])
+        terms["disp"] = displacement_loss(out.vel, tgt["vel"], tgt["root_rot"]) * 10.0
     return terms
 
 

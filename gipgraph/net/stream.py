@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gipgraph.net.output import NetOutput
+
 
 class StreamingEstimator:
     """The S4 estimator over P streams (people) advancing together; with `mirror`, each also as
@@ -27,7 +29,7 @@ class StreamingEstimator:
         self.states = model.initial_state(2 * self.rows)  # lane 0's rows, then lane 1's
         self.count = 0  # frames so far
 
-    def step(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def step(self, x: np.ndarray) -> NetOutput:
         """x (P, L, 96): every stream's next L frames -> the network outputs (P, L, .) there."""
         out, n = [], x.shape[1]
         i = 0
@@ -36,9 +38,9 @@ class StreamingEstimator:
             j = min(n, i + to_restart)
             out.append(self._segment(x[:, i:j]))
             i = j
-        return {k: np.concatenate([o[k] for o in out], axis=1) for k in out[0]}
+        return NetOutput.combine(lambda *vs: np.concatenate(vs, axis=1), *out)
 
-    def _segment(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def _segment(self, x: np.ndarray) -> NetOutput:
         import torch
 
         from gipgraph.net.mirror import mirror_average, mirror_inputs
@@ -54,5 +56,5 @@ class StreamingEstimator:
             out, self.states = self.model.step_block(both, self.states)
         writer = max((self.count - self.warm) // self.stride, 0) % 2  # the lane whose window writes these
         self.count += x.shape[1]
-        picked = {k: v[writer * self.rows:(writer + 1) * self.rows].numpy().astype(np.float64) for k, v in out.items()}
+        picked = out.map(lambda v: v[writer * self.rows:(writer + 1) * self.rows].numpy().astype(np.float64))
         return mirror_average(picked, self.people) if self.mirror else picked

@@ -77,8 +77,8 @@ def sigma_scales(model, seqs, window: int | None, mirror: bool = False) -> dict[
     sums = {"off": [0.0, 0], "vel": [0.0, 0]}
     for s in seqs:
         out = estimate(model, s.x[None], window, mirror)
-        for k in sums:
-            z2 = (out[k][0] - s.y[k]) ** 2 / np.exp(out[f"{k}_logvar"][0])
+        for k, mu, logvar in (("off", out.off, out.off_logvar), ("vel", out.vel, out.vel_logvar)):
+            z2 = (mu[0] - s.y[k]) ** 2 / np.exp(logvar[0])
             sums[k][0] += float(z2.sum())
             sums[k][1] += z2.size
     model.train()

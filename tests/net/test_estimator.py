@@ -53,7 +53,7 @@ def test_estimator_shapes_and_a_training_step_lowers_the_loss(backbone):
     y = {"off": torch.randn(4, 50, 18) * 0.3, "rot": torch.randn(4, 50, 138), "vel": torch.randn(4, 50, 3),
          "contact": (torch.rand(4, 50, 2) > 0.5).float()}
     out = model(x)
-    assert out["off"].shape == (4, 50, 18) and out["rot"].shape == (4, 50, 138) and out["contact"].shape == (4, 50, 2)
+    assert out.off.shape == (4, 50, 18) and out.rot.shape == (4, 50, 138) and out.contact.shape == (4, 50, 2)
     opt = torch.optim.Adam(model.parameters(), 1e-2)
     with torch.no_grad():
         first = float(sum(loss_terms(model(x), y).values()).detach())
@@ -81,10 +81,10 @@ def test_windowed_inference_gives_each_frame_the_context_of_its_window():
     x[..., 81:] = 1.0
     whole, windowed = predict(model, x), predict(model, x, window=20)
     # Window 0 covers frames 0-19 from the start: the same as one pass (causal model).
-    np.testing.assert_allclose(windowed["vel"][:, :20], whole["vel"][:, :20], atol=1e-5)
+    np.testing.assert_allclose(windowed.vel[:, :20], whole.vel[:, :20], atol=1e-5)
     # Frames 40-49 come from the window reading frames 30-49, warmed up on 30-39 only.
     alone = predict(model, x[:, 30:50])
-    np.testing.assert_allclose(windowed["vel"][:, 40:50], alone["vel"][:, 10:20], atol=1e-5)
+    np.testing.assert_allclose(windowed.vel[:, 40:50], alone.vel[:, 10:20], atol=1e-5)
     # The last window (frames 40-52, padded) writes the final frames.
-    np.testing.assert_allclose(windowed["off"][:, 50:], predict(model, x[:, 40:])["off"][:, 10:], atol=1e-5)
-    assert not np.allclose(windowed["vel"][:, 40:], whole["vel"][:, 40:], atol=1e-4)
+    np.testing.assert_allclose(windowed.off[:, 50:], predict(model, x[:, 40:]).off[:, 10:], atol=1e-5)
+    assert not np.allclose(windowed.vel[:, 40:], whole.vel[:, 40:], atol=1e-4)

@@ -9,6 +9,7 @@ def test_streaming_gives_the_windowed_pass(mirror):
     (and its mirror average), over 3.25 windows of a small random network, two people."""
     from gipgraph.net.infer import estimate
     from gipgraph.net.model import NetConfig, PoseEstimator
+    from gipgraph.net.output import NetOutput
     from gipgraph.net.stream import StreamingEstimator
 
     torch.manual_seed(0)
@@ -20,9 +21,8 @@ def test_streaming_gives_the_windowed_pass(mirror):
     stream = StreamingEstimator(model, 2, window, mirror)
     cuts = [0, 1, 2, 9, 20, 33, 37, 60, 61, 100, 130]  # blocks of every size, across restarts
     got = [stream.step(x[:, a:b]) for a, b in zip(cuts[:-1], cuts[1:])]
-    got = {key: np.concatenate([g[key] for g in got], axis=1) for key in got[0]}
+    got = NetOutput.combine(lambda *vs: np.concatenate(vs, axis=1), *got)
     want = estimate(model, x, window, mirror)
-    for key in want:
-        np.testing.assert_allclose(got[key], want[key], atol=1e-4, rtol=1e-3)
+    NetOutput.combine(lambda a, b: np.testing.assert_allclose(a, b, atol=1e-4, rtol=1e-3), got, want)
     whole = estimate(model, x, None, mirror)  # one pass differs after the first window: the lanes restart
-    assert np.abs(got["vel"][:, window:] - whole["vel"][:, window:]).max() > 1e-3
+    assert np.abs(got.vel[:, window:] - whole.vel[:, window:]).max() > 1e-3
