@@ -3,9 +3,11 @@ others' rel_rmse with and without the fault, and when the returning person is ba
 15 cm against the first person (the online issue's targets). Oracle prior, gipdb noise.
 
     python scripts/dark_person.py 20001 20002 20003 20004 20005
+    python scripts/dark_person.py --network 20001 20002 ...   # network prior: isam2 offline and --live
 
 The same sessions as `gipgraph simulate --scene 4 --duration 30 --seed S [--fault dark:p3:10:20]`,
-solved as `gipgraph solve --prior oracle [--method isam2]`.
+solved as `gipgraph solve --prior oracle [--method isam2]` (with --network: `gipgraph solve
+--method isam2 [--live]`).
 """
 
 import copy
@@ -36,22 +38,27 @@ def back_after_s(result, session) -> float:
     return float(me.t[bad[-1]] - T1) if len(bad) else 0.0
 
 
-def main(seeds: list[int]) -> None:
+RUNS = {"oracle": [("graph", "oracle", Method.GRAPH, False), ("isam2", "oracle", Method.ISAM2, False)],
+        "network": [("isam2", "network", Method.ISAM2, False), ("live", "network", Method.ISAM2, True)]}
+
+
+def main(seeds: list[int], prior: str = "oracle") -> None:
     body, cfg = load_body_model(), load_solver_config()
     print("seed  method  others full cm  others dark cm  back under 15 cm after s")
     rows: dict[str, list] = {}
     for seed in seeds:
         full, _ = simulate_session(generate_scene(4, 30.0, seed, body=body), load_noise("gipdb"), seed, body=body)
         dark = apply_faults(copy.deepcopy(full), [parse_fault(f"dark:{DARK}:{T0:g}:{T1:g}")])
-        for method in (Method.GRAPH, Method.ISAM2):
+        for name, kind, method, live in RUNS[prior]:
             others, result = [], None
             for session in (full, dark):
-                result = solve_session(session, prior="oracle", method=method, config=cfg, covariance=False, body=body)
+                result = solve_session(session, prior=kind, method=method, config=cfg, covariance=False, body=body,
+                                       live=live)
                 people = evaluate_result(result, session, body, with_pose=False)["people"]
                 others.append(np.mean([people[i]["rel_rmse_cm"] for i in ("p2", "p4")]))
             back = back_after_s(result, dark)
-            rows.setdefault(method.value, []).append((others[0], others[1], back))
-            print(f"{seed}  {method.value:6}  {others[0]:14.2f}  {others[1]:14.2f}  {back:8.2f}", flush=True)
+            rows.setdefault(name, []).append((others[0], others[1], back))
+            print(f"{seed}  {name:6}  {others[0]:14.2f}  {others[1]:14.2f}  {back:8.2f}", flush=True)
     for method, r in rows.items():
         a = np.array(r)
         print(f"mean +- std over {len(a)} seeds, {method}: others {a[:, 0].mean():.2f} +- {a[:, 0].std():.2f} -> "
@@ -60,4 +67,5 @@ def main(seeds: list[int]) -> None:
 
 
 if __name__ == "__main__":
-    main([int(s) for s in sys.argv[1:]])
+    args = sys.argv[1:]
+    main([int(s) for s in args if s != "--network"], "network" if "--network" in args else "oracle")

@@ -126,6 +126,15 @@ class SolverConfig:
     # looks for such variables every relinearize_skip updates (default 10)
     isam2_relinearize_threshold: float = 0.1
     isam2_relinearize_skip: int = 10
+    # online: a person whose newest frame is this many seconds behind the newest of anybody's is
+    # dark (no IMU frames: a sensor or an app dropped out): keyframes go on without them (their
+    # steps blind, as across a gap) instead of waiting until they are back. 0: always wait.
+    online_dark_s: float = 1.0
+    # online: a person back from a gap is placed again from their ranges: keyframes wait this
+    # many seconds of the person's return for the ranges, then an offset search (as at the start)
+    # puts the person where those ranges say, where that explains them better than the tracker's
+    # own guess (the position before the gap plus the prior's motion). 0: no search.
+    online_replace_s: float = 1.0
     # online: keyframes older than this many seconds leave the graph (gtsam's
     # IncrementalFixedLagSmoother marginalises them, half a lag at a time), keeping their last
     # estimate and covariance as data, so an update costs the same at any session length; 0 keeps
@@ -142,6 +151,8 @@ class SolverConfig:
             raise ValueError("keyframe_hz must be > 0")
         if self.isam2_relinearize_threshold <= 0 or self.isam2_relinearize_skip < 1:
             raise ValueError("isam2_relinearize_threshold must be > 0 and isam2_relinearize_skip >= 1")
+        if self.online_dark_s < 0 or self.online_replace_s < 0:
+            raise ValueError("online_dark_s and online_replace_s must be >= 0")
         if self.online_lag_s < 0 or 0 < self.online_lag_s < self.warmup_s:
             raise ValueError("online_lag_s must be 0 (every keyframe stays in the graph) or at least warmup_s")
         if self.gap_s <= 0 or self.gap_speed <= 0:

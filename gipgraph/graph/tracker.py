@@ -9,6 +9,12 @@ one `ISAM2.update`, its roots start at the previous estimate plus the prior's mo
 keyframes the answer is the latest keyframe's estimate plus the prior's motion since, so every
 call returns a position at once.
 
+People come and go: a person whose frames stop (`online_dark_s` behind the newest) does not hold
+the others' keyframes back; their steps are blind (no motion prior across the gap, as in the
+batch). When they come back, keyframes wait `online_replace_s` for their ranges, then the offset
+search places them again (`_replace`) where it explains those ranges better than where the
+tracker expected them.
+
 Input per person and frame is a `PriorFrame`, what the per-person estimator emits; the S4
 network is causal (windowed inference included), so priors computed live equal those computed
 over a whole recording, which is what `gipgraph solve --method isam2` feeds.
@@ -84,6 +90,11 @@ class _Rows:
     def add(self, r: Ranges) -> None:
         if len(r):
             self.parts.append(r)
+
+    def peek(self, lo: float, hi: float) -> Ranges:
+        """Rows with lo <= time < hi, left in the buffer."""
+        allr = _concat(self.parts)
+        return allr.select((allr.t >= lo) & (allr.t < hi))
 
     def take_before(self, t: float) -> Ranges:
         """Rows with time < t (removed from the buffer)."""
@@ -200,15 +211,16 @@ class GroupTracker:
             self._ranges_given.extend(**{name: getattr(given, name) for name in RANGE_FIELDS})
         self.rows.add(given)
         if all(s.n for s in self.streams):
-            now = min(s.frames.last("t") for s in self.streams)
             if self.isam is None:
+                now = min(s.frames.last("t") for s in self.streams)
                 if now - self._t0() >= max(self.cfg.warmup_s, self._retry_at):
                     try:
                         self._initialise(now)
                     except UnplacedPersonError:  # somebody has no ranges to anyone yet: keep buffering, retry in 1 s
                         self._retry_at = now - self._t0() + 1.0
             else:
-                while self._time(self.kf_count) + self._half() <= now:
+                now = self._now()
+                while self._time(self.kf_count) + self._half() <= now and not self._waiting(now):
                     self._add_keyframe()
         out = self.current()
         self.update_ms.append(1000.0 * (time.perf_counter() - start))
@@ -230,11 +242,11 @@ class GroupTracker:
         if self.isam is None:
             return [np.full((s.n, 3), np.nan) for s in self.streams]
         self._refresh()
-        out = []
+        out, kf_t = [], self._time(np.arange(self.kf_count))
         for p, s in enumerate(self.streams):
             prior, frames = s.prior(), self.kf_frames[p, :self.kf_count]
             corr = self.roots[p, : len(frames)] - prior.trans[frames]
-            out.append(prior.trans + np.stack([np.interp(prior.t, prior.t[frames], corr[:, i]) for i in range(3)], axis=1))
+            out.append(prior.trans + np.stack([np.interp(prior.t, kf_t, corr[:, i]) for i in range(3)], axis=1))
         return out
 
     def finish(self) -> list[np.ndarray]:
@@ -242,7 +254,7 @@ class GroupTracker:
         if self.isam is None and all(s.n > 1 for s in self.streams):
             self._initialise(min(s.frames.last("t") for s in self.streams) + self._half())
         elif self.isam is not None:
-            end = min(s.frames.last("t") for s in self.streams)
+            end = self._now()
             while self._time(self.kf_count) <= end + 1e-9:
                 self._add_keyframe()
         return self.estimate()
@@ -319,6 +331,34 @@ class GroupTracker:
 
     def _time(self, k):  # keyframe index (or array of them) -> time
         return self._t0() + k / self.cfg.keyframe_hz
+
+    def _now(self) -> float:
+        """The time up to which everybody's frames are in: the oldest newest frame of the people
+        who are not dark (`online_dark_s` behind the newest of all)."""
+        newest = np.array([s.frames.last("t") for s in self.streams])
+        dark = self.cfg.online_dark_s
+        return float(newest[newest >= newest.max() - dark].min()) if dark > 0 else float(newest.min())
+
+    def _back_at(self, p: int, k: int) -> float | None:
+        """When person p came back from a gap in their frames, if keyframe k is their first
+        after it (the step from keyframe k-1 crosses the gap); else None."""
+        t = self.streams[p].field("t")
+        f0 = self.kf_frames[p, k - 1]
+        f1 = self.streams[p].nearest(self._time(k))
+        if f1 <= f0:
+            return None
+        steps = np.diff(t[f0:f1 + 1])
+        gap = int(np.argmax(steps))
+        return float(t[f0 + gap + 1]) if steps[gap] > self.cfg.gap_s else None
+
+    def _waiting(self, now: float) -> bool:
+        """Whether the next keyframe waits: somebody back from a gap at it has not yet been back
+        `online_replace_s`, so their ranges cannot place them yet."""
+        if self.cfg.online_replace_s <= 0:
+            return False
+        k = self.kf_count
+        back = [b for p in range(len(self.ids)) if (b := self._back_at(p, k)) is not None]
+        return bool(back) and now < max(back) + self.cfg.online_replace_s
 
     def _keyframes(self) -> Keyframes:
         return Keyframes(self._time(np.arange(self.kf_count)), list(self.kf_frames[:, :self.kf_count]))
@@ -401,11 +441,15 @@ class GroupTracker:
         self._grow(k + 1)
         self.kf_count += 1
         priors = [s.prior() for s in self.streams]
+        back = [self._back_at(p, k) if self.cfg.online_replace_s > 0 else None for p in range(len(self.ids))]
         for p, s in enumerate(self.streams):
             self.kf_frames[p, k] = s.nearest(self._time(k))
             f0, f1 = self.kf_frames[p, k - 1], self.kf_frames[p, k]
             self.roots[p, k] = self.roots[p, k - 1] + priors[p].trans[f1] - priors[p].trans[f0]
-            self.sensors[p, k] = self.roots[p, k] + priors[p].sensor_offsets[f1]
+        for p in [p for p, b in enumerate(back) if b is not None]:
+            self.roots[p, k] = self._replace(p, k, priors, back[p], back)
+        for p in range(len(self.ids)):
+            self.sensors[p, k] = self.roots[p, k] + priors[p].sensor_offsets[self.kf_frames[p, k]]
         rows = self.rows.take_before(self._time(k) + self._half())
         graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
                                                self.anchors, self.cfg)
@@ -416,6 +460,39 @@ class GroupTracker:
         self.rows_used += used
         for p in range(len(self.ids)):
             self.roots[p, k] = self.isam.point(keys.root(p, k))
+
+    def _replace(self, p: int, k: int, priors: list[PersonPrior], since: float, back: list) -> np.ndarray:
+        """Person p's root at keyframe k, their first after a gap: where the offset search over
+        their ranges of the `online_replace_s` since `since` to the people placed (not coming
+        back themselves) and to anchors puts it, where that explains those ranges better than the
+        tracker's own guess (roots[p, k]) refined on them; that refined guess otherwise."""
+        from gipgraph.graph.offsets import _refine, _score, search_offset
+        from gipgraph.graph.ranges import ANCHOR, prior_points
+
+        r = self.rows.peek(since, since + self.cfg.online_replace_s)
+        mine = (r.pa == p) | (r.pb == p)
+        r = r.select(mine & ~((r.pa == p) & (r.pb == p)))  # to other people and anchors
+        partner = np.where(r.pa == p, r.pb, r.pa)
+        own_j, other_j = np.where(r.pa == p, r.ja, r.jb), np.where(r.pa == p, r.jb, r.ja)
+        usable = np.array([q == ANCHOR or back[q] is None for q in partner], dtype=bool)
+        r, partner, own_j, other_j = r.select(usable), partner[usable], own_j[usable], other_j[usable]
+        guess = self.roots[p, k]
+        if len(r) < 8:
+            return guess
+        f = self.kf_frames[p, k]
+        own = prior_points(priors[p], r.t, own_j) - priors[p].trans[f]  # sensors relative to the root at keyframe k
+        other = np.empty((len(r), 3))
+        for q in np.unique(partner):
+            m = partner == q
+            if q == ANCHOR:
+                other[m] = self.anchors[other_j[m]]
+            else:  # q as the tracker has it now: its latest keyframe plus its prior's motion since
+                fq = self.kf_frames[q, k - 1]
+                other[m] = self.roots[q, k - 1] - priors[q].trans[fq] + prior_points(priors[q], r.t[m], other_j[m])
+        found = search_offset(own, other, r.d, self.cfg.offsets)
+        local = _refine(guess[None], own, other, r.d, self.cfg.offsets.huber_m)[0]
+        scores = _score(np.stack([found, local]), own, other, r.d, self.cfg.offsets.huber_m)
+        return found if scores[0] <= scores[1] else local
 
     def _refresh(self, values: gtsam.Values | None = None) -> None:
         """Copy the current solution of every keyframe root still in the graph into the arrays."""

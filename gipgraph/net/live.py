@@ -24,7 +24,7 @@ import numpy as np
 from gipgraph.constants import WORKING_FPS
 from gipgraph.geometry import clock_rate, runs_at
 from gipgraph.inertial import PELVIS, LiveInertial
-from gipgraph.net.features import DIST, dense_distances, inputs
+from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
@@ -62,18 +62,23 @@ class _Person:
         self.emitted = 0
         self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
         self.last: tuple[np.ndarray, NetOutput] | None = None  # the last emitted frame's orientations and outputs
+        self.dark = False  # left out of the last step: no frames while the others had theirs
 
 
 class LivePriors:
-    """Per-person S4 estimator run as the data arrive, for any number of people."""
+    """Per-person S4 estimator run as the data arrive, for any number of people. A person whose
+    newest frame is `dark_s` behind the newest of anybody's is dark (a sensor or an app dropped
+    out): the others go on without them, and when they are back their network state starts
+    again from zero and their integrated trans holds where it was (the tracker's steps across
+    the gap are blind)."""
 
-    def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10) -> None:
+    def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
         if not 0 < hop <= self.window // 2:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
-        self.hop, self.body = hop, body
+        self.hop, self.body, self.dark_s = hop, body, dark_s
         self.people = [_Person(i) for i in ids]
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
@@ -94,8 +99,8 @@ class LivePriors:
         if ranges is not None and len(ranges):
             _add_rows(p, np.asarray(ranges, dtype=np.float64).reshape(-1, 4))
         keep = 2 * self.window  # frames long emitted are dropped
-        if len(p.t) > keep:
-            drop = len(p.t) - keep
+        if len(p.t) > keep and p.emitted > 0:
+            drop = min(len(p.t) - keep, p.emitted)
             p.t, p.ori, p.acc, p.pos = p.t[drop:], p.ori[drop:], p.acc[drop:], p.pos[drop:]
             p.emitted -= drop
 
@@ -103,18 +108,28 @@ class LivePriors:
         """Priors of every frame that can be emitted now, one list per person (empty lists until
         everybody has `hop` new frames)."""
         out: list[list[PriorFrame]] = [[] for _ in self.people]
-        while all(len(p.t) - p.emitted >= self.hop for p in self.people):
-            for k, frames in enumerate(self._step(self.hop)):
+        while True:
+            live = self._live()
+            if not any(live) or any(on and len(p.t) - p.emitted < self.hop for p, on in zip(self.people, live)):
+                return out
+            for k, frames in enumerate(self._step(self.hop, live)):
                 out[k] += frames
-        return out
 
     def flush(self) -> list[list[PriorFrame]]:
         """At the end of a recording: `ready()`, then the last frames that did not fill a hop."""
         out = self.ready()
-        if all(len(p.t) > p.emitted for p in self.people):
-            for k, frames in enumerate(self._step(min(len(p.t) - p.emitted for p in self.people))):
+        left = [len(p.t) > p.emitted for p in self.people]
+        if any(left):
+            hop = min(len(p.t) - p.emitted for p, on in zip(self.people, left) if on)
+            for k, frames in enumerate(self._step(hop, left)):
                 out[k] += frames
         return out
+
+    def _live(self) -> list[bool]:
+        """Who is stepped next: everybody but the dark (no frames yet, or `dark_s` behind)."""
+        newest = [p.t[-1] if p.t else -np.inf for p in self.people]
+        top = max(newest)
+        return [t > -np.inf and t >= top - self.dark_s for t in newest]
 
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(p.t[lo:hi])
@@ -131,12 +146,23 @@ class LivePriors:
             x[:, DIST] *= window_scale / float(np.median(seen[-_RANGE_MEMORY:, 3]))
         return x, ori
 
-    def _step(self, hop: int) -> list[list[PriorFrame]]:
-        """Step the network through each person's next `hop` frames and emit their priors."""
-        feats = [self._features(p, p.emitted, p.emitted + hop) for p in self.people]
-        out = self.stream.step(np.stack([x for x, _ in feats]))  # (P, hop, .)
+    def _step(self, hop: int, live: list[bool]) -> list[list[PriorFrame]]:
+        """Step the network through the next `hop` frames of each person who is `live` and emit
+        their priors (the others' rows get zeros, and nothing is emitted for them)."""
+        feats = [self._features(p, p.emitted, p.emitted + hop) if on else None for p, on in zip(self.people, live)]
+        for k, (p, on) in enumerate(zip(self.people, live)):
+            if on and p.dark:  # back: start afresh
+                self.stream.reset(k)
+                p.last = None
+            p.dark = not on
+        blank = np.zeros((hop, N_IN), dtype=np.float32)
+        out = self.stream.step(np.stack([blank if f is None else f[0] for f in feats]))  # (P, hop, .)
         emitted = []
-        for k, (p, (x, ori)) in enumerate(zip(self.people, feats)):
+        for k, (p, f) in enumerate(zip(self.people, feats)):
+            if f is None:
+                emitted.append([])
+                continue
+            x, ori = f
             hi = p.emitted + hop
             raw = out.map(lambda v, k=k: v[k])
             if p.last is not None:  # the frame before the new ones: the base of the integration

@@ -29,6 +29,15 @@ class StreamingEstimator:
         self.states = model.initial_state(2 * self.rows)  # lane 0's rows, then lane 1's
         self.count = 0  # frames so far
 
+    def reset(self, k: int) -> None:
+        """Stream k starts again from a zero state in both lanes (a person back after a gap:
+        what the lanes carried from before it is not their motion now)."""
+        rows = [k, k + self.people] if self.mirror else [k]
+        rows = rows + [r + self.rows for r in rows]  # both lanes
+        for layers in self.states.values():
+            for s in layers:
+                s[rows] = 0
+
     def step(self, x: np.ndarray) -> NetOutput:
         """x (P, L, 96): every stream's next L frames -> the network outputs (P, L, .) there."""
         out, n = [], x.shape[1]

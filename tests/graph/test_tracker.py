@@ -156,3 +156,53 @@ def test_anchors_stay_in_a_fixed_lag_graph(gipdb_session, body):
                                config=load_solver_config(overrides=[f"online_lag_s={lag}"]))
         rmse[lag] = evaluate_result(result, session, body, with_pose=False)["mean"]["rmse_cm"]
     assert rmse["5"] < 1.1 * rmse["0"] and rmse["5"] < 15.0
+
+
+def test_keyframes_go_on_without_a_dark_person_who_is_searched_for_on_return(gipdb_session, body, monkeypatch):
+    """Person 2 sends nothing 6-9 s and their prior integrates 5 m of nonsense across the gap:
+    keyframes go on without them (the other is not left to dead reckoning), then wait
+    online_replace_s after their return, and the offset search puts them back where the ranges
+    say, once, at their first keyframe after the gap."""
+    import copy
+    import dataclasses
+
+    from gipgraph.synth.faults import apply_faults, parse_fault
+
+    session = apply_faults(copy.deepcopy(gipdb_session[0]), [parse_fault("dark:1:6:9")])
+    priors = make_priors(session, "oracle", 0, body)
+    priors[1] = dataclasses.replace(priors[1], trans=priors[1].trans + np.outer(priors[1].t > 9.0, [5.0, 0.0, 0.0]))
+    ranges = resolve_ranges(session, session.ids).by_time()
+    calls, real = [], GroupTracker._replace
+
+    def spy(self, p, k, pr, since, back):
+        calls.append((p, since, self.roots[p, k].copy()))
+        out = real(self, p, k, pr, since, back)
+        calls[-1] += (out,)
+        return out
+
+    monkeypatch.setattr(GroupTracker, "_replace", spy)
+    tracker = GroupTracker(session.ids, load_solver_config())
+    newest_kf, fed, r0 = {}, [0, 0], 0
+    online = np.full((len(priors[1].t), 3), np.nan)
+    for t in priors[0].t:
+        frames = []
+        for p, pr in enumerate(priors):
+            hi = int(np.searchsorted(pr.t, t, side="right"))
+            frames.append([PriorFrame.of(pr, j) for j in range(fed[p], hi)])
+            fed[p] = hi
+        r1 = int(np.searchsorted(ranges.t, t, side="right"))
+        out = tracker.update(frames, ranges.select(slice(r0, r1)))
+        r0 = r1
+        if fed[1]:
+            online[fed[1] - 1] = out[1] - out[0]
+        newest_kf[round(float(t), 2)] = tracker._time(tracker.kf_count - 1)
+    assert newest_kf[8.5] >= 8.0  # not stalled at 6 s, the dark person's last frame
+    assert newest_kf[9.9] < 9.2 and newest_kf[10.3] >= 10.0  # waited ~1 s after the return at 9 s
+    assert len(calls) == 1
+    p, since, guess, found = calls[0]
+    assert p == 1 and 9.0 < since < 9.05 and np.linalg.norm(found - guess) > 3.0  # the 5 m did not stick
+    truth = [q.truth.trans[np.searchsorted(q.truth.t, pr.t)] for q, pr in zip(session.people, priors)]
+    late = priors[1].t > 10.5
+    j = np.searchsorted(priors[0].t, priors[1].t[late])
+    err = np.linalg.norm(online[late] - (truth[1][late] - truth[0][j]), axis=1)
+    assert np.nanmax(err) < 0.15

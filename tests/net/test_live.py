@@ -84,3 +84,30 @@ def test_network_priors_at_another_imu_rate(gipdb_session, body):
         assert np.abs(off - f.sensor_offsets.reshape(len(f.t), -1)).mean() < 0.002
         moved = lambda p: p.trans[-1] - p.trans[0]
         assert np.linalg.norm(moved(s) - moved(f)) < 0.1
+
+
+def test_live_priors_go_on_without_a_dark_person(gipdb_session, body):
+    """Person 2 sends nothing 4-7 s: person 1's priors keep coming (not held back, none lost);
+    person 2's resume on return, from a fresh network state, their trans holding across the gap."""
+    session, _ = gipdb_session
+    live = LivePriors(session.ids, body, hop=10)
+    clock = session.people[0].t
+    got = [[], []]
+    lag = []  # person 1's newest emitted frame behind the clock, while person 2 is dark
+    for i, t in enumerate(clock):
+        for k, person in enumerate(session.people):
+            if k == 0 or not 4.0 <= t - clock[0] < 7.0:
+                live.push(k, t, person.ori[i], person.acc[i])
+        for k, frames in enumerate(live.ready()):
+            got[k] += frames
+        if 5.0 <= t - clock[0] < 7.0:
+            lag.append(t - got[0][-1].t)
+    for k, frames in enumerate(live.flush()):
+        got[k] += frames
+    assert max(lag) < 0.2  # a hop (0.17 s): the dark person held nobody back
+    assert [f.t for f in got[0]] == list(clock[:len(got[0])]) and len(got[0]) >= len(clock) - 10
+    t2 = np.array([f.t for f in got[1]]) - clock[0]
+    assert not ((t2 >= 4.0) & (t2 < 7.0)).any() and (t2 > 7.0).sum() >= len(clock) - 7 * 60 - 10
+    before, after = np.flatnonzero(t2 < 4.0)[-1], np.flatnonzero(t2 >= 7.0)[0]
+    np.testing.assert_allclose(got[1][after].trans, got[1][before].trans)  # no motion made up across the gap
+    assert np.isfinite([f.sensor_offsets for f in got[1]]).all()
