@@ -124,6 +124,13 @@ def make_keyframes(priors, hz: float) -> Keyframes:
     return Keyframes(t, frames)
 
 
+def to_frames(prior, frames: np.ndarray, kf_t: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """Solved roots at keyframes (times kf_t, nearest prior frames `frames`) -> trans (N, 3) on
+    every prior frame: the prior's motion plus the keyframes' correction, linear in time."""
+    corr = roots - prior.trans[frames]  # (K, 3)
+    return prior.trans + np.stack([np.interp(prior.t, kf_t, corr[:, i]) for i in range(3)], axis=1)
+
+
 def _initial_points(priors, start: list[np.ndarray], kf: Keyframes) -> tuple[np.ndarray, np.ndarray]:
     """Initial roots (P, K, 3) and sensors (P, K, 6, 3) in the shared frame."""
     roots = np.stack([s[f] for s, f in zip(start, kf.frames)])

@@ -15,7 +15,7 @@ from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
 from gipgraph.graph.prior_check import prior_scales
-from gipgraph.graph.problem import Problem, build_problem, motion_terms, reweighted
+from gipgraph.graph.problem import Problem, build_problem, motion_terms, reweighted, to_frames
 from gipgraph.graph.ranges import Ranges
 
 
@@ -37,12 +37,6 @@ class Solution:
         arrays = [k for k, v in self.stats.items() if not isinstance(v, numbers.Real) or isinstance(v, bool)]
         if arrays:
             raise TypeError(f"Solution.stats holds scalars only; {arrays[0]!r} is a {type(self.stats[arrays[0]]).__name__}")
-
-
-def _to_frames(prior, frames: np.ndarray, kf_t: np.ndarray, roots: np.ndarray) -> np.ndarray:
-    """Prior motion between keyframes plus the solved correction, interpolated in time."""
-    corr = roots - prior.trans[frames]  # (K, 3)
-    return prior.trans + np.stack([np.interp(prior.t, kf_t, corr[:, i]) for i in range(3)], axis=1)
 
 
 def _covariances(problem: Problem, result: gtsam.Values, n_people: int) -> list[np.ndarray] | None:
@@ -82,7 +76,7 @@ def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
     """Solved roots at keyframes -> trans (N, 3) on every prior frame."""
     kf = problem.keyframes
     roots = [np.stack([result.atPoint3(keys.root(p, k)) for k in range(len(kf.t))]) for p in range(len(priors))]
-    return [_to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
+    return [to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
 def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:

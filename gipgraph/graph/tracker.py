@@ -33,10 +33,10 @@ import numpy as np
 from gipgraph.factors.noise import HUBER_K
 from gipgraph.geometry import nearest_index
 from gipgraph.graph import keys
-from gipgraph.graph.buffers import Growing
+from gipgraph.buffers import Growing
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import UnplacedPersonError
-from gipgraph.graph.problem import Keyframes, keyframe_factors
+from gipgraph.graph.problem import Keyframes, keyframe_factors, to_frames
 from gipgraph.graph.ranges import RANGE_FIELDS, Ranges
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
@@ -242,12 +242,9 @@ class GroupTracker:
         if self.isam is None:
             return [np.full((s.n, 3), np.nan) for s in self.streams]
         self._refresh()
-        out, kf_t = [], self._time(np.arange(self.kf_count))
-        for p, s in enumerate(self.streams):
-            prior, frames = s.prior(), self.kf_frames[p, :self.kf_count]
-            corr = self.roots[p, : len(frames)] - prior.trans[frames]
-            out.append(prior.trans + np.stack([np.interp(prior.t, kf_t, corr[:, i]) for i in range(3)], axis=1))
-        return out
+        kf_t = self._time(np.arange(self.kf_count))
+        return [to_frames(s.prior(), self.kf_frames[p, :self.kf_count], kf_t, self.roots[p, :self.kf_count])
+                for p, s in enumerate(self.streams)]
 
     def finish(self) -> list[np.ndarray]:
         """Add the keyframes that were waiting for their ranges, then `estimate()`."""

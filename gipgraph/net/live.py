@@ -23,6 +23,7 @@ import numpy as np
 
 from gipgraph.constants import WORKING_FPS
 from gipgraph.geometry import clock_rate, runs_at
+from gipgraph.buffers import Growing
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
@@ -37,18 +38,6 @@ _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalisi
 _ROW_CONTEXT_S = 2.0
 
 
-def _add_rows(p, new: np.ndarray) -> None:
-    """Append range rows to a person's buffer, keeping the newest _RANGE_MEMORY (amortised:
-    the buffer doubles, and is cut back only when it holds twice the memory)."""
-    if p.n_rows + len(new) > len(p.rows):
-        keep = p.rows[max(0, p.n_rows - _RANGE_MEMORY):p.n_rows]
-        grown = np.zeros((max(2 * (len(keep) + len(new)), 1024), 4))
-        grown[:len(keep)] = keep
-        p.rows, p.n_rows = grown, len(keep)
-    p.rows[p.n_rows:p.n_rows + len(new)] = new
-    p.n_rows += len(new)
-
-
 class _Person:
     def __init__(self, pid: str) -> None:
         self.pid = pid
@@ -57,8 +46,8 @@ class _Person:
         self.acc: list[np.ndarray] = []  # (6, 3) world
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
-        self.rows = np.zeros((1024, 4))  # same-person ranges: t, sensor a, sensor b, d; the first n_rows used
-        self.n_rows = 0
+        # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
+        self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.emitted = 0
         self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
         self.last: tuple[np.ndarray, NetOutput] | None = None  # the last emitted frame's orientations and outputs
@@ -97,7 +86,7 @@ class LivePriors:
         p.acc.append(np.asarray(acc, dtype=np.float64))
         p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))
         if ranges is not None and len(ranges):
-            _add_rows(p, np.asarray(ranges, dtype=np.float64).reshape(-1, 4))
+            p.rows.extend(row=np.asarray(ranges, dtype=np.float64).reshape(-1, 4))
         keep = 2 * self.window  # frames long emitted are dropped
         if len(p.t) > keep and p.emitted > 0:
             drop = min(len(p.t) - keep, p.emitted)
@@ -134,7 +123,7 @@ class LivePriors:
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(p.t[lo:hi])
         ori, acc = np.stack(p.ori[lo:hi]), np.stack(p.acc[lo:hi])
-        seen = p.rows[:p.n_rows]
+        seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
         seen = seen[seen[:, 0] <= t[-1]]
         # rows more than _ROW_CONTEXT_S before these frames cannot change their distances
         rows = seen[seen[:, 0] >= t[0] - _ROW_CONTEXT_S]
