@@ -245,6 +245,15 @@ def test_simulate_faults(tmp_path):
     touch = np.isin(s.uwb.a, cols) | np.isin(s.uwb.b, cols)
     assert not (touch & (s.uwb.t >= 2) & (s.uwb.t <= 4)).any() and touch.any()
     assert not ((s.uwb.t >= 5) & (s.uwb.t <= 5.5)).any()
-    for bad in ("dark:9:1:2", "dark:p1:3:1", "sideways:1"):
+    dead = run("--fault", "dead:p1:lwrist:1:3", "-o", str(tmp_path / "d.h5"))
+    assert dead.returncode == 0, dead.stderr
+    d = read_session(tmp_path / "d.h5")
+    lw = d.uwb.sensors.index("p1/lwrist")
+    during = (d.people[0].t >= 1) & (d.people[0].t <= 3)
+    assert (d.people[0].ori[during, 0] == d.people[0].ori[during, 0][0]).all() and (d.people[0].acc[during, 0] == 0).all()
+    assert np.isfinite(d.people[0].acc[during, 1:]).all() and (d.people[0].acc[during, 1:] != 0).any()  # the others live
+    silent = ((d.uwb.a == lw) | (d.uwb.b == lw)) & (d.uwb.t >= 1) & (d.uwb.t <= 3)
+    assert not silent.any() and ((d.uwb.a == lw) | (d.uwb.b == lw)).any()
+    for bad in ("dark:9:1:2", "dark:p1:3:1", "sideways:1", "dead:p1:nose:1:2", "dead:p1:7:1:2"):
         out = run("--fault", bad, "-o", str(tmp_path / "x.h5"))
         assert out.returncode == 2 and "--fault" in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr

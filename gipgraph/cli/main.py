@@ -56,7 +56,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="override one key of the noise model, e.g. uwb.between.sigma=0.2 (repeatable)")
     s.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="dark:PERSON:T0:T1 (no IMU frames and no ranges of that person, index or id, "
-                        "from T0 to T1 s) or uwb:T0:T1 (no ranges at all); repeatable")
+                        "from T0 to T1 s; a T1 past the end: they leave), uwb:T0:T1 (no ranges at all) or "
+                        "dead:PERSON:SENSOR:T0:T1 (that sensor's IMU lies still, its radio is silent); repeatable")
     s.add_argument("--seed", type=int, default=0, help="seed of the scene and of the sensor noise")
     s.add_argument("-o", "--output", required=True, help="session file to write (.h5)")
 
