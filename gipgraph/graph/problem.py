@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from gipgraph.constants import N_SENSORS
 from gipgraph.factors import noise as fnoise
 from gipgraph.factors.floor import floor_anchor, floor_factor, floor_noise
 from gipgraph.factors.priors import contact_prior, displacement_prior, gauge, offset_prior
@@ -92,9 +93,14 @@ class ReducedRanges:
     def sensor_points(self) -> np.ndarray:
         """(M, 3) the distinct (person, keyframe, sensor) variables these rows touch."""
         person = self.pb != ANCHOR
-        ends = np.concatenate([np.stack([self.pa, self.k, self.ja], axis=1),
-                               np.stack([self.pb[person], self.k[person], self.jb[person]], axis=1)])
-        return np.unique(ends, axis=0) if len(ends) else np.zeros((0, 3), dtype=np.int64)
+        p = np.concatenate([self.pa, self.pb[person]]).astype(np.int64)
+        k = np.concatenate([self.k, self.k[person]]).astype(np.int64)
+        j = np.concatenate([self.ja, self.jb[person]]).astype(np.int64)
+        if not len(p):
+            return np.zeros((0, 3), dtype=np.int64)
+        span = int(k.max()) + 1  # one int per (person, keyframe, sensor), in their lexicographic order
+        key = np.unique((p * span + k) * N_SENSORS + j)
+        return np.stack([key // (span * N_SENSORS), key // N_SENSORS % span, key % N_SENSORS], axis=1)
 
 
 @dataclass
