@@ -35,8 +35,15 @@ class RangeNoise:
     outlier_rate: float = 0.0  # fraction of rows lengthened by a gross NLOS error (multipath)
     outlier_min_m: float = 0.3  # that error is uniform in [outlier_min_m, outlier_max_m]
     outlier_max_m: float = 2.0
+    # s, how long one pair's NLOS excess persists: 0 draws it anew for every row (independent
+    # exponentials); > 0 keeps it an exponential of the same mean whose underlying Gaussian is an
+    # AR(1) over the pair's slots with this time constant, so a path blocked by the same body
+    # stays about as long for about that long (as real blockage does)
+    nlos_tau_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.nlos_tau_s < 0:
+            raise ValueError("nlos_tau_s must be >= 0")
         if min(self.sigma, self.nlos_bias_mean, self.nlos_sigma) < 0 or not 0 <= self.dropout < 1:
             raise ValueError("sigmas and biases must be >= 0 and dropout in [0, 1)")
         if not 0 <= self.outlier_rate <= 1 or not 0 <= self.outlier_min_m <= self.outlier_max_m:

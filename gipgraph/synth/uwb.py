@@ -57,13 +57,34 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndar
     return out
 
 
-def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise,
-             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Measured distances and the rows given a gross outlier."""
+def persistent_gaussians(n_pairs: int, n_slots: int, step_s: float, tau_s: float,
+                         rng: np.random.Generator) -> np.ndarray:
+    """(n_pairs, n_slots) standard normals, each row an AR(1) over slots step_s apart with time
+    constant tau_s: z_s = rho z_(s-1) + sqrt(1 - rho^2) e_s, rho = exp(-step_s / tau_s), started
+    from its stationary law."""
+    from scipy.signal import lfilter
+
+    rho = float(np.exp(-step_s / tau_s))
+    e = rng.normal(size=(n_pairs, max(n_slots, 1)))
+    e[:, 0] /= np.sqrt(1.0 - rho**2)  # z_0 ~ N(0, 1)
+    return lfilter([np.sqrt(1.0 - rho**2)], [1.0, -rho], e, axis=1)
+
+
+def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise, rng: np.random.Generator,
+             z: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Measured distances and the rows given a gross outlier. z: per row, the standard normal
+    whose quantile is the NLOS excess (persistent, `nlos_tau_s`); None draws it per row."""
+    from scipy.special import log_ndtr
+
     d = d_true + rng.normal(0.0, noise.sigma, size=d_true.shape)
     k = int(nlos.sum())
     if k:
-        bias = rng.exponential(noise.nlos_bias_mean, size=k) if noise.nlos_bias_mean > 0 else 0.0
+        if noise.nlos_bias_mean <= 0:
+            bias = 0.0
+        elif z is None:
+            bias = rng.exponential(noise.nlos_bias_mean, size=k)
+        else:  # the exponential quantile of Phi(z): -mean log(1 - Phi(z)) = -mean log Phi(-z)
+            bias = -noise.nlos_bias_mean * log_ndtr(-z[nlos])
         d[nlos] += bias + rng.normal(0.0, noise.nlos_sigma, size=k)
     outlier = np.zeros(len(d), dtype=bool)
     if noise.outlier_rate > 0:  # no draws otherwise, so sessions without outliers stay as they were
@@ -88,12 +109,13 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     t = (slots[None, :] + phase[:, None]).ravel()
     t = t + rng.normal(0.0, noise.timing_jitter_s, size=t.shape) if noise.timing_jitter_s > 0 else t
     pair_id = np.repeat(np.arange(len(pairs)), len(slots))
+    slot_id = np.tile(np.arange(len(slots)), len(pairs))
     keep = (t >= 0) & (t <= duration)
-    t, pair_id = t[keep], pair_id[keep]
+    t, pair_id, slot_id = t[keep], pair_id[keep], slot_id[keep]
     a, b = pairs[pair_id, 0], pairs[pair_id, 1]
     same = (a // n_sensors) == (b // n_sensors)
     drop = rng.uniform(size=len(t)) < np.where(same, noise.same.dropout, noise.between.dropout)
-    t, a, b, same = t[~drop], a[~drop], b[~drop], same[~drop]
+    t, a, b, same, pair_id, slot_id = t[~drop], a[~drop], b[~drop], same[~drop], pair_id[~drop], slot_id[~drop]
     pa, pb = interp_rows(points, t * fps, a), interp_rows(points, t * fps, b)
     d_true = np.linalg.norm(pa - pb, axis=1)
     ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
@@ -104,8 +126,12 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
         sl = slice(s, s + 200_000)
         nlos[sl] = blocked(pa[sl], pb[sl], joints[frame[sl]][:, :, ends], radii)
     d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
-    d[same], outlier[same] = _measure(d_true[same], nlos[same], noise.same, rng)
-    d[~same], outlier[~same] = _measure(d_true[~same], nlos[~same], noise.between, rng)
+    for kind, rows in ((noise.same, same), (noise.between, ~same)):
+        z = None
+        if kind.nlos_tau_s > 0:  # no draws otherwise, so sessions without persistence stay as they were
+            z = persistent_gaussians(len(pairs), len(slots), 1.0 / noise.rate_hz, kind.nlos_tau_s, rng)
+            z = z[pair_id[rows], slot_id[rows]]
+        d[rows], outlier[rows] = _measure(d_true[rows], nlos[rows], kind, rng, z)
     keep = d_true <= noise.max_range_m
     order = np.argsort(t[keep], kind="stable")
     sel = lambda x: x[keep][order]

@@ -140,3 +140,41 @@ def test_outlier_rows_are_lengthened_within_bounds(scene, body):
     extra = dirty.d.astype(float) - plain.d.astype(float)
     assert np.all(np.abs(extra[~dirty.outlier]) < 1e-6)
     assert extra[dirty.outlier].min() >= 0.3 - 1e-5 and extra[dirty.outlier].max() <= 2.0 + 1e-5
+
+
+def test_persistent_gaussians_are_a_stationary_ar1(rng):
+    from gipgraph.synth.uwb import persistent_gaussians
+
+    z = persistent_gaussians(400, 400, 0.025, 0.5, rng)  # 40 Hz slots, 0.5 s time constant
+    rho = np.exp(-0.025 / 0.5)
+    assert abs(z.mean()) < 0.05 and abs(z[:, 0].std() - 1) < 0.1 and abs(z[:, -1].std() - 1) < 0.1
+    lag1 = np.mean(z[:, 1:] * z[:, :-1])
+    assert lag1 == pytest.approx(rho, abs=0.02)
+    assert np.mean(z[:, 20:] * z[:, :-20]) == pytest.approx(rho**20, abs=0.03)
+
+
+def test_a_persistent_nlos_excess_keeps_its_mean_and_lasts(scene, body):
+    """uwb.between.nlos_tau_s: each pair's NLOS excess stays an exponential of the same mean, but
+    consecutive blocked rows of one pair now share it (independent before)."""
+    import dataclasses
+
+    base = load_noise("gipdb")
+    held = dataclasses.replace(base, uwb=dataclasses.replace(
+        base.uwb, between=dataclasses.replace(base.uwb.between, nlos_tau_s=1.0)))
+
+    def excess_and_lag1(noise):
+        session, rows = simulate_session(scene, noise, 3, body=body)
+        owner = session.columns().owner
+        m = (owner[rows.a] != owner[rows.b]) & rows.nlos & ~rows.outlier
+        err = rows.d[m].astype(float) - rows.d_true[m]
+        pair = rows.a[m].astype(np.int64) * 10_000 + rows.b[m]
+        order = np.lexsort((rows.t[m], pair))
+        e, p = err[order], pair[order]
+        same = p[1:] == p[:-1]
+        x, y = e[1:][same] - e.mean(), e[:-1][same] - e.mean()
+        return e.mean(), float(np.mean(x * y) / np.mean(x * x))
+
+    mean0, corr0 = excess_and_lag1(base)
+    mean1, corr1 = excess_and_lag1(held)
+    assert mean1 == pytest.approx(mean0, rel=0.25) and mean0 == pytest.approx(0.13, abs=0.04)
+    assert corr0 < 0.2 and corr1 > 0.6
