@@ -31,24 +31,63 @@ def second_difference_acc(points: np.ndarray, fps: float, n: int = 4) -> np.ndar
     return acc
 
 
+GRAVITY = np.array([0.0, 0.0, 9.81])  # the specific force of a sensor at rest, world frame, m/s^2
+
+
+def magnetic_episodes(t: int, s: int, fps: float, noise: ImuNoise, rng: np.random.Generator) -> np.ndarray:
+    """(T, S) heading offsets (rad) of magnetic-disturbance episodes: per sensor a Poisson number
+    of them (mag_episodes_per_min), each starting uniformly, lasting an exponential time (mean
+    mag_episode_s), of amplitude N(0, mag_episode_deg), eased in and out over one second."""
+    out = np.zeros((t, s))
+    time = np.arange(t) / fps
+    for j in range(s):
+        for _ in range(rng.poisson(noise.mag_episodes_per_min * t / fps / 60.0)):
+            start, length = rng.uniform(0.0, t / fps), rng.exponential(noise.mag_episode_s)
+            amp = np.radians(rng.normal(0.0, noise.mag_episode_deg))
+            rise = np.clip(time - start, 0.0, 1.0) * np.clip(start + length + 1.0 - time, 0.0, 1.0)
+            out[:, j] += amp * 0.5 * (1.0 - np.cos(np.pi * np.minimum(rise, 1.0)))
+    return out
+
+
+def _tilts(s: int, deg: float, rng: np.random.Generator) -> np.ndarray:
+    """(S, 3, 3) rotations by N(0, deg) about a random horizontal axis each."""
+    from scipy.spatial.transform import Rotation
+
+    heading = rng.uniform(0.0, 2 * np.pi, size=s)
+    axis = np.stack([np.cos(heading), np.sin(heading), np.zeros(s)], axis=1)
+    return Rotation.from_rotvec(axis * np.radians(rng.normal(0.0, deg, size=(s, 1)))).as_matrix()
+
+
 def synthesize_imu(sensor_rots: np.ndarray, sensor_points: np.ndarray, fps: float,
                    noise: ImuNoise, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Quaternions (T, S, 4) sensor-to-world and free world acceleration (T, S, 3).
 
-    Errors: measured R = R_drift(yaw random walk) R_jitter R_true; measured acceleration =
-    R_drift a_true + R_measured (bias + white noise), bias and noise in the sensor frame.
+    Errors: the heading is off by a yaw random walk plus magnetic-disturbance episodes (R_yaw),
+    the attitude by a constant tilt (R_tilt); measured R = R_yaw R_tilt R_jitter R_true, and the
+    measured free acceleration is what the device computes from the specific force with its
+    own orientation: R_yaw R_tilt (a_true + g) - g (= R_yaw a_true without tilt) + R_measured
+    (bias + white noise), bias (constant plus a random walk) and noise in the sensor frame.
     """
     t, s = sensor_points.shape[:2]
     acc = second_difference_acc(sensor_points, fps)
     step_std = np.radians(noise.heading_drift_deg_per_min) / np.sqrt(60.0 * fps)
     yaw = np.cumsum(rng.normal(0.0, step_std, size=(t, s)), axis=0) if step_std > 0 else np.zeros((t, s))
+    if noise.mag_episodes_per_min > 0 and noise.mag_episode_deg > 0:
+        yaw = yaw + magnetic_episodes(t, s, fps, noise, rng)
     drift = rot_z(yaw)
-    rots = drift @ sensor_rots
+    lean = drift @ _tilts(s, noise.tilt_error_deg, rng)[None] if noise.tilt_error_deg > 0 else drift
+    rots = lean @ sensor_rots
     if noise.ori_jitter_deg > 0:
         from scipy.spatial.transform import Rotation
 
         rv = rng.normal(0.0, np.radians(noise.ori_jitter_deg) / np.sqrt(3), size=(t * s, 3))
         rots = rots @ Rotation.from_rotvec(rv).as_matrix().reshape(t, s, 3, 3)
     err = rng.normal(0.0, noise.acc_bias, size=(1, s, 3)) + rng.normal(0.0, noise.acc_white, size=(t, s, 3))
-    acc = np.einsum("tsij,tsj->tsi", drift, acc) + np.einsum("tsij,tsj->tsi", rots, err)
+    if noise.acc_bias_walk > 0:
+        err = err + np.cumsum(rng.normal(0.0, noise.acc_bias_walk / np.sqrt(60.0 * fps), size=(t, s, 3)), axis=0)
+    if noise.tilt_error_deg > 0:
+        acc = np.einsum("tsij,tsj->tsi", lean, acc + GRAVITY) - GRAVITY
+    else:
+        acc = np.einsum("tsij,tsj->tsi", drift, acc)
+    acc = acc + np.einsum("tsij,tsj->tsi", rots, err)
     return matrix_to_quat(rots), acc

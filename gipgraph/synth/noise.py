@@ -17,9 +17,20 @@ class ImuNoise:
     acc_bias: float = 0.0  # m/s^2, std of a constant per-sensor bias
     ori_jitter_deg: float = 0.0  # std of a per-sample random rotation angle
     heading_drift_deg_per_min: float = 0.0  # std of the yaw random walk after one minute
+    # Magnetic disturbances (steel, electronics: indoors the dominant heading error of an IMU
+    # that fuses a magnetometer): episodes per sensor and minute (Poisson), each a heading offset
+    # with this std in degrees, lasting an exponential time of this mean, eased in and out over 1 s.
+    mag_episodes_per_min: float = 0.0
+    mag_episode_deg: float = 0.0
+    mag_episode_s: float = 5.0
+    # A constant tilt error per sensor (std of its angle about a random horizontal axis): the
+    # orientation is off by it and gravity leaks into the free acceleration (|R g - g|, ~9.81 tilt m/s^2).
+    tilt_error_deg: float = 0.0
+    acc_bias_walk: float = 0.0  # m/s^2, std of the accelerometer bias's random walk after one minute
 
     def __post_init__(self) -> None:
-        for name in ("acc_white", "acc_bias", "ori_jitter_deg", "heading_drift_deg_per_min"):
+        for name in ("acc_white", "acc_bias", "ori_jitter_deg", "heading_drift_deg_per_min", "mag_episodes_per_min",
+                     "mag_episode_deg", "tilt_error_deg", "acc_bias_walk"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
 

@@ -178,3 +178,20 @@ def test_a_persistent_nlos_excess_keeps_its_mean_and_lasts(scene, body):
     mean1, corr1 = excess_and_lag1(held)
     assert mean1 == pytest.approx(mean0, rel=0.25) and mean0 == pytest.approx(0.13, abs=0.04)
     assert corr0 < 0.2 and corr1 > 0.6
+
+
+def test_a_tilted_sensor_at_rest_leaks_gravity_and_an_episode_turns_the_heading(rng):
+    from gipgraph.rotations import quat_to_matrix
+
+    t, s = 1200, 6  # 20 s at rest
+    rots, pts = np.broadcast_to(np.eye(3), (t, s, 3, 3)).copy(), np.zeros((t, s, 3))
+    q, acc = synthesize_imu(rots, pts, 60.0, ImuNoise(tilt_error_deg=2.0), rng)
+    tilt = np.arccos(np.clip(quat_to_matrix(q)[0, :, 2, 2], -1, 1))  # (S,) each sensor's tilt, rad
+    assert np.allclose(acc, acc[:1]) and np.linalg.norm(acc[0], axis=1).max() > 0.05  # constant, m/s^2 of it
+    np.testing.assert_allclose(np.linalg.norm(acc[0], axis=1), 2 * 9.81 * np.sin(tilt / 2), atol=1e-6)  # |R g - g|
+    q, acc = synthesize_imu(rots, pts, 60.0, ImuNoise(mag_episodes_per_min=6.0, mag_episode_deg=10.0,
+                                                          mag_episode_s=4.0), rng)
+    yaw = np.degrees(np.arctan2(quat_to_matrix(q)[..., 1, 0], quat_to_matrix(q)[..., 0, 0]))  # (T, S)
+    assert np.abs(yaw).max() > 3.0 and (np.abs(yaw) < 1e-9).mean() > 0.2  # episodes, and calm between them
+    np.testing.assert_allclose(acc, 0.0, atol=1e-9)  # a heading error turns no gravity into acceleration
+    assert np.abs(np.diff(yaw, axis=0)).max() < 1.5  # eased in over 1 s (60 frames), never a jump of degrees
