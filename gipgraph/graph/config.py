@@ -84,7 +84,10 @@ class SolverConfig:
     # for P people, so each person keeps 36-54 between-person factors per keyframe and the range
     # factor count grows linearly in people instead of quadratically. Measured (study people,
     # 3 seeds): auto took 4 people x 30 s from 1.89 to 1.29 s and 6 people from 4.41 to 2.76 s, but
-    # mean rel_rmse rose 5.71 -> 6.20 and 4.71 -> 5.38 cm; the default keeps every pair.
+    # mean rel_rmse rose 5.71 -> 6.20 and 4.71 -> 5.38 cm; the default keeps every pair. The
+    # online tracker honours it too (a pair's rows wait for its keyframe): 8 people x 30 s (seed
+    # 30021, oracle) update p95 31.5 -> 27.9 ms at auto, rel_rmse 4.44 -> 6.66 cm (iSAM2's own
+    # update is ~22 ms of a keyframe's ~35 there, whatever the factors).
     between_stride: int = 1
     same: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.05, "huber", HUBER_K))
     between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "geman_mcclure", 1.0))

@@ -150,14 +150,25 @@ def _pair_phase(pa: np.ndarray, ja: np.ndarray, pb: np.ndarray, jb: np.ndarray) 
     return 6 * ja + jb + 7 * (pa + pb)
 
 
+def active_at(ranges: Ranges, k: int, stride: int) -> np.ndarray:
+    """(R,) whether each row's pair has a factor at keyframe k under a between-person stride:
+    rows within people and to anchors always, a between-person pair at every stride-th keyframe
+    (phases staggered as `_moved_ranges` staggers them)."""
+    if stride <= 1:
+        return np.ones(len(ranges), dtype=bool)
+    phase = _pair_phase(ranges.pa, ranges.ja, ranges.pb, ranges.jb) % stride
+    return ~ranges.between | ((k + phase) % stride == 0)
+
+
 def _usable(ranges: Ranges, cfg: SolverConfig) -> np.ndarray:
     """Rows the graph takes: between people, to anchors, and within people unless switched off."""
     return ranges.between | ranges.to_anchor | (ranges.within if cfg.within_ranges else False)
 
 
 def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, anchors: np.ndarray,
-                  between_stride: int = 1):
-    """Each row at its nearest keyframe, its distance corrected for the motion over the gap.
+                  between_stride: int = 1, to: int | None = None):
+    """Each row at its nearest keyframe (or at keyframe `to`, all of them), its distance
+    corrected for the motion over the gap.
 
     With between_stride m > 1, a between-person sensor pair is active at every m-th keyframe
     only, the pairs' phases staggered so that every keyframe keeps 1/m of them; each row goes to
@@ -167,6 +178,8 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
         phase = np.where(ranges.between, _pair_phase(ranges.pa, ranges.ja, ranges.pb, ranges.jb) % between_stride, 0)
         step = np.where(ranges.between, between_stride, 1)
         at = np.rint((at + phase) / step) * step - phase
+    if to is not None:
+        at = np.full(len(ranges), float(to))
     k = np.clip(np.rint(at), 0, len(kf.t) - 1).astype(np.int64)
     delta = np.zeros((len(ranges), 3))  # (motion of end a) - (motion of end b) from keyframe to row time
     end_a, end_b = np.zeros((len(ranges), 3)), np.zeros((len(ranges), 3))
@@ -330,8 +343,8 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     use = _usable(ranges, cfg)
     rng_used = ranges.select(use)
-    kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors)
-    rows = _reduce(rng_used, np.full_like(kk, k), d, cfg.range_reduce, cfg.range_quantile)
+    kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, to=k)  # rows held for k (a stride) or late too
+    rows = _reduce(rng_used, kk, d, cfg.range_reduce, cfg.range_quantile)
     _add_ranges(graph, rows, cfg)
     needed = rows.sensor_points()
     _add_offsets(graph, priors, kf, needed)

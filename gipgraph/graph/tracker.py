@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import gtsam
 import numpy as np
@@ -34,9 +34,9 @@ from gipgraph.factors.noise import HUBER_K
 from gipgraph.geometry import nearest_index
 from gipgraph.graph import keys
 from gipgraph.buffers import Growing
-from gipgraph.graph.config import SolverConfig
+from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.offsets import UnplacedPersonError
-from gipgraph.graph.problem import Keyframes, keyframe_factors, to_frames
+from gipgraph.graph.problem import Keyframes, active_at, keyframe_factors, to_frames
 from gipgraph.graph.ranges import RANGE_FIELDS, Ranges
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
@@ -96,12 +96,15 @@ class _Rows:
         allr = _concat(self.parts)
         return allr.select((allr.t >= lo) & (allr.t < hi))
 
-    def take_before(self, t: float) -> Ranges:
-        """Rows with time < t (removed from the buffer)."""
+    def take_before(self, t: float, due: Callable[[Ranges], np.ndarray] | None = None) -> Ranges:
+        """Rows with time < t (removed from the buffer); with `due`, only those it marks, the
+        others staying for a later call."""
         allr = _concat(self.parts)
-        keep = allr.t >= t
-        self.parts = [allr.select(keep)] if keep.any() else []
-        return allr.select(~keep)
+        take = allr.t < t
+        if due is not None and take.any():
+            take &= due(allr)
+        self.parts = [allr.select(~take)] if (~take).any() else []
+        return allr.select(take)
 
 
 def _concat(parts: list) -> Ranges:
@@ -447,7 +450,11 @@ class GroupTracker:
             self.roots[p, k] = self._replace(p, k, priors, back[p], back)
         for p in range(len(self.ids)):
             self.sensors[p, k] = self.roots[p, k] + priors[p].sensor_offsets[self.kf_frames[p, k]]
-        rows = self.rows.take_before(self._time(k) + self._half())
+        # With a between-person stride a pair has a factor at every stride-th keyframe only: its
+        # rows wait in the buffer for that keyframe and are moved to it there, as in the batch.
+        stride = between_stride(self.cfg, len(self.ids))
+        rows = self.rows.take_before(self._time(k) + self._half(),
+                                     (lambda r: active_at(r, k, stride)) if stride > 1 else None)
         graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
                                                self.anchors, self.cfg)
         now = self._stamp(k)

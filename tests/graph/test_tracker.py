@@ -206,3 +206,25 @@ def test_keyframes_go_on_without_a_dark_person_who_is_searched_for_on_return(gip
     j = np.searchsorted(priors[0].t, priors[1].t[late])
     err = np.linalg.norm(online[late] - (truth[1][late] - truth[0][j]), axis=1)
     assert np.nanmax(err) < 0.15
+
+
+def test_the_tracker_honours_a_between_person_stride(gipdb_session, body):
+    """between_stride 2: each between-person pair gets a factor at every other keyframe; its rows
+    wait for that keyframe (none dropped but the last few) and are moved to it, so the
+    answer stays close to the full one."""
+    from gipgraph.graph.replay import PriorFeed, replay
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
+    runs = {}
+    for stride in (1, 2):
+        cfg = load_solver_config(overrides=[f"between_stride={stride}", "online_lag_s=0"])
+        tracker = GroupTracker(session.ids, cfg, covariances=False)
+        replay(priors[0].t, PriorFeed(priors), ranges, tracker)
+        factors = tracker.isam.engine.getFactorsUnsafe()
+        count = sum(isinstance(factors.at(i), gtsam.RangeFactor3) for i in range(factors.size()) if factors.exists(i))
+        runs[stride] = (tracker.rows_used, count, tracker.finish())
+    (rows1, n1, full), (rows2, n2, half) = runs[1], runs[2]
+    assert rows2 > 0.98 * rows1 and n2 < 0.8 * n1  # the rows are all used, in fewer factors
+    assert rel_rmse(half, session) < 1.5 * rel_rmse(full, session) + 0.01
