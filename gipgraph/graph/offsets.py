@@ -120,6 +120,16 @@ def bin_ranges(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchCon
     return out
 
 
+def search_from(guess: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray,
+                cfg: OffsetSearchConfig) -> np.ndarray:
+    """The offset (3,) of the global search (`search_offset`) or `guess` refined locally,
+    whichever explains the ranges better: a search that cannot make an estimate worse."""
+    found = search_offset(own, other, d, cfg)
+    local = _refine(np.asarray(guess, dtype=np.float64)[None], own, other, d, cfg.huber_m)[0]
+    scores = _score(np.stack([found, local]), own, other, d, cfg.huber_m)
+    return found if scores[0] <= scores[1] else local
+
+
 def initial_offsets(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchConfig,
                     binned: list[_Binned] | None = None) -> np.ndarray:
     """(P, 3) offsets of every person's prior frame in the shared frame; person 0 at the origin

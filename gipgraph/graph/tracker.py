@@ -470,7 +470,7 @@ class GroupTracker:
         their ranges of the `online_replace_s` since `since` to the people placed (not coming
         back themselves) and to anchors puts it, where that explains those ranges better than the
         tracker's own guess (roots[p, k]) refined on them; that refined guess otherwise."""
-        from gipgraph.graph.offsets import _refine, _score, search_offset
+        from gipgraph.graph.offsets import search_from
         from gipgraph.graph.ranges import ANCHOR, prior_points
 
         r = self.rows.peek(since, since + self.cfg.online_replace_s)
@@ -493,10 +493,7 @@ class GroupTracker:
             else:  # q as the tracker has it now: its latest keyframe plus its prior's motion since
                 fq = self.kf_frames[q, k - 1]
                 other[m] = self.roots[q, k - 1] - priors[q].trans[fq] + prior_points(priors[q], r.t[m], other_j[m])
-        found = search_offset(own, other, r.d, self.cfg.offsets)
-        local = _refine(guess[None], own, other, r.d, self.cfg.offsets.huber_m)[0]
-        scores = _score(np.stack([found, local]), own, other, r.d, self.cfg.offsets.huber_m)
-        return found if scores[0] <= scores[1] else local
+        return search_from(guess, own, other, r.d, self.cfg.offsets)
 
     def _refresh(self, values: gtsam.Values | None = None) -> None:
         """Copy the current solution of every keyframe root still in the graph into the arrays."""
