@@ -27,10 +27,15 @@ class ImuNoise:
     # orientation is off by it and gravity leaks into the free acceleration (|R g - g|, ~9.81 tilt m/s^2).
     tilt_error_deg: float = 0.0
     acc_bias_walk: float = 0.0  # m/s^2, std of the accelerometer bias's random walk after one minute
+    # Each person's IMU device stamps its frames on its own clock: t_device = t + offset + drift t,
+    # offset ~ N(0, clock_offset_s) and drift ~ N(0, clock_drift_ppm) per person, against the UWB
+    # clock the ranges (and the truth) keep.
+    clock_offset_s: float = 0.0
+    clock_drift_ppm: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("acc_white", "acc_bias", "ori_jitter_deg", "heading_drift_deg_per_min", "mag_episodes_per_min",
-                     "mag_episode_deg", "tilt_error_deg", "acc_bias_walk"):
+                     "mag_episode_deg", "tilt_error_deg", "acc_bias_walk", "clock_offset_s", "clock_drift_ppm"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
 

@@ -45,7 +45,13 @@ def simulate_session(motions: list[Motion], noise: NoiseModel, seed: int, body=N
         people.append(PersonData(pid, t.copy(), ori, acc, truth))
         points.append(pts)
         joints.append(st.joints)
-    return with_ranges(people, points, joints, fps, noise.uwb, rng)
+    session, rows = with_ranges(people, points, joints, fps, noise.uwb, rng)
+    if noise.imu.clock_offset_s > 0 or noise.imu.clock_drift_ppm > 0:  # no draws otherwise: sessions as they were
+        for person in session.people:
+            offset = rng.normal(0.0, noise.imu.clock_offset_s)
+            drift = rng.normal(0.0, noise.imu.clock_drift_ppm) * 1e-6
+            person.t = person.t + offset + drift * person.t
+    return session, rows
 
 
 def with_ranges(people: list[PersonData], points: list[np.ndarray], joints: list[np.ndarray], fps: float,

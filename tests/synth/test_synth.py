@@ -195,3 +195,20 @@ def test_a_tilted_sensor_at_rest_leaks_gravity_and_an_episode_turns_the_heading(
     assert np.abs(yaw).max() > 3.0 and (np.abs(yaw) < 1e-9).mean() > 0.2  # episodes, and calm between them
     np.testing.assert_allclose(acc, 0.0, atol=1e-9)  # a heading error turns no gravity into acceleration
     assert np.abs(np.diff(yaw, axis=0)).max() < 1.5  # eased in over 1 s (60 frames), never a jump of degrees
+
+
+def test_device_clocks_shift_each_persons_frames_and_nothing_else(scene, body):
+    import dataclasses
+
+    base = load_noise("gipdb")
+    skewed = dataclasses.replace(base, imu=dataclasses.replace(base.imu, clock_offset_s=0.05, clock_drift_ppm=100.0))
+    s0, r0 = simulate_session(scene, base, 3, body=body)
+    s1, r1 = simulate_session(scene, skewed, 3, body=body)
+    np.testing.assert_array_equal(r0.d, r1.d)  # the UWB clock and its ranges are the reference
+    for a, b in zip(s0.people, s1.people):
+        np.testing.assert_array_equal(a.ori, b.ori)
+        np.testing.assert_array_equal(a.truth.t, b.truth.t)
+        shift = b.t - a.t  # offset + drift t
+        slope = np.polyfit(a.t, shift, 1)[0]
+        assert np.ptp(shift - slope * a.t) < 1e-9 and abs(slope) < 1e-3 and np.all(np.diff(b.t) > 0)
+    assert abs(s1.people[0].t[0] - s1.people[1].t[0]) > 1e-4  # each person has their own offset
