@@ -69,6 +69,10 @@ class RangeNoise:
 @dataclass(frozen=True)
 class UwbNoise:
     rate_hz: float = 40.0  # ranging events per second and pair
+    # The channel's budget of ranging events per second for everybody (0: none): a TDMA round
+    # robin over all pairs, so each pair ranges at min(rate_hz, budget_hz / pairs) and a larger
+    # group gets fewer ranges per pair (8 people: 1128 pairs).
+    budget_hz: float = 0.0
     timing_jitter_s: float = 0.0  # std of each event's time around its slot
     max_range_m: float = 30.0  # rows beyond this distance are not reported
     body_radius_scale: float = 1.0  # capsule radii used to decide NLOS, relative to the body's
@@ -76,8 +80,8 @@ class UwbNoise:
     between: RangeNoise = field(default_factory=RangeNoise)
 
     def __post_init__(self) -> None:
-        if self.rate_hz <= 0 or self.max_range_m <= 0:
-            raise ValueError("rate_hz and max_range_m must be > 0")
+        if self.rate_hz <= 0 or self.max_range_m <= 0 or self.budget_hz < 0:
+            raise ValueError("rate_hz and max_range_m must be > 0, budget_hz >= 0")
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,11 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndar
     return out
 
 
+def pair_rate(noise: UwbNoise, n_pairs: int) -> float:
+    """Ranging events per second of each pair: rate_hz, or the channel's round-robin share."""
+    return min(noise.rate_hz, noise.budget_hz / n_pairs) if noise.budget_hz > 0 else noise.rate_hz
+
+
 def persistent_gaussians(n_pairs: int, n_slots: int, step_s: float, tau_s: float,
                          rng: np.random.Generator) -> np.ndarray:
     """(n_pairs, n_slots) standard normals, each row an AR(1) over slots step_s apart with time
@@ -98,14 +103,16 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     """Ranges between all sensors of all people.
 
     points: (T, P*6, 3) sensor positions; joints: (T, P, 24, 3), on one clock at `fps`.
-    Each pair ranges at rate_hz from its own random phase; events are dropped at random and
-    beyond max_range_m. Rows come out sorted by time.
+    Each pair ranges at rate_hz (within the channel's budget_hz, a round robin: `pair_rate`) from
+    its own random phase; events are dropped at random and beyond max_range_m. Rows come out
+    sorted by time.
     """
     n_frames, n_people = joints.shape[0], joints.shape[1]
     duration = (n_frames - 1) / fps
     pairs = sensor_pairs(n_people, n_sensors)
-    slots = np.arange(0.0, duration * noise.rate_hz) / noise.rate_hz  # (S,)
-    phase = rng.uniform(0.0, 1.0 / noise.rate_hz, size=len(pairs))
+    rate = pair_rate(noise, len(pairs))
+    slots = np.arange(0.0, duration * rate) / rate  # (S,)
+    phase = rng.uniform(0.0, 1.0 / rate, size=len(pairs))
     t = (slots[None, :] + phase[:, None]).ravel()
     t = t + rng.normal(0.0, noise.timing_jitter_s, size=t.shape) if noise.timing_jitter_s > 0 else t
     pair_id = np.repeat(np.arange(len(pairs)), len(slots))
@@ -129,7 +136,7 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     for kind, rows in ((noise.same, same), (noise.between, ~same)):
         z = None
         if kind.nlos_tau_s > 0:  # no draws otherwise, so sessions without persistence stay as they were
-            z = persistent_gaussians(len(pairs), len(slots), 1.0 / noise.rate_hz, kind.nlos_tau_s, rng)
+            z = persistent_gaussians(len(pairs), len(slots), 1.0 / rate, kind.nlos_tau_s, rng)
             z = z[pair_id[rows], slot_id[rows]]
         d[rows], outlier[rows] = _measure(d_true[rows], nlos[rows], kind, rng, z)
     keep = d_true <= noise.max_range_m

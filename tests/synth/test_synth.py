@@ -212,3 +212,17 @@ def test_device_clocks_shift_each_persons_frames_and_nothing_else(scene, body):
         slope = np.polyfit(a.t, shift, 1)[0]
         assert np.ptp(shift - slope * a.t) < 1e-9 and abs(slope) < 1e-3 and np.all(np.diff(b.t) > 0)
     assert abs(s1.people[0].t[0] - s1.people[1].t[0]) > 1e-4  # each person has their own offset
+
+
+def test_a_channel_budget_shares_its_ranges_among_all_pairs(scene, body):
+    import dataclasses
+
+    from gipgraph.synth.uwb import pair_rate
+
+    base = load_noise("clean")
+    tight = dataclasses.replace(base, uwb=dataclasses.replace(base.uwb, budget_hz=300.0))
+    pairs = len(sensor_pairs(2))  # 15 + 15 + 36 = 66 pairs
+    assert pair_rate(tight.uwb, pairs) == pytest.approx(300.0 / 66) and pair_rate(base.uwb, pairs) == 40.0
+    session, rows = simulate_session(scene, tight, 3, body=body)
+    duration = session.people[0].t[-1] - session.people[0].t[0]
+    assert len(rows.t) / duration == pytest.approx(300.0, rel=0.05)  # the whole channel, everybody together
