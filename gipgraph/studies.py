@@ -234,3 +234,35 @@ def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float =
             for check_name, c in (("on", cfg), ("off", off)):
                 rel.setdefault((sig_name, check_name), []).append(_rel_rmse_cm(session, priors, Method.GRAPH, c, body))
     return [[s, c, mean_std(v)] for (s, c), v in rel.items()]
+
+
+def noise_sweep(conditions: dict[str, list[str]], solvers: dict[str, tuple[str, str, object]], seeds: list[int],
+                people: int = 2, duration: float = 30.0, with_pose: bool = False) -> dict[tuple[str, str], list[dict]]:
+    """The same procedural scenes under several noise models, each solved several ways: per
+    (condition, solver) the `evaluate` means, one per seed. conditions: name -> `--set` overrides
+    of the gipdb preset; solvers: name -> (prior kind, method, SolverConfig or None). Each cell is
+    `gipgraph simulate --scene people --duration D --seed S --set ...`, `solve`, `eval`."""
+    from gipgraph.body import load_body_model
+    from gipgraph.motion import generate_scene
+    from gipgraph.pipeline import solve_session
+    from gipgraph.synth import load_noise, simulate_session
+
+    body = load_body_model()
+    out: dict[tuple[str, str], list[dict]] = {(c, s): [] for c in conditions for s in solvers}
+    for seed in progress(seeds, desc="sweep", unit="seed"):
+        motions = generate_scene(people, duration, seed, body=body)
+        for cond, sets in conditions.items():
+            session, _ = simulate_session(motions, load_noise("gipdb", sets), seed, body=body)
+            for name, (prior, method, cfg) in solvers.items():
+                res = solve_session(session, prior=prior, method=method, config=cfg, covariance=False, body=body)
+                out[(cond, name)].append(evaluate_result(res, session, body, with_pose=with_pose)["mean"])
+    return out
+
+
+def sweep_table(runs: dict[tuple[str, str], list[dict]], metric: str, head: str = "condition") -> str:
+    """`noise_sweep`'s runs as text: a row per condition, a column per solver, mean +- std over seeds."""
+    from gipgraph.tables import table
+
+    conds = list(dict.fromkeys(c for c, _ in runs))
+    solvers = list(dict.fromkeys(s for _, s in runs))
+    return table([head] + solvers, [[c] + [mean_std(m[metric] for m in runs[(c, s)]) for s in solvers] for c in conds])

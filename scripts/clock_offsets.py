@@ -10,33 +10,11 @@ Each cell is `gipgraph simulate --scene 2 --duration 30 --seed S --set imu.clock
 
 import sys
 
-import numpy as np
+from gipgraph.studies import noise_sweep, sweep_table
 
-from gipgraph.body import load_body_model
-from gipgraph.evaluation import evaluate_result
-from gipgraph.motion import generate_scene
-from gipgraph.pipeline import solve_session
-from gipgraph.synth import load_noise, simulate_session
-
-OFFSETS = (0.0, 0.02, 0.05, 0.1)
-PRIORS = ("oracle", "network")
-
-
-def main(seeds: list[int]) -> None:
-    body = load_body_model()
-    rel = {(o, p): [] for o in OFFSETS for p in PRIORS}
-    for seed in seeds:
-        motions = generate_scene(2, 30.0, seed, body=body)
-        for offset in OFFSETS:
-            session, _ = simulate_session(motions, load_noise("gipdb", [f"imu.clock_offset_s={offset}"]), seed, body=body)
-            for prior in PRIORS:
-                res = solve_session(session, prior=prior, covariance=False, body=body)
-                rel[(offset, prior)].append(evaluate_result(res, session, body, with_pose=False)["mean"]["rel_rmse_cm"])
-        print(seed, " ".join(f"{v[-1]:.2f}" for v in rel.values()), flush=True)
-    print("clock_offset_s  " + "  ".join(f"{p:>14s}" for p in PRIORS))
-    for o in OFFSETS:
-        print(f"{o:<14g}  " + "  ".join(f"{np.mean(rel[(o, p)]):6.2f} +- {np.std(rel[(o, p)]):4.2f}" for p in PRIORS))
-
+CONDITIONS = {f"{x:g}": [f"imu.clock_offset_s={x}"] for x in (0.0, 0.02, 0.05, 0.1)}
+SOLVERS = {prior: (prior, "graph", None) for prior in ("oracle", "network")}
 
 if __name__ == "__main__":
-    main([int(s) for s in sys.argv[1:]])
+    runs = noise_sweep(CONDITIONS, SOLVERS, [int(s) for s in sys.argv[1:]])
+    print(sweep_table(runs, "rel_rmse_cm", "clock_offset_s"))

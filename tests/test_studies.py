@@ -42,3 +42,14 @@ def test_overconfident_study_compares_both_sigmas_with_and_without_the_check():
     assert [(r[0], r[1]) for r in rows] == [("original (1x)", "on"), ("original (1x)", "off"),
                                             ("honest (3x)", "on"), ("honest (3x)", "off")]
     assert all(0 < r[2][0] < 100 and r[2][1] == 0.0 for r in rows)  # one seed: no spread
+
+
+def test_a_noise_sweep_solves_every_condition_every_way():
+    from gipgraph.studies import noise_sweep, sweep_table
+
+    runs = noise_sweep({"gipdb": [], "sigma 0.3": ["uwb.between.sigma=0.3"]},
+                       {"oracle": ("oracle", "graph", None), "lbfgs": ("oracle", "lbfgs", None)}, [30001], duration=8.0)
+    assert set(runs) == {(c, s) for c in ("gipdb", "sigma 0.3") for s in ("oracle", "lbfgs")}
+    assert all(len(v) == 1 and v[0]["rel_rmse_cm"] > 0 for v in runs.values())
+    text = sweep_table(runs, "rel_rmse_cm")
+    assert "sigma 0.3" in text and "lbfgs" in text.splitlines()[0]
