@@ -223,8 +223,11 @@ class GroupTracker:
                         self._retry_at = now - self._t0() + 1.0
             else:
                 now = self._now()
-                while self._time(self.kf_count) + self._half() <= now and not self._waiting(now):
-                    self._add_keyframe()
+                while self._time(self.kf_count) + self._half() <= now:
+                    back = self._returns(self.kf_count)
+                    if self._waiting(back, now):
+                        break
+                    self._add_keyframe(back)
         out = self.current()
         self.update_ms.append(1000.0 * (time.perf_counter() - start))
         return out
@@ -351,14 +354,18 @@ class GroupTracker:
         gap = int(np.argmax(steps))
         return float(t[f0 + gap + 1]) if steps[gap] > self.cfg.gap_s else None
 
-    def _waiting(self, now: float) -> bool:
-        """Whether the next keyframe waits: somebody back from a gap at it has not yet been back
-        `online_replace_s`, so their ranges cannot place them yet."""
+    def _returns(self, k: int) -> list[float | None]:
+        """Per person, when they came back from a gap if keyframe k is their first after it
+        (`_back_at`); all None when nobody is searched for again (online_replace_s 0)."""
         if self.cfg.online_replace_s <= 0:
-            return False
-        k = self.kf_count
-        back = [b for p in range(len(self.ids)) if (b := self._back_at(p, k)) is not None]
-        return bool(back) and now < max(back) + self.cfg.online_replace_s
+            return [None] * len(self.ids)
+        return [self._back_at(p, k) for p in range(len(self.ids))]
+
+    def _waiting(self, back: list[float | None], now: float) -> bool:
+        """Whether the next keyframe waits: somebody back from a gap at it (`back`, from
+        `_returns`) has not yet been back `online_replace_s`, so their ranges cannot place them yet."""
+        times = [b for b in back if b is not None]
+        return bool(times) and now < max(times) + self.cfg.online_replace_s
 
     def _keyframes(self) -> Keyframes:
         return Keyframes(self._time(np.arange(self.kf_count)), list(self.kf_frames[:, :self.kf_count]))
@@ -436,12 +443,13 @@ class GroupTracker:
             near = np.asarray(sampled)[np.abs(np.asarray(leaving)[:, None] - np.asarray(sampled)[None]).argmin(axis=1)]
             self.kf_cov[:, leaving] = self.kf_cov[:, near]
 
-    def _add_keyframe(self) -> None:
+    def _add_keyframe(self, back: list[float | None] | None = None) -> None:
+        """Keyframe k = kf_count into the graph; `back`: `_returns(k)` where the caller has it."""
         k = self.kf_count
         self._grow(k + 1)
         self.kf_count += 1
         priors = [s.prior() for s in self.streams]
-        back = [self._back_at(p, k) if self.cfg.online_replace_s > 0 else None for p in range(len(self.ids))]
+        back = back if back is not None else self._returns(k)
         for p, s in enumerate(self.streams):
             self.kf_frames[p, k] = s.nearest(self._time(k))
             f0, f1 = self.kf_frames[p, k - 1], self.kf_frames[p, k]
