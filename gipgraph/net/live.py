@@ -21,9 +21,9 @@ import time
 
 import numpy as np
 
+from gipgraph.buffers import Growing
 from gipgraph.constants import WORKING_FPS
 from gipgraph.geometry import clock_rate, runs_at
-from gipgraph.buffers import Growing
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
