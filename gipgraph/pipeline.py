@@ -20,7 +20,7 @@ import numpy as np
 
 from gipgraph.config import to_toml
 from gipgraph.errors import SessionError
-from gipgraph.graph.config import SolverConfig
+from gipgraph.graph.config import PoseFitConfig, SolverConfig
 from gipgraph.graph.ranges import Ranges, resolve_ranges
 from gipgraph.io.result import PersonResult, Result
 from gipgraph.priors import PersonPrior, PriorNoise, oracle_priors
@@ -61,16 +61,21 @@ def select_people(session, n: int | None):
     return session
 
 
-def make_priors(session, kind: str, seed: int, body, weights: str | None = None) -> list[PersonPrior]:
+def make_priors(session, kind: str, seed: int, body, weights: str | None = None,
+                pose: PoseFitConfig | None = None) -> list[PersonPrior]:
     """Per-person priors: `oracle` (truth + prior noise, seeded by `seed`), `network` (the S4
     estimator of `weights`, default the shipped one) or `mean` (the mean-pose baseline, for pose
-    comparisons), each with the root motion of its pelvis IMU (`imu_trans`, gipgraph/inertial.py)."""
+    comparisons), each with the root motion of its pelvis IMU (`imu_trans`, gipgraph/inertial.py).
+    The network's and the mean pose are fitted to each person's IMU orientations and same-person
+    ranges (gipgraph/pose_fit.py, settings `pose`, default PoseFitConfig()); the oracle's is truth."""
     if kind == "oracle":
         return oracle_priors(session, PriorNoise(), seed, body)
     if kind in ("network", "mean"):
         from gipgraph.net.infer import mean_pose_priors, network_priors
+        from gipgraph.pose_fit import fitted_priors
 
-        return (network_priors if kind == "network" else mean_pose_priors)(session, body, weights)
+        priors = (network_priors if kind == "network" else mean_pose_priors)(session, body, weights)
+        return fitted_priors(priors, session, body, pose or PoseFitConfig())
     raise ValueError(f"prior {kind!r}: expected oracle, network or mean")
 
 
@@ -111,7 +116,7 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
         steps.update(1)
     else:
         t1 = time.perf_counter()
-        priors = make_priors(session, prior, seed, body, weights)
+        priors = make_priors(session, prior, seed, body, weights, cfg.pose)
         network_s = time.perf_counter() - t1
         log.info("%s: %s priors of %d people in %.2f s", name, prior, len(priors), network_s)
         steps.update(1)
@@ -179,7 +184,7 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
 
     ids = list(session.ids)
     ranges = resolve_ranges(session, ids)
-    feed = RecordingFeed(session, LivePriors(ids, body, weights, hop))
+    feed = RecordingFeed(session, LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones))
     tracker = GroupTracker(ids, cfg, _anchors(session), covariances=covariance)
     t_start = time.perf_counter()
     online = replay(session.people[0].t, feed, ranges, tracker)

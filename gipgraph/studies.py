@@ -101,15 +101,17 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
 
 
 def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0) -> dict:
-    """Held-out procedural sessions (2 people, gipdb): pose metrics of the network and of the
-    mean-pose baseline, calibration of the network prior's sigmas (`evaluation.prior_calibration`,
+    """Held-out procedural sessions (2 people, gipdb): pose metrics of the network (fitted to the
+    sensors, gipgraph/pose_fit.py, as every solve uses it), of its raw answer (`unfitted`) and of
+    the fitted mean-pose baseline, calibration of the network prior's sigmas (`evaluation.prior_calibration`,
     as for the real clips), inference time, and the solver's rel_rmse with network / oracle
     priors (graph, isam2 smoothed and live, lbfgs, on identical priors).
     Scalars are (mean, std) over seeds; the calibration fractions are means."""
     import time
 
     from gipgraph.body import load_body_model
-    from gipgraph.net.infer import load_estimator, mean_pose_priors, network_priors
+    from gipgraph.net.infer import load_estimator, network_priors
+    from gipgraph.pose_fit import fitted_priors
 
     body, cfg = load_body_model(), load_solver_config()
     model, _ = load_estimator(weights)
@@ -122,9 +124,13 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
         session = _sessions(2, duration, seed, ["gipdb"], body, 10.0)[0]
         model.clear_cache()  # each timing includes computing the S4 kernels
         t = time.perf_counter()
-        net = network_priors(session, body, weights)
+        unfitted = network_priors(session, body, weights)
         add("network_s", time.perf_counter() - t)
-        for name, priors in (("network", net), ("mean", mean_pose_priors(session, body, weights))):
+        t = time.perf_counter()
+        net = fitted_priors(unfitted, session, body, cfg.pose)
+        add("pose_fit_s", time.perf_counter() - t)
+        mean = make_priors(session, "mean", seed, body, weights, cfg.pose)
+        for name, priors in (("network", net), ("unfitted", unfitted), ("mean", mean)):
             m = evaluate_priors(priors, session, body)["mean"]
             for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
                 add(f"{name}.{k}", m[k])

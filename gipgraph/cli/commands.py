@@ -253,15 +253,16 @@ def study(which: str, seeds: list[int], duration: float, counts: list[int], weig
     if which == "network":
         r = studies.network_study(seeds, weights, duration)
         keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")
-        pose = Table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "mean")],
-                     f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise")
+        pose = Table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "unfitted", "mean")],
+                     f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise "
+                     "(network: fitted to the sensors, as every solve uses it; unfitted: its raw answer)")
         cal = Table(["quantity", "inside 1 sigma", "inside 2 sigma"],
                     [["sensor offsets", *r["off_cal"]], ["root velocity", *r["vel_cal"]], ["Gaussian", 0.683, 0.954]],
                     digits=3)
         methods = ("graph.rel_rmse_cm", "isam2.rel_rmse_cm", "isam2.online_cm", "lbfgs.rel_rmse_cm")
         solver = Table(["prior", "graph rel_rmse cm", "isam2 rel_rmse cm", "isam2 online cm", "lbfgs rel_rmse cm"],
                        [[n] + [r[f"{n}.{m}"] for m in methods] for n in ("network", "oracle")],
-                       notes=[f"network inference, 2 people: {fmt(r['network_s'])} s"])
+                       notes=[f"network inference, 2 people: {fmt(r['network_s'])} s; pose fit: {fmt(r['pose_fit_s'])} s"])
         return [pose, cal, solver]
     if which == "overconfident":
         rows = studies.overconfident_study(seeds, duration)

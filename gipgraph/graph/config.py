@@ -67,6 +67,37 @@ class PriorCheckConfig:
 
 
 @dataclass(frozen=True)
+class PoseFitConfig:
+    """How each person's pose is fitted to their IMU orientations and same-person ranges before
+    the graph (gipgraph/pose_fit.py, whose docstring has the cost); the solver's `[pose]` table."""
+
+    enabled: bool = True
+    imu_bones: bool = True  # step 1: the sensor bones take their IMU's rotation
+    fit: bool = True  # step 2: the hips and shoulders fitted to the same-person ranges
+    range_sigma: float = 0.05  # m, same-person range noise (Huber beyond huber_k sigmas)
+    huber_k: float = 1.345
+    angle_sigma_deg: float = 30.0  # trust in the guessed global rotation of each fitted joint
+    hinge_sigma_deg: float = 5.0  # how far a knee or elbow may turn off its hinge axis
+    fit_shape: bool = True  # fit the body shape (SMPL betas, one per person) with the pose
+    shape_sigma: float = 1.0  # prior std of each beta (SMPL's shape space has unit variance)
+    smooth_sigma_deg: float = 15.0  # deg per sqrt(s): how fast the correction may change
+    iterations: int = 60  # L-BFGS iterations per person
+    # The graph's sensor offsets: "fitted" (the fitted pose and shape's sensors) or "network" (the
+    # prior's own); its offset sigmas stay the prior's either way. Development scenes (a network
+    # trained without the clips kick, spin and crawl: pairs of those, seeds 30001-30002; and
+    # procedural, seeds 30001-30003), rel_rmse cm network / fitted: 19.46 / 15.38 and 6.25 / 5.87.
+    sensor_offsets: str = "fitted"
+
+    def __post_init__(self) -> None:
+        if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.smooth_sigma_deg) <= 0:
+            raise ValueError("pose: range_sigma, huber_k, angle_sigma_deg and smooth_sigma_deg must be > 0")
+        if self.iterations < 1:
+            raise ValueError("pose: iterations must be >= 1")
+        if self.sensor_offsets not in ("fitted", "network"):
+            raise ValueError("pose: sensor_offsets must be 'fitted' or 'network'")
+
+
+@dataclass(frozen=True)
 class SolverConfig:
     """Every setting of the graph and the online tracker (the keys of a solver TOML, each
     commented where it is declared). Build one with `load_solver_config(path, overrides)` or
@@ -148,6 +179,7 @@ class SolverConfig:
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
     prior_check: PriorCheckConfig = field(default_factory=PriorCheckConfig)
+    pose: PoseFitConfig = field(default_factory=PoseFitConfig)
 
     def __post_init__(self) -> None:
         if self.keyframe_hz <= 0:

@@ -6,7 +6,9 @@ restarting as the offline windows do, everybody in one batch) and emits their pr
 emitted frame thus has what the offline pass gives it, between half a training window and one of
 context (the network's regime: see `infer.predict`), at two recurrent passes over the hop
 instead of a window's convolution per hop. The latency is at most `hop` frames (hop 10 at 60 Hz: 0.17 s).
-Two things differ from the offline prior, both causal versions of it: distances are normalised
+The sensor bones take their IMU's rotation as offline (gipgraph/pose_fit.py, step 1); the
+offline fit of the hips, shoulders and shape to the same-person ranges (step 2) is not run live.
+Two more things differ from the offline prior, both causal versions of it: distances are normalised
 by the median of the ranges seen so far (offline: of the whole recording), and a pair's distance
 after its newest range holds that range's value.
 
@@ -29,6 +31,7 @@ from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
+from gipgraph.pose_fit import imu_bone_prior
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
@@ -61,13 +64,15 @@ class LivePriors:
     again from zero and their integrated trans holds where it was (the tracker's steps across
     the gap are blind)."""
 
-    def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0) -> None:
+    def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
+                 imu_bones: bool = True) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
         if not 0 < hop <= self.window // 2:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
         self.hop, self.body, self.dark_s = hop, body, dark_s
+        self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
         self.people = [_Person(i) for i in ids]
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
@@ -159,6 +164,8 @@ class LivePriors:
                 raw = NetOutput.combine(lambda last, v: np.concatenate([last[None], v]), p.last[1], raw)
             t = np.asarray(p.t[hi - len(ori):hi])
             prior = to_prior(p.pid, t, ori, raw, self.body, self.ck.get("sigma_scale"))
+            if self.imu_bones:
+                prior = imu_bone_prior(prior, ori, self.body)
             first = len(t) - hop  # index of the first new frame: 1, or 0 at the very start
             rot = ori[:, PELVIS]
             p.imu.fit(rot[first:], prior.sensor_offsets[first:, PELVIS])

@@ -1,0 +1,221 @@
+"""Each person's pose fitted to what their own sensors measure.
+
+A network guesses the whole pose, and on motion unlike its training data it guesses badly; but
+the sensors measure parts of the pose outright. Two steps, per person and frame:
+
+1. **The IMU's bones.** A sensor's orientation is its bone's global rotation (shared/FORMATS.md:
+   joints 18, 19, 4, 5, 15, 0, the wrist sensors taking the forearm's): the forearms, shins and
+   head take the measured rotation, their parents keep the guessed one, their children (hands,
+   feet) their guessed local rotation.
+2. **The same-person ranges.** The hips and shoulders (`FIT_JOINTS`, the joints of the SIP error)
+   carry no sensor, but they place the elbows and knees, and so the wrist and knee sensors
+   whose distances to the pelvis, the head and each other the radios measure. Their global
+   rotations G_k = Exp(d_k) G_k^guess are fitted, per frame, to minimise
+
+       sum_rows rho((|s_a - s_b| - d) / range_sigma)              (Huber, every same-person range)
+     + sum_k |d_k|^2 / (2 angle_sigma^2)                           (the guess, as a prior)
+     + sum_k |d_k(n+1) - d_k(n)|^2 / (2 smooth_sigma^2 dt)          (a random walk between frames)
+
+   while every other joint keeps its global rotation (the forearm stays what its IMU says).
+
+Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
+joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
+(`skin_coefficients`), so a fitted joint moves the sensors by (Exp(d_k) - I) G_k c_k. A real SMPL
+file's pose correctives move its vertices by millimetres; they are left out of the fit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
+from gipgraph.geometry import floor_height
+from gipgraph.graph.config import PoseFitConfig
+from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
+
+FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
+# The hinge below each fitted joint (knees, elbows: SMPL 4, 5, 18, 19) and its axis in the joint's
+# own frame: a knee bends about x, an elbow about y (SMPL's rest frame; the real clips of
+# shared/motions and the procedural generator bend them about exactly these axes).
+HINGES: tuple[int, ...] = (4, 5, 18, 19)
+HINGE_AXES = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]])
+IMU_BONES: tuple[int, ...] = SENSOR_ORIENTATION_JOINTS[:5]  # forearms, shins, head (the root is already the pelvis IMU's)
+
+
+def skin_coefficients(rest_joints: np.ndarray, sensor_rest: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(6, 24, 3) c such that sensor s = J_0 + sum_k G_k c[s, k] for global rotations G (24, 3, 3).
+
+    rest_joints (24, 3), sensor_rest (6, 3): the rest pose; weights (6, 24): the sensors' skinning
+    weights. Each vertex is sum_j w_j (G_j (v - J_j) + p_j), and each joint p_j = J_0 plus
+    G_parent(a) (J_a - J_parent(a)) over the bones a on its path from the root.
+    """
+    c = weights[:, :, None] * (sensor_rest[:, None] - rest_joints[None])
+    for j in range(24):
+        a = j
+        while SMPL_PARENTS[a] >= 0:
+            parent = SMPL_PARENTS[a]
+            c[:, parent] += weights[:, j, None] * (rest_joints[a] - rest_joints[parent])
+            a = parent
+    return c
+
+
+@dataclass(frozen=True)
+class ShapeBasis:
+    """Skinning coefficients of the sensors as a function of body shape: c(beta) = c + beta . dc
+    (SMPL's joints and vertices are linear in beta, so is `skin_coefficients`)."""
+
+    c: np.ndarray  # (6, 24, 3) the mean shape
+    dc: np.ndarray  # (B, 6, 24, 3) per shape coefficient
+    root: np.ndarray  # (3,) the mean shape's root joint
+
+    def at(self, betas: np.ndarray | None) -> np.ndarray:
+        """(6, 24, 3) the coefficients of shape `betas` (B,) (None: the mean)."""
+        return self.c if betas is None else self.c + np.einsum("i,isja->sja", betas, self.dc)
+
+
+def shape_basis(body) -> ShapeBasis:
+    """The body model's `ShapeBasis` (its sensor vertices, all its shape directions)."""
+    smpl = body.smpl
+    ids = body.sensor_vertices
+    weights = smpl.lbs_weights[ids].double().numpy()
+    dirs = smpl.shapedirs[ids].double().numpy()  # (6, 3, B)
+    rest = body.rest_joints()
+    c = skin_coefficients(rest, smpl.v_template[ids].double().numpy(), weights)
+    dc = np.stack([skin_coefficients(body.rest_joints(np.eye(dirs.shape[-1])[i]) - rest, dirs[..., i], weights)
+                   for i in range(dirs.shape[-1])])
+    return ShapeBasis(c, dc, rest[0])
+
+
+def sensor_points(glob: np.ndarray, coef: np.ndarray, root_joint: np.ndarray) -> np.ndarray:
+    """(N, 6, 3) sensor points minus the translation, from global rotations (N, 24, 3, 3)."""
+    return root_joint + np.einsum("nkab,skb->nsa", glob, coef)
+
+
+def with_imu_bones(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
+    """Local rotations (N, 24, 3, 3) whose sensor bones have their IMU's global rotation
+    (ori (N, 6, 3, 3), sensor columns in SENSOR_NAMES order); every other local rotation kept."""
+    local = local.copy()
+    glob = global_rotations(local, SMPL_PARENTS)
+    for s, j in enumerate(IMU_BONES):
+        local[:, j] = np.swapaxes(glob[:, SMPL_PARENTS[j]], -1, -2) @ ori[:, s]
+    return local
+
+
+def to_local(glob: np.ndarray) -> np.ndarray:
+    """Global rotations (N, 24, 3, 3) -> local ones."""
+    parents = np.swapaxes(glob[:, [max(p, 0) for p in SMPL_PARENTS]], -1, -2)
+    local = parents @ glob
+    local[:, 0] = glob[:, 0]
+    return local
+
+
+def _nearest_frames(t: np.ndarray, times: np.ndarray) -> np.ndarray:
+    i = np.clip(np.searchsorted(t, times), 1, max(len(t) - 1, 1))
+    return np.where(np.abs(t[i - 1] - times) <= np.abs(t[np.minimum(i, len(t) - 1)] - times), i - 1, i)
+
+
+def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
+               cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,)) to the
+    same-person ranges (t, sensor a, sensor b, d) (step 2 of the module docstring); glob the
+    rotations to start from, t (N,) the frames' times."""
+    import torch
+    from smplx.lbs import batch_rodrigues
+
+    rt, ra, rb, rd = ranges
+    n, fk, nb = len(glob), len(FIT_JOINTS), len(shape.dc)
+    if n < 2:
+        return glob, np.zeros(nb)
+    T = lambda x: torch.as_tensor(x, dtype=torch.float64)  # noqa: E731
+    frame = torch.as_tensor(_nearest_frames(t, rt))
+    ra, rb, rd = torch.as_tensor(ra), torch.as_tensor(rb), T(rd)
+    fit = list(FIT_JOINTS)
+    g = T(glob[:, fit])  # (N, F, 3, 3)
+    # sensors minus J_0 = base(beta) + sum_k (Exp(d_k) - I) lever_k(beta), both linear in beta
+    base = T(np.einsum("nkab,skb->nsa", glob, shape.c))  # (N, 6, 3)
+    dbase = T(np.einsum("nkab,iskb->insa", glob, shape.dc))  # (B, N, 6, 3)
+    lever = T(np.einsum("nkab,skb->nksa", glob[:, fit], shape.c[:, fit]))  # (N, F, 6, 3)
+    dlever = T(np.einsum("nkab,iskb->inksa", glob[:, fit], shape.dc[:, :, fit]))  # (B, N, F, 6, 3)
+    eye = torch.eye(3, dtype=torch.float64)
+    # hinge axis of each child as its own bone holds it (u) and as the fitted joint does (w): the
+    # child's local rotation R_k^T G_child keeps its axis iff Exp(d)^T u = w
+    u = T(np.einsum("nkab,kb->nka", glob[:, list(HINGES)], HINGE_AXES))  # (N, F, 3)
+    w = T(np.einsum("nkab,kb->nka", glob[:, fit], HINGE_AXES))  # (N, F, 3)
+    dt = T(np.maximum(np.diff(t), 1e-3))[:, None, None]  # (N-1, 1, 1)
+    angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
+    delta = torch.zeros(n, fk, 3, dtype=torch.float64, requires_grad=True)
+    betas = torch.zeros(nb, dtype=torch.float64, requires_grad=cfg.fit_shape)
+    opt = torch.optim.LBFGS([delta, betas] if cfg.fit_shape else [delta], max_iter=cfg.iterations,
+                            line_search_fn="strong_wolfe")
+
+    def cost():
+        opt.zero_grad()
+        rot = batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3)  # (N, F, 3, 3)
+        lev = lever + torch.einsum("i,inksa->nksa", betas, dlever)
+        s = base + torch.einsum("i,insa->nsa", betas, dbase) + torch.einsum("nkab,nksb->nsa", rot - eye, lev)
+        r = (torch.linalg.norm(s[frame, ra] - s[frame, rb], dim=-1) - rd) / cfg.range_sigma  # (M,)
+        a = r.abs()
+        huber = torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)).sum()
+        walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum() / (2 * smooth**2)
+        bent = ((torch.einsum("nkba,nkb->nka", rot, u) - w) ** 2).sum() / (2 * hinge**2)
+        total = huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
+        total.backward()
+        return total
+
+    opt.step(cost)
+    out = glob.copy()
+    with torch.no_grad():
+        out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
+    return out, betas.detach().numpy()
+
+
+def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
+             cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray]:
+    """One person's (pose (N, 24, 3) axis-angle, body shape betas) fitted to their IMU
+    orientations ori (N, 6, 3, 3) and same-person ranges (t, sensor a, sensor b, d), frames at
+    times t (N,)."""
+    local = aa_to_matrix(np.asarray(pose, dtype=np.float64))
+    betas = np.zeros(len(shape.dc))
+    if cfg.imu_bones:
+        local = with_imu_bones(local, ori)
+    if cfg.fit:
+        glob, betas = fit_joints(global_rotations(local, SMPL_PARENTS), t, ranges, shape, cfg)
+        local = to_local(glob)
+    return matrix_to_aa(local), betas
+
+
+def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
+    """The priors with each person's pose fitted (`fit_pose`), the feet and floor height that
+    follow from it, and (cfg.sensor_offsets "fitted") the sensor offsets of the fitted pose and
+    shape; the motion and every sigma stay the prior's."""
+    from gipgraph.rotations import quat_to_matrix
+
+    if not cfg.enabled:
+        return priors
+    shape = shape_basis(body)
+    out = []
+    for prior, person, own in zip(priors, session.people, session.own_ranges()):
+        ori = quat_to_matrix(np.asarray(person.ori, dtype=np.float64))
+        pose, betas = fit_pose(prior.pose, ori, prior.t, own, shape, cfg)
+        extra = {}
+        if cfg.sensor_offsets == "fitted":
+            glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+            extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root)
+        out.append(with_pose(prior, pose, body, **extra))
+    return out
+
+
+def imu_bone_prior(prior, ori: np.ndarray, body):
+    """Step 1 alone (the live pipeline's, per hop): the prior with its sensor bones turned to
+    their IMU orientations ori (N, 6, 3, 3)."""
+    return with_pose(prior, matrix_to_aa(with_imu_bones(aa_to_matrix(prior.pose), ori)), body)
+
+
+def with_pose(prior, pose: np.ndarray, body, **fields):
+    """The prior with another pose (N, 24, 3), the feet and floor height it implies, and `fields`."""
+    joints = body.joints_np(pose)
+    return dataclasses.replace(prior, pose=pose, foot_offsets=joints[:, list(FOOT_JOINTS)],
+                               floor_height=floor_height(joints), **fields)

@@ -1,0 +1,120 @@
+import dataclasses
+from itertools import combinations
+
+import numpy as np
+import pytest
+
+from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
+from gipgraph.graph.config import PoseFitConfig
+from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_joints, fit_pose, fitted_priors, sensor_points,
+                               shape_basis, to_local, with_imu_bones)
+from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
+
+
+def _truth(scene, body, person=0, frames=240):
+    """(pose, betas, IMU bone orientations (N, 6, 3, 3), sensor points (N, 6, 3)) of one scene person."""
+    m = scene[person]
+    pose = m.pose[:frames].astype(np.float64)
+    st = body.forward_np(pose, None, m.betas, mesh=False)
+    return pose, np.asarray(m.betas, dtype=np.float64), st.sensor_rots, st.sensors - st.joints[:, :1]
+
+
+def _exact_ranges(sensors, t):
+    """Every same-person pair at every frame, without noise: (t, a, b, d)."""
+    pairs = list(combinations(range(6), 2))
+    a = np.tile([p[0] for p in pairs], len(t))
+    b = np.tile([p[1] for p in pairs], len(t))
+    f = np.repeat(np.arange(len(t)), len(pairs))
+    return t[f], a, b, np.linalg.norm(sensors[f, a] - sensors[f, b], axis=-1)
+
+
+def _sip(pose, truth):
+    g = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+    gt = global_rotations(aa_to_matrix(truth), SMPL_PARENTS)
+    return float(geodesic_deg(g[:, list(SIP_JOINTS)], gt[:, list(SIP_JOINTS)]).mean())
+
+
+def _turned(pose, rng, deg):
+    """The pose with each hip and shoulder turned by `deg` about one random axis (world frame),
+    the bones below keeping their global rotation."""
+    glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+    for j in FIT_JOINTS:
+        axis = rng.normal(size=3)
+        glob[:, j] = aa_to_matrix(np.radians(deg) * axis / np.linalg.norm(axis)) @ glob[:, j]
+    return matrix_to_aa(to_local(glob))
+
+
+def test_skinning_coefficients_give_the_body_models_sensors(body, rng):
+    shape = shape_basis(body)
+    pose, betas = rng.normal(0, 0.5, (4, 24, 3)), rng.normal(0, 1, 10)
+    glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+    st = body.forward_np(pose, None, betas, mesh=False)
+    got = sensor_points(glob, shape.at(betas), body.rest_joints(betas)[0])
+    assert np.allclose(got, st.sensors, atol=1e-6)
+
+
+def test_imu_bones_take_the_measured_rotation_and_nothing_else_moves(body, rng):
+    pose = rng.normal(0, 0.4, (3, 24, 3))
+    ori = aa_to_matrix(rng.normal(0, 1.0, (3, 6, 3)))
+    local = aa_to_matrix(pose)
+    out = with_imu_bones(local, ori)
+    glob = global_rotations(out, SMPL_PARENTS)
+    assert np.allclose(glob[:, [18, 19, 4, 5, 15]], ori[:, :5], atol=1e-9)
+    kept = [j for j in range(24) if j not in (18, 19, 4, 5, 15)]
+    assert np.allclose(out[:, kept], local[:, kept])  # hands and feet keep their local rotation
+
+
+def test_a_true_pose_stays_where_it_is(scene, body):
+    pose, betas, ori, sensors = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    fitted, _ = fit_pose(pose, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    assert _sip(fitted, pose) < 1.5
+
+
+def test_turned_hips_and_shoulders_come_back_and_the_shape_is_found(scene, body, rng):
+    pose, betas, ori, sensors = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    guess = _turned(pose, rng, 25.0)
+    before = _sip(guess, pose)
+    fitted, est = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    assert before > 15.0
+    assert _sip(fitted, pose) < before / 4
+    assert np.sign(est[0]) == np.sign(betas[0]) and abs(est[0] - betas[0]) < 0.5 * abs(betas[0]) + 0.3
+
+
+def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):
+    """A hip guessed wrong under a measured shin bends the knee off its axis; the hinge term
+    turns the hip back towards a knee that only bends (no ranges at all)."""
+    pose, _, ori, _ = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    guess = _turned(pose, rng, 25.0)
+    glob = global_rotations(with_imu_bones(aa_to_matrix(guess), ori), SMPL_PARENTS)
+    none = (np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0))
+    fitted, _ = fit_joints(glob, t, none, shape_basis(body), PoseFitConfig(fit_shape=False))
+
+    def off_axis(g):  # degrees the knees' and elbows' hinge axes are turned by their local rotation
+        local = np.swapaxes(g[:, list(FIT_JOINTS)], -1, -2) @ g[:, list(HINGES)]
+        moved = np.einsum("nkab,kb->nka", local, HINGE_AXES)
+        return np.degrees(np.arccos(np.clip(np.einsum("nka,ka->nk", moved, HINGE_AXES), -1, 1))).mean()
+
+    assert off_axis(fitted) < 0.5 * off_axis(glob)
+
+
+def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session, body):
+    from gipgraph.pipeline import make_priors
+
+    session = gipdb_session[0]
+    raw = make_priors(session, "mean", 0, body, pose=PoseFitConfig(enabled=False))
+    fit = fitted_priors(raw, session, body, PoseFitConfig(iterations=10))
+    for a, b in zip(raw, fit):
+        assert np.array_equal(a.trans, b.trans) and np.array_equal(a.offset_sigma, b.offset_sigma)
+        assert not np.allclose(a.pose, b.pose) and not np.allclose(a.sensor_offsets, b.sensor_offsets)
+    kept = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, sensor_offsets="network"))
+    assert all(np.array_equal(a.sensor_offsets, b.sensor_offsets) for a, b in zip(raw, kept))
+
+
+def test_pose_fit_settings_are_checked():
+    with pytest.raises(ValueError, match="sensor_offsets"):
+        PoseFitConfig(sensor_offsets="both")
+    with pytest.raises(ValueError, match="angle_sigma_deg"):
+        dataclasses.replace(PoseFitConfig(), angle_sigma_deg=0.0)
