@@ -8,19 +8,26 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    head take the measured rotation, their parents keep the guessed one, their children (hands,
    feet) their guessed local rotation.
 2. **The same-person ranges.** The hips and shoulders (`FIT_JOINTS`, the joints of the SIP error)
-   carry no sensor, but they place the elbows and knees, and so the wrist and knee sensors
+   carry no sensor, but they place the knees and elbows, and so the knee and wrist sensors
    whose distances to the pelvis, the head and each other the radios measure. Their global
-   rotations G_k = Exp(d_k) G_k^guess are fitted, per frame, to minimise
+   rotations G_k = Exp(d_k) G_k^guess (per frame) and the body shape beta (per person) minimise
 
-       sum_rows rho((|s_a - s_b| - d) / range_sigma)              (Huber, every same-person range)
-     + sum_k |d_k|^2 / (2 angle_sigma^2)                           (the guess, as a prior)
-     + sum_k |d_k(n+1) - d_k(n)|^2 / (2 smooth_sigma^2 dt)          (a random walk between frames)
+       sum_rows rho((|s_a - s_b| - d) / range_sigma)             (Huber, every same-person range)
+     + sum_k |d_k|^2 / (2 angle_sigma^2)                          (the guess, as a prior)
+     + sum_k |Exp(d_k)^T u_k - w_k|^2 / (2 hinge_sigma^2)         (knees and elbows bend on one axis)
+     + sum_k |d_k(n+1) - d_k(n)|^2 / (2 smooth_sigma^2 dt)         (a random walk between frames)
+     + |beta|^2 / (2 shape_sigma^2)                               (SMPL's shape prior)
 
-   while every other joint keeps its global rotation (the forearm stays what its IMU says).
+   while every other joint keeps its global rotation (the forearm stays what its IMU says). The
+   hinge term: a knee's local rotation G_hip^T G_shin keeps its axis a (HINGE_AXES) fixed iff
+   Exp(d)^T u = w with u = G_shin a and w = G_hip^guess a. Under a measured shin that leaves the
+   hip one free angle, which the ranges (and the guess) pick. The shape matters as much: fitted
+   to the mean body's sensors, people of other shapes get bent joints (measured in the README).
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
-(`skin_coefficients`), so a fitted joint moves the sensors by (Exp(d_k) - I) G_k c_k. A real SMPL
+(`skin_coefficients`) and linear in the shape (`ShapeBasis`), so a fitted joint moves the sensors
+by (Exp(d_k) - I) G_k c_k(beta). A real SMPL
 file's pose correctives move its vertices by millimetres; they are left out of the fit.
 """
 
@@ -135,10 +142,11 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
     fit = list(FIT_JOINTS)
     g = T(glob[:, fit])  # (N, F, 3, 3)
     # sensors minus J_0 = base(beta) + sum_k (Exp(d_k) - I) lever_k(beta), both linear in beta
-    base = T(np.einsum("nkab,skb->nsa", glob, shape.c))  # (N, 6, 3)
-    dbase = T(np.einsum("nkab,iskb->insa", glob, shape.dc))  # (B, N, 6, 3)
-    lever = T(np.einsum("nkab,skb->nksa", glob[:, fit], shape.c[:, fit]))  # (N, F, 6, 3)
-    dlever = T(np.einsum("nkab,iskb->inksa", glob[:, fit], shape.dc[:, :, fit]))  # (B, N, F, 6, 3)
+    G, c, dc = T(glob), T(shape.c), T(shape.dc)
+    base = torch.einsum("nkab,skb->nsa", G, c)  # (N, 6, 3)
+    dbase = torch.einsum("nkab,iskb->insa", G, dc)  # (B, N, 6, 3)
+    lever = torch.einsum("nkab,skb->nksa", G[:, fit], c[:, fit])  # (N, F, 6, 3)
+    dlever = torch.einsum("nkab,iskb->inksa", G[:, fit], dc[:, :, fit])  # (B, N, F, 6, 3)
     eye = torch.eye(3, dtype=torch.float64)
     # hinge axis of each child as its own bone holds it (u) and as the fitted joint does (w): the
     # child's local rotation R_k^T G_child keeps its axis iff Exp(d)^T u = w
@@ -165,7 +173,12 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
         total.backward()
         return total
 
-    opt.step(cost)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # small tensors: 2 people x 30 s took 4.9 s on one thread, 11.0 on two, beside another job
+    try:
+        opt.step(cost)
+    finally:
+        torch.set_num_threads(threads)
     out = glob.copy()
     with torch.no_grad():
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
