@@ -202,8 +202,8 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     """The priors with each person's pose fitted (`fit_pose`), the feet and floor height that
-    follow from it, and (cfg.sensor_offsets "fitted") the sensor offsets of the fitted pose and
-    shape; the motion and every sigma stay the prior's."""
+    follow from it, and (cfg.sensor_offsets "fitted", when step 2 runs) the sensor offsets of the
+    fitted pose and shape; the motion and every sigma stay the prior's."""
     from gipgraph.rotations import quat_to_matrix
 
     if not cfg.enabled:
@@ -214,7 +214,7 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
         ori = quat_to_matrix(np.asarray(person.ori, dtype=np.float64))
         pose, betas = fit_pose(prior.pose, ori, prior.t, own, shape, cfg)
         extra = {}
-        if cfg.sensor_offsets == "fitted":
+        if cfg.fit and cfg.sensor_offsets == "fitted":  # the network's pose with its IMU bones alone places them worse
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
             extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root)
         out.append(with_pose(prior, pose, body, **extra))

@@ -81,9 +81,11 @@ class PoseFitConfig:
     fit_shape: bool = True  # fit the body shape (SMPL betas, one per person) with the pose
     shape_sigma: float = 1.0  # prior std of each beta (SMPL's shape space has unit variance)
     smooth_sigma_deg: float = 15.0  # deg per sqrt(s): how fast the correction may change
-    iterations: int = 60  # L-BFGS iterations per person
-    # The graph's sensor offsets: "fitted" (the fitted pose and shape's sensors) or "network" (the
-    # prior's own); its offset sigmas stay the prior's either way. Development scenes (a network
+    # L-BFGS iterations per person: the unseen development clips' SIP 11.8 / 13.9 / 15.1 deg at
+    # 60 / 30 / 20 (two seeds of kick + spin), for 3.3 / 1.1 / 0.7 s
+    iterations: int = 60
+    # The graph's sensor offsets: "fitted" (the fitted pose and shape's sensors, when `fit` runs)
+    # or "network" (the prior's own); its offset sigmas stay the prior's either way. Development scenes (a network
     # trained without the clips kick, spin and crawl: pairs of those, seeds 30001-30002; and
     # procedural, seeds 30001-30003), rel_rmse cm network / fitted: 19.46 / 15.38 and 6.25 / 5.87.
     sensor_offsets: str = "fitted"
