@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
-from gipgraph.geometry import floor_height
+from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
 
@@ -119,11 +119,6 @@ def to_local(glob: np.ndarray) -> np.ndarray:
     return local
 
 
-def _nearest_frames(t: np.ndarray, times: np.ndarray) -> np.ndarray:
-    i = np.clip(np.searchsorted(t, times), 1, max(len(t) - 1, 1))
-    return np.where(np.abs(t[i - 1] - times) <= np.abs(t[np.minimum(i, len(t) - 1)] - times), i - 1, i)
-
-
 def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
                cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray]:
     """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,)) to the
@@ -137,7 +132,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
     if n < 2:
         return glob, np.zeros(nb)
     T = lambda x: torch.as_tensor(x, dtype=torch.float64)  # noqa: E731
-    frame = torch.as_tensor(_nearest_frames(t, rt))
+    frame = torch.as_tensor(nearest_index(t, rt))
     ra, rb, rd = torch.as_tensor(ra), torch.as_tensor(rb), T(rd)
     fit = list(FIT_JOINTS)
     g = T(glob[:, fit])  # (N, F, 3, 3)
