@@ -177,7 +177,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
 
     from gipgraph.body import load_body_model
     from gipgraph.motion import load_amass
-    from gipgraph.motion.augment import extend_to, place
+    from gipgraph.motion.augment import extend_to, placed
     from gipgraph.motion.clips import VALIDATION_CLIPS, split_clips
     from gipgraph.synth import load_noise, simulate_session
 
@@ -199,7 +199,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     clips = {f.stem: extend_to(load_amass(f), int(pair_s * 60)) for f in val}
 
     def scene_rel(names, places, seed, runs):
-        motions = [place(clips[n], x, y, yaw, body.rest_joints(clips[n].betas)[0]) for n, (x, y, yaw) in zip(names, places)]
+        motions = placed([clips[n] for n in names], places, body)
         session, _ = simulate_session(motions, model, seed, body=body)
         return [_rel_rmse_cm(session, make_priors(session, kind, seed, body, weights), method, cfg, body)
                 for kind, method in runs]

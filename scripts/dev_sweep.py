@@ -23,7 +23,7 @@ import numpy as np
 from gipgraph.body import load_body_model
 from gipgraph.graph.config import load_solver_config
 from gipgraph.motion import generate_scene, load_amass
-from gipgraph.motion.augment import extend_to, place
+from gipgraph.motion.augment import extend_to, placed
 from gipgraph.motion.clips import VALIDATION_CLIPS
 from gipgraph.pipeline import Method, make_priors
 from gipgraph.studies import _pair_placements, _rel_rmse_cm
@@ -44,8 +44,7 @@ def scenes(which: str, n_seeds: int, body):
     for seed in seeds:
         for a, b in PAIRS:
             places = _pair_placements(np.random.default_rng(seed))
-            yield seed, f"{a} + {b}", [place(clips[n], x, y, yaw, body.rest_joints(clips[n].betas)[0])
-                                       for n, (x, y, yaw) in zip((a, b), places)]
+            yield seed, f"{a} + {b}", placed([clips[a], clips[b]], places, body)
 
 
 def main(kind: str, which: str, n_seeds: int, variants: list[str]) -> None:

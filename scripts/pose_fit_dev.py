@@ -28,7 +28,7 @@ from gipgraph.body import load_body_model
 from gipgraph.evaluation import evaluate_priors
 from gipgraph.graph.config import PoseFitConfig, load_solver_config
 from gipgraph.motion import generate_scene, load_amass
-from gipgraph.motion.augment import extend_to, place
+from gipgraph.motion.augment import extend_to, placed
 from gipgraph.motion.clips import VALIDATION_CLIPS
 from gipgraph.net.infer import network_priors
 from gipgraph.pipeline import Method
@@ -43,7 +43,7 @@ def motions(names: tuple[str, ...], seed: int, body):
     assert not set(names) & set(VALIDATION_CLIPS), "development scenes never use the validation clips"
     clips = [extend_to(load_amass(f"../shared/motions/{n}.npz"), 720) for n in names]
     places = _pair_placements(np.random.default_rng(seed))
-    return [place(c, x, y, yaw, body.rest_joints(c.betas)[0]) for c, (x, y, yaw) in zip(clips, places)]
+    return placed(clips, places, body)
 
 
 def variant(spec: str) -> PoseFitConfig:

@@ -36,7 +36,7 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
     from gipgraph.io.session import write_session
     from gipgraph.motion import generate_scene, load_amass
     from gipgraph.motion.amass import MotionFileError
-    from gipgraph.motion.augment import place
+    from gipgraph.motion.augment import placed
     from gipgraph.synth import load_noise, simulate_session
     from gipgraph.synth.faults import apply_faults, parse_fault
 
@@ -47,9 +47,7 @@ def simulate(motions: list[str], scene_people: int, duration: float, noise: str,
     if motions:
         source = [load_amass(m) for m in motions]
         if places:
-            body = load_body_model()
-            source = [place(m, x, y, yaw, body.rest_joints(m.betas)[0])
-                      for m, (x, y, yaw) in zip(source, parse_placements(places, len(source)))]
+            source = placed(source, parse_placements(places, len(source)), load_body_model())
     else:
         source = generate_scene(scene_people, duration, seed, room_m=room, repertoire=repertoire)
     session, rows = simulate_session(source, model, seed)

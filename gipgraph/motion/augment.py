@@ -35,6 +35,12 @@ def place(motion: Motion, x: float, y: float, yaw_deg: float, rest_pelvis: np.nd
     return Motion(pose, moved - rest_pelvis, motion.betas.copy(), motion.fps, motion.name)
 
 
+def placed(motions: list[Motion], places, body) -> list[Motion]:
+    """Each motion `place`d at its (x, y, yaw_deg) of `places`, turned about its own body's rest
+    pelvis (`body`: the body model)."""
+    return [place(m, x, y, yaw, body.rest_joints(m.betas)[0]) for m, (x, y, yaw) in zip(motions, places)]
+
+
 def mirror(motion: Motion, rest_pelvis: np.ndarray) -> Motion:
     """Left/right mirror image: world x -> -x about the first pelvis position.
 
