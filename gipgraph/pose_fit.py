@@ -49,6 +49,7 @@ FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 # shared/motions and the procedural generator bend them about exactly these axes).
 HINGES: tuple[int, ...] = (4, 5, 18, 19)
 HINGE_AXES = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]])
+FIT_CHUNK = 3600  # frames per fit (60 s at 60 Hz)
 IMU_BONES: tuple[int, ...] = SENSOR_ORIENTATION_JOINTS[:5]  # forearms, shins, head (the root is already the pelvis IMU's)
 
 
@@ -119,18 +120,18 @@ def to_local(glob: np.ndarray) -> np.ndarray:
     return local
 
 
-def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
-               cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray]:
+def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: PoseFitConfig,
+               betas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,)) to the
     same-person ranges (t, sensor a, sensor b, d) (step 2 of the module docstring); glob the
-    rotations to start from, t (N,) the frames' times."""
+    rotations to start from, t (N,) the frames' times; `betas` given: that shape, held fixed."""
     import torch
     from smplx.lbs import batch_rodrigues
 
     rt, ra, rb, rd = ranges
     n, fk, nb = len(glob), len(FIT_JOINTS), len(shape.dc)
     if n < 2:
-        return glob, np.zeros(nb)
+        return glob, np.zeros(nb) if betas is None else betas
     T = lambda x: torch.as_tensor(x, dtype=torch.float64)  # noqa: E731
     frame = torch.as_tensor(nearest_index(t, rt))
     ra, rb, rd = torch.as_tensor(ra), torch.as_tensor(rb), T(rd)
@@ -150,8 +151,10 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
     dt = T(np.maximum(np.diff(t), 1e-3))[:, None, None]  # (N-1, 1, 1)
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
     delta = torch.zeros(n, fk, 3, dtype=torch.float64, requires_grad=True)
-    betas = torch.zeros(nb, dtype=torch.float64, requires_grad=cfg.fit_shape)
-    opt = torch.optim.LBFGS([delta, betas] if cfg.fit_shape else [delta], max_iter=cfg.iterations,
+    free_shape = cfg.fit_shape and betas is None
+    betas = torch.zeros(nb, dtype=torch.float64) if betas is None else T(betas)
+    betas.requires_grad_(free_shape)
+    opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=cfg.iterations,
                             line_search_fn="strong_wolfe")
 
     def cost():
@@ -190,7 +193,14 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     if cfg.imu_bones:
         local = with_imu_bones(local, ori)
     if cfg.fit:
-        glob, betas = fit_joints(global_rotations(local, SMPL_PARENTS), t, ranges, shape, cfg)
+        glob, betas = global_rotations(local, SMPL_PARENTS), None
+        frame = nearest_index(t, np.asarray(ranges[0]))
+        # In chunks of FIT_CHUNK frames, so that memory stays flat over a long recording (the
+        # L-BFGS history holds 100 copies of the variables); the shape comes from the first.
+        for lo in range(0, len(t), FIT_CHUNK):
+            rows = (frame >= lo) & (frame < lo + FIT_CHUNK)
+            glob[lo:lo + FIT_CHUNK], betas = fit_joints(glob[lo:lo + FIT_CHUNK], t[lo:lo + FIT_CHUNK],
+                                                        tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas)
         local = to_local(glob)
     return matrix_to_aa(local), betas
 

@@ -118,3 +118,17 @@ def test_pose_fit_settings_are_checked():
         PoseFitConfig(sensor_offsets="both")
     with pytest.raises(ValueError, match="angle_sigma_deg"):
         dataclasses.replace(PoseFitConfig(), angle_sigma_deg=0.0)
+
+
+def test_a_long_recording_is_fitted_in_chunks_with_one_shape(scene, body, rng, monkeypatch):
+    import gipgraph.pose_fit as pose_fit
+
+    pose, betas, ori, sensors = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    guess = _turned(pose, rng, 25.0)
+    whole, shape_whole = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    monkeypatch.setattr(pose_fit, "FIT_CHUNK", 100)  # 240 frames: three chunks
+    chunked, shape_chunked = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    assert _sip(chunked, pose) < _sip(guess, pose) / 3
+    assert abs(_sip(chunked, pose) - _sip(whole, pose)) < 2.0
+    assert np.sign(shape_chunked[0]) == np.sign(shape_whole[0])
