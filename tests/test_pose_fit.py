@@ -116,8 +116,9 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
 def test_pose_fit_settings_are_checked():
     with pytest.raises(ValueError, match="sensor_offsets"):
         PoseFitConfig(sensor_offsets="both")
-    with pytest.raises(ValueError, match="angle_sigma_deg"):
-        dataclasses.replace(PoseFitConfig(), angle_sigma_deg=0.0)
+    for key in ("angle_sigma_deg", "hinge_sigma_deg", "shape_sigma"):
+        with pytest.raises(ValueError, match="must be > 0"):
+            dataclasses.replace(PoseFitConfig(), **{key: 0.0})
 
 
 def test_a_long_recording_is_fitted_in_chunks_with_one_shape(scene, body, rng, monkeypatch):

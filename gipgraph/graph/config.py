@@ -91,12 +91,14 @@ class PoseFitConfig:
     sensor_offsets: str = "fitted"
 
     def __post_init__(self) -> None:
-        if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.smooth_sigma_deg) <= 0:
-            raise ValueError("pose: range_sigma, huber_k, angle_sigma_deg and smooth_sigma_deg must be > 0")
+        if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
+               self.smooth_sigma_deg) <= 0:
+            raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma and "
+                             "smooth_sigma_deg must be > 0")
         if self.iterations < 1:
-            raise ValueError("pose: iterations must be >= 1")
+            raise ValueError("iterations must be >= 1")
         if self.sensor_offsets not in ("fitted", "network"):
-            raise ValueError("pose: sensor_offsets must be 'fitted' or 'network'")
+            raise ValueError("sensor_offsets must be 'fitted' or 'network'")
 
 
 @dataclass(frozen=True)
