@@ -7,18 +7,17 @@ crawl), which then serve as unseen motion, so nothing is chosen on the validatio
     mkdir dev_clips && ln -s $PWD/../shared/motions/{backflip,cartwheel,getup_facedown,spinkick}.npz dev_clips/
     gipgraph train -o dev_s4.pt --steps 2000 --hidden 256 --scenes 60 --clips dev_clips --export dev.pt
 
-Then (each ';'-separated variant is a comma-separated list of PoseFitConfig overrides, '' = the
-defaults; `net` is the raw prior, `bones` step 1 alone):
+Then (each ';'-separated variant is a comma-separated list of `--set pose.KEY=VALUE` overrides
+without the `pose.`, '' = the defaults; `net` is the raw prior, `bones` step 1 alone):
 
     python scripts/pose_fit_dev.py dev.pt kick+spin,crawl+kick,spin+crawl 30001,30002 ";angle_sigma_deg=90" graph
-    python scripts/pose_fit_dev.py dev.pt proc 30001,30002,30003,30004 ";fit_shape=0" graph
+    python scripts/pose_fit_dev.py dev.pt proc 30001,30002,30003,30004 ";fit_shape=false" graph
 
 SCENES: pairs of clips of ../shared/motions played to 12 s and placed as the real-motion study
 places them, or `proc` (procedural, 2 people x 30 s). Prints per scene, then mean +- std per
 variant: SIP error, angle error (deg), joint error (cm), graph rel_rmse (cm; with `graph`), fit s.
 """
 
-import dataclasses
 import sys
 import time
 
@@ -46,17 +45,11 @@ def motions(names: tuple[str, ...], seed: int, body):
     return placed(clips, places, body)
 
 
-def variant(spec: str) -> PoseFitConfig:
-    fields = {f.name: f.type for f in dataclasses.fields(PoseFitConfig)}
-    cast = {"bool": lambda v: bool(int(v)), "float": float, "int": int, "str": str}
-    kv = dict(x.split("=") for x in spec.split(",") if x)
-    return PoseFitConfig(**{k: cast[fields[k]](v) for k, v in kv.items()})
-
-
 def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool) -> None:
     body, cfg = load_body_model(), load_solver_config()
     variants = {"net": PoseFitConfig(enabled=False), "bones": PoseFitConfig(fit=False)}
-    variants.update({f"fit {s}": variant(s) for s in specs})
+    variants.update({f"fit {s}": load_solver_config(None, [f"pose.{o}" for o in s.split(",") if o]).pose
+                     for s in specs})
     acc: dict[str, list] = {}
     for seed in seeds:
         for names in scenes:
