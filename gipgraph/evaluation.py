@@ -63,19 +63,26 @@ def calibration(err: np.ndarray, sigma: np.ndarray) -> tuple[float, float]:
     return float(np.mean(z <= 1.0)), float(np.mean(z <= 2.0))
 
 
-def prior_calibration(prior, person, body) -> dict[str, tuple[float, float]]:
+def prior_calibration(prior, person, body, cfg=None) -> dict[str, tuple[float, float]]:
     """How honest a prior's sigmas are, per axis: the fractions (inside 1, inside 2 sigma) of its
-    sensor offsets' errors (sensor minus trans, world) against offset_sigma ("off") and of its
-    per-frame root displacements' against disp_sigma ("vel"): what the graph is told, against
+    sensor offsets' errors (sensor minus trans, world) against offset_sigma ("off"), and of its
+    root displacements between the graph's keyframes (SolverConfig cfg, default the solver's)
+    against the sigmas the graph gives them (`problem.motion_terms`: the per-frame sigmas, the
+    persistent velocity error and the drift fraction; "vel"): what the graph is told, against
     what the person's truth says."""
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.graph.problem import make_keyframes, motion_terms
+
+    cfg = cfg or load_solver_config()
     tr = person.truth
     idx = np.clip(np.searchsorted(tr.t, prior.t), 0, len(tr.t) - 1)
     trans = tr.trans[idx].astype(np.float64)
     st = body.forward_np(tr.pose[idx].astype(np.float64), trans, tr.betas.astype(np.float64), mesh=False)
     off_err = prior.sensor_offsets - (st.sensors - trans[:, None])  # (N, 6, 3)
-    disp_err = np.diff(prior.trans, axis=0) - np.diff(trans, axis=0)  # (N-1, 3)
+    frames = make_keyframes([prior], cfg.keyframe_hz).frames[0]
+    disp, sigma = motion_terms(prior, frames, cfg)
     return {"off": calibration(off_err, prior.offset_sigma[:, :, None]),
-            "vel": calibration(disp_err, prior.disp_sigma[1:, None])}
+            "vel": calibration(disp - np.diff(trans[frames], axis=0), sigma[:, None])}
 
 
 def metrics_table(metrics: dict, title: str) -> str:

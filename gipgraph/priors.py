@@ -39,12 +39,19 @@ class PersonPrior:
     # this fraction of the distance at least (the solver's drift_fraction is the floor). A learned
     # velocity errs in proportion to the motion on data unlike its training; None (given) -> 0.
     drift_fraction: np.ndarray | None = None
+    # (N,) m/s per axis: the sigma of a velocity error that persists over a keyframe step (so it
+    # adds up linearly over the step's frames, where disp_sigma's independent errors add in
+    # quadrature): what a source that misreads the motion gets wrong for a while. The network's
+    # grows with its disagreement with the IMUs (net.infer.NETWORK_VEL_BIAS); None (given) -> 0.
+    vel_bias_sigma: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.imu_trans is None:
             self.imu_trans = np.full((len(self.t), 3), np.nan)
         if self.drift_fraction is None:
             self.drift_fraction = np.zeros(len(self.t))
+        if self.vel_bias_sigma is None:
+            self.vel_bias_sigma = np.zeros(len(self.t))
 
     @property
     def sensors(self) -> np.ndarray:
@@ -79,6 +86,7 @@ class PriorFrame:
     floor_height: float  # root height above the floor
     imu_trans: np.ndarray  # (3,) the pelvis IMU's root (NaN: not available)
     drift_fraction: float  # the source's velocity scale error
+    vel_bias_sigma: float  # m/s, the source's persistent velocity error
 
     @classmethod
     def of(cls, prior: PersonPrior, i: int) -> "PriorFrame":
@@ -87,7 +95,7 @@ class PriorFrame:
 
 
 PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets",
-                "floor_height", "imu_trans", "drift_fraction")
+                "floor_height", "imu_trans", "drift_fraction", "vel_bias_sigma")
 
 
 def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:

@@ -249,16 +249,18 @@ def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig,
                  blind: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The displacement priors of one person between consecutive keyframes (frames (K,)):
     (displacements (K-1, 3), sigmas (K-1,)). disp_sigma[n] is the sigma of the displacement
-    into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k]; the sigma grows by
+    into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k] (their variances; the
+    persistent error vel_bias_sigma * dt linearly, then in quadrature); the sigma grows by
     drift fraction of the distance (the prior's own at the step's end frame, at least the
     solver's drift_fraction), plus 1 mm. Across a gap in the stream (`blind_steps`) the
     displacement is zero with sigma gap_speed times the keyframe step: whatever the person did
     (`blind`: those steps, where the caller has them already)."""
     disp = np.diff(prior.trans[frames], axis=0)
-    cum = np.concatenate([[0.0], np.cumsum(prior.disp_sigma**2)])
-    var = cum[frames[1:] + 1] - cum[frames[:-1] + 1]
+    step_sum = lambda per_frame: np.diff(np.concatenate([[0.0], np.cumsum(per_frame)])[frames + 1])  # noqa: E731
+    var = np.maximum(step_sum(prior.disp_sigma**2), 0.0)
+    bias = step_sum(prior.vel_bias_sigma * np.diff(prior.t, prepend=prior.t[0]))
     drift = np.maximum(prior.drift_fraction[frames[1:]], cfg.drift_fraction)
-    sigma = np.sqrt(np.maximum(var, 0.0)) + drift * np.linalg.norm(disp, axis=1) + 1e-3
+    sigma = np.sqrt(var + bias**2) + drift * np.linalg.norm(disp, axis=1) + 1e-3
     blind = blind_steps(prior, frames, cfg.gap_s) if blind is None else blind
     disp[blind], sigma[blind] = 0.0, cfg.gap_speed / cfg.keyframe_hz
     return disp, sigma

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.constants import FOOT_JOINTS, WORKING_FPS
+from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SMPL_PARENTS, WORKING_FPS
 from gipgraph.geometry import floor_height, runs_at
 from gipgraph.inertial import with_imu
 from gipgraph.net.output import NetOutput
 from gipgraph.priors import PersonPrior
-from gipgraph.rotations import matrix_to_aa
+from gipgraph.rotations import geodesic_deg, global_rotations, matrix_to_aa
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pt"
 
@@ -115,12 +115,24 @@ def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
 # property of the prior, not of the solver.
 NETWORK_DRIFT_FRACTION = 0.3
 
+# The network's velocity goes wrong for a while where it misreads the motion, and how badly it
+# misreads it shows where the IMUs measure the pose outright: the mean angle between its sensor
+# bones (forearms, shins, head) and their IMUs' orientations (its own variance and MC dropout stay
+# small there). The persistent velocity sigma (PersonPrior.vel_bias_sigma) is this many m/s per
+# radian of that angle. Chosen on development data only (scripts/velocity_sigma_dev.py: the
+# development network, pairs of its unseen clips and procedural scenes, seeds 30001-30002, README
+# "Real motion"): a keyframe step's error 0.62-0.78 m/s at a median angle of 15-24 deg on the
+# clips, 0.11 m/s at 2.4 deg on procedural motion; 1 m/s per rad with the drift fraction kept at
+# 0.3 put 70 % of the clips' step errors inside 1 sigma (35 % before) and gave the lowest
+# rel_rmse on both kinds of scene (14.67 / 5.83 cm against 15.38 / 5.97 before).
+NETWORK_VEL_BIAS = 1.0  # m/s per rad
+
 
 def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
              sigma_scale: dict[str, float] | None = None) -> PersonPrior:
     """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
     sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`; the
-    displacements state NETWORK_DRIFT_FRACTION."""
+    displacements state NETWORK_DRIFT_FRACTION and NETWORK_VEL_BIAS's persistent error."""
     n = len(t)
     scale = sigma_scale or {"off": 1.0, "vel": 1.0}
     root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
@@ -135,9 +147,11 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     trans -= trans[0]
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out.vel_logvar).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
+    bones = global_rotations(local, SMPL_PARENTS)[:, list(SENSOR_ORIENTATION_JOINTS[:5])]  # forearms, shins, head
+    misread = np.radians(geodesic_deg(bones, ori[:, :5]).mean(axis=1))
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out.contact > 0.0,
                        joints[:, list(FOOT_JOINTS)], floor_height(joints),
-                       drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION))
+                       drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=NETWORK_VEL_BIAS * misread)
 
 
 def _at_rate(person, fps: float):

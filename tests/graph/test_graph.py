@@ -207,3 +207,23 @@ def test_every_method_but_none_has_a_fusion_function():
     from gipgraph.pipeline import fuser
 
     assert all(callable(fuser(m)) for m in Method if m != Method.NONE)
+
+
+def test_a_persistent_velocity_error_adds_up_over_a_keyframe_step(gipdb_session, body):
+    """motion_terms: per-frame displacement sigmas add in quadrature over a step, the persistent
+    velocity error (vel_bias_sigma, m/s) linearly (times each frame's dt), the two in quadrature."""
+    import dataclasses
+
+    from gipgraph.graph.problem import make_keyframes, motion_terms
+
+    prior = make_priors(gipdb_session[0], "oracle", 0, body)[0]
+    cfg = dataclasses.replace(load_solver_config(), drift_fraction=0.0)
+    frames = make_keyframes([prior], cfg.keyframe_hz).frames[0]
+    n, m = len(prior.t), np.diff(frames)  # m: frames per step
+    step_s = np.diff(prior.t[frames])
+    plain = dataclasses.replace(prior, disp_sigma=np.full(n, 0.004), vel_bias_sigma=np.zeros(n))
+    _, sigma = motion_terms(plain, frames, cfg)
+    np.testing.assert_allclose(sigma, 0.004 * np.sqrt(m) + 1e-3)
+    biased = dataclasses.replace(plain, vel_bias_sigma=np.full(n, 0.5))
+    _, sigma = motion_terms(biased, frames, cfg)
+    np.testing.assert_allclose(sigma, np.hypot(0.004 * np.sqrt(m), 0.5 * step_s) + 1e-3)

@@ -105,6 +105,25 @@ def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, 
         np.testing.assert_allclose(a, b, atol=1e-9, rtol=0)
 
 
+def test_a_tracker_file_from_before_a_prior_field_existed_loads_with_its_zeros(tmp_path, gipdb_session, body):
+    """A file without people/<p>/vel_bias_sigma (written before the field) loads, the field zero:
+    what the priors of that time stated."""
+    import h5py
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    tracker = GroupTracker(session.ids, load_solver_config())
+    for i in range(30):
+        tracker.update([[PriorFrame.of(p, i)] for p in priors])
+    tracker.save(tmp_path / "old.h5")
+    with h5py.File(tmp_path / "old.h5", "a") as f:
+        for p in range(len(priors)):
+            del f[f"people/{p}/vel_bias_sigma"]
+    frames = GroupTracker.load(tmp_path / "old.h5").journal().frames
+    assert all(np.array_equal(f["vel_bias_sigma"], np.zeros(30)) for f in frames)
+    np.testing.assert_array_equal(frames[0]["trans"], tracker.journal().frames[0]["trans"])
+
+
 def test_loading_a_file_that_is_not_a_tracker_names_it(tmp_path):
     from gipgraph.io.errors import FileFormatError
 

@@ -88,3 +88,21 @@ def test_windowed_inference_gives_each_frame_the_context_of_its_window():
     # The last window (frames 40-52, padded) writes the final frames.
     np.testing.assert_allclose(windowed.off[:, 50:], predict(model, x[:, 40:]).off[:, 10:], atol=1e-5)
     assert not np.allclose(windowed.vel[:, 40:], whole.vel[:, 40:], atol=1e-4)
+
+
+def test_the_network_states_a_persistent_velocity_error_where_its_bones_disagree_with_the_imus(body):
+    """to_prior: vel_bias_sigma is NETWORK_VEL_BIAS times the mean angle (rad) between the
+    network's sensor bones and their IMUs: zero where they agree, growing as they part."""
+    from gipgraph.net.infer import NETWORK_VEL_BIAS, to_prior
+    from gipgraph.net.output import NetOutput
+
+    n = 20
+    rest = np.tile(rot_to_6d(np.eye(3)[None].repeat(23, 0)).reshape(1, -1), (n, 1))  # every local rotation I
+    out = NetOutput(off=np.zeros((n, 18)), off_logvar=np.zeros((n, 18)), rot=rest, vel=np.zeros((n, 3)),
+                    vel_logvar=np.zeros((n, 3)), contact=np.ones((n, 2)))
+    t = np.arange(n) / 60.0
+    ori = np.broadcast_to(np.eye(3), (n, 6, 3, 3)).copy()  # the rest pose: every bone as its IMU
+    np.testing.assert_allclose(to_prior("p", t, ori, out, body).vel_bias_sigma, 0.0, atol=1e-6)
+    ori[:, 2] = aa_to_matrix(np.array([np.radians(50.0), 0.0, 0.0]))  # the left shin's IMU 50 deg off
+    expected = NETWORK_VEL_BIAS * np.radians(50.0) / 5  # one of the five sensor bones
+    np.testing.assert_allclose(to_prior("p", t, ori, out, body).vel_bias_sigma, expected, rtol=1e-6)
