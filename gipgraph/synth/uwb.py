@@ -35,23 +35,26 @@ def sensor_pairs(n_people: int, n_sensors: int = 6) -> np.ndarray:
     return np.array(within + between, dtype=np.int32).reshape(-1, 2)
 
 
-def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndarray) -> np.ndarray:
+def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndarray,
+            frame: np.ndarray | None = None) -> np.ndarray:
     """(K,) whether the path pa->pb (trimmed at both ends) passes through any capsule.
 
-    capsules: (K, P, C, 2, 3) capsule end points of P people at the events' times; radii (C,).
-    People far from the path are skipped before the exact segment-capsule test.
+    capsules: (K, P, C, 2, 3) capsule end points of P people at the events' times, or with
+    `frame` (K,) (F, P, C, 2, 3) per frame, row k at frame[k] (no per-row copy of every body);
+    radii (C,). People far from the path are skipped before the exact segment-capsule test.
     """
     direction = pb - pa
     length = np.linalg.norm(direction, axis=1, keepdims=True)
     trim = np.minimum(TRIM_M, 0.45 * length) / np.maximum(length, 1e-9)
     s0, s1 = pa + trim * direction, pb - trim * direction
+    frame = np.arange(len(pa)) if frame is None else frame
     out = np.zeros(len(pa), dtype=bool)
     for q in range(capsules.shape[1]):
-        centre = capsules[:, q, 0, 0]  # pelvis end of the first capsule
-        near = point_segment_distance(centre, s0, s1) < 1.2
-        if not near.any():
+        centre = capsules[frame, q, 0, 0]  # pelvis end of the first capsule
+        near = np.flatnonzero(point_segment_distance(centre, s0, s1) < 1.2)
+        if not len(near):
             continue
-        caps = capsules[near, q]  # (k, C, 2, 3)
+        caps = capsules[frame[near], q]  # (k, C, 2, 3)
         d = segment_segment_distance(s0[near, None], s1[near, None], caps[:, :, 0], caps[:, :, 1])
         out[near] |= (d < radii[None]).any(axis=1)
     return out
@@ -128,10 +131,11 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
     radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
     frame = np.clip(np.rint(t * fps).astype(np.int64), 0, n_frames - 1)
+    capsules = joints[:, :, ends]  # (T, P, C, 2, 3)
     nlos = np.zeros(len(t), dtype=bool)
     for s in range(0, len(t), 200_000):  # chunks bound the memory of the capsule test
         sl = slice(s, s + 200_000)
-        nlos[sl] = blocked(pa[sl], pb[sl], joints[frame[sl]][:, :, ends], radii)
+        nlos[sl] = blocked(pa[sl], pb[sl], capsules, radii, frame[sl])
     d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
     for kind, rows in ((noise.same, same), (noise.between, ~same)):
         z = None
