@@ -112,6 +112,35 @@ def with_imu_bones(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
     return local
 
 
+MOUNT_TAU_S = 1.0  # s: how long the network's error on a bone stays correlated (one sample per this)
+
+
+def estimate_mounts(local: np.ndarray, ori: np.ndarray, t: np.ndarray, sigma_deg: float) -> np.ndarray:
+    """(5, 3, 3) how each bone sensor sits on its bone (IMU = bone @ M), from the guessed pose's
+    local rotations (N, 24, 3, 3) and the IMU orientations ori (N, 6, 3, 3) over times t (N,).
+
+    Per sensor the mean rotation of bone^T IMU over the frames (the guess errs around the truth;
+    a mount is constant), shrunk toward none as a Gaussian prior of std sigma_deg on the mount
+    meets a mean of (duration / MOUNT_TAU_S) samples with the frames' scatter about it: a guess
+    that is wrong in one direction for long stretches (unfamiliar motion) scatters, and is
+    believed less."""
+    from scipy.spatial.transform import Rotation
+
+    bones = global_rotations(local, SMPL_PARENTS)[:, list(IMU_BONES)]  # (N, 5, 3, 3)
+    rel = np.swapaxes(bones, -1, -2) @ ori[:, :5]  # (N, 5, 3, 3): bone^T IMU per frame
+    rel = rel[np.isfinite(rel).all(axis=(1, 2, 3))]
+    n_eff = max(1.0, (t[-1] - t[0]) / MOUNT_TAU_S)
+    out = np.broadcast_to(np.eye(3), (5, 3, 3)).copy()
+    if not len(rel):
+        return out
+    for s in range(5):
+        mean = Rotation.from_matrix(rel[:, s]).mean()
+        scatter = np.mean((Rotation.from_matrix(rel[:, s]) * mean.inv()).magnitude() ** 2)  # rad^2
+        prior = np.radians(sigma_deg) ** 2
+        out[s] = Rotation.from_rotvec(mean.as_rotvec() * prior / (prior + scatter / n_eff)).as_matrix()
+    return out
+
+
 def to_local(glob: np.ndarray) -> np.ndarray:
     """Global rotations (N, 24, 3, 3) -> local ones."""
     parents = np.swapaxes(glob[:, [max(p, 0) for p in SMPL_PARENTS]], -1, -2)
@@ -190,6 +219,9 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     times t (N,)."""
     local = aa_to_matrix(np.asarray(pose, dtype=np.float64))
     betas = np.zeros(len(shape.dc))
+    if cfg.mount_sigma_deg > 0:  # the IMUs as their bones would read them, without each mount
+        ori = ori.copy()
+        ori[:, :5] = ori[:, :5] @ np.swapaxes(estimate_mounts(local, ori, t, cfg.mount_sigma_deg), -1, -2)
     if cfg.imu_bones:
         local = with_imu_bones(local, ori)
     if cfg.fit:

@@ -14,7 +14,8 @@ without the `pose.`, '' = the defaults; `net` is the raw prior, `bones` step 1 a
     python scripts/pose_fit_dev.py dev.pt proc 30001,30002,30003,30004 ";fit_shape=false" graph
 
 SCENES: pairs of clips of ../shared/motions played to 12 s and placed as the real-motion study
-places them, or `proc` (procedural, 2 people x 30 s). Prints per scene, then mean +- std per
+places them, or `proc` (procedural, 2 people x 30 s; `procD` with every sensor misaligned on its
+bone by rotations of std D deg). Prints per scene, then mean +- std per
 variant: SIP error, angle error (deg), joint error (cm), graph rel_rmse (cm; with `graph`), fit s.
 """
 
@@ -34,15 +35,23 @@ from gipgraph.pipeline import Method
 from gipgraph.pose_fit import fitted_priors
 from gipgraph.studies import _pair_placements, _rel_rmse_cm
 from gipgraph.synth import load_noise, simulate_session
+from gipgraph.synth.mount import SensorMount
 
 
 def motions(names: tuple[str, ...], seed: int, body):
-    if names == ("proc",):
+    if names[0].startswith("proc"):
         return generate_scene(2, 30.0, seed, body=body)
     assert not set(names) & set(VALIDATION_CLIPS), "development scenes never use the validation clips"
     clips = [extend_to(load_amass(f"../shared/motions/{n}.npz"), 720) for n in names]
     places = _pair_placements(np.random.default_rng(seed))
     return placed(clips, places, body)
+
+
+def mounts(names: tuple[str, ...], seed: int) -> list | None:
+    """`procD`: every sensor misaligned on its bone by rotations of std D deg (SensorMount.draw)."""
+    deg = float(names[0][4:] or 0) if names[0].startswith("proc") else 0.0
+    rng = np.random.default_rng(seed)
+    return [SensorMount.draw(rng, deg, 0.0) for _ in range(2)] if deg else None
 
 
 def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool) -> None:
@@ -53,7 +62,8 @@ def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: l
     acc: dict[str, list] = {}
     for seed in seeds:
         for names in scenes:
-            session, _ = simulate_session(motions(names, seed, body), load_noise("gipdb"), seed, body=body)
+            session, _ = simulate_session(motions(names, seed, body), load_noise("gipdb"), seed, body=body,
+                                          mounts=mounts(names, seed))
             raw = network_priors(session, body, weights)
             row = {}
             for name, pc in variants.items():

@@ -133,3 +133,24 @@ def test_a_long_recording_is_fitted_in_chunks_with_one_shape(scene, body, rng, m
     assert _sip(chunked, pose) < _sip(guess, pose) / 3
     assert abs(_sip(chunked, pose) - _sip(whole, pose)) < 2.0
     assert np.sign(shape_chunked[0]) == np.sign(shape_whole[0])
+
+
+def test_a_sensors_mount_is_found_from_a_guess_that_errs_around_the_truth(rng):
+    """estimate_mounts: IMUs that sit 10 deg off their bones, under a guess that errs around the
+    true pose by 3 deg per frame (independent per second of data): over 60 s the mount comes
+    back within a degree; with a prior of 0.1 deg it moves less than a fifth of the way."""
+    from scipy.spatial.transform import Rotation
+
+    from gipgraph.pose_fit import IMU_BONES, estimate_mounts
+
+    n = 600  # 60 s at 10 Hz: one frame per MOUNT_TAU_S tenth
+    t = np.arange(n) / 10.0
+    truth = aa_to_matrix(rng.normal(0.0, 0.4, size=(n, 24, 3)))
+    mount = Rotation.from_rotvec(rng.normal(size=(5, 3)) * np.radians(10.0) / np.sqrt(3)).as_matrix()
+    ori = np.broadcast_to(np.eye(3), (n, 6, 3, 3)).copy()
+    ori[:, :5] = global_rotations(truth, SMPL_PARENTS)[:, list(IMU_BONES)] @ mount
+    guess = truth @ aa_to_matrix(rng.normal(0.0, np.radians(3.0) / np.sqrt(3) / np.sqrt(5), size=(n, 24, 3)))
+    found = estimate_mounts(guess, ori, t, sigma_deg=10.0)
+    assert geodesic_deg(found, mount).max() < 1.0
+    held = estimate_mounts(guess, ori, t, sigma_deg=0.1)
+    assert np.all(geodesic_deg(held, np.eye(3)) < 0.2 * geodesic_deg(mount, np.eye(3)))

@@ -89,8 +89,20 @@ class PoseFitConfig:
     # trained without the clips kick, spin and crawl: pairs of those, seeds 30001-30002; and
     # procedural, seeds 30001-30003), rel_rmse cm network / fitted: 19.46 / 15.38 and 6.25 / 5.87.
     sensor_offsets: str = "fitted"
+    # Each bone sensor's mount (its rotation against the bone) estimated from the guessed pose
+    # and taken out of its orientation before step 1, with this prior std in deg (0: the
+    # orientation is the bone's as it is; pose_fit.estimate_mounts). Off by default: on motion
+    # the network does not know it takes the network's own errors for mounts. Development scenes
+    # (scripts/pose_fit_dev.py, the development network, seeds 30001-30002), angle error deg /
+    # rel_rmse cm at 0 / 5 / 10: sensors misaligned by 10 deg (procedural) 11.48 / 7.54 / 7.47 and
+    # 11.18 / 9.71 / 9.80 (the network's own pose 7.72); ideal mounts, procedural 1.46 / 1.56 /
+    # 1.57 and 5.83 / 5.79 / 5.79; ideal mounts, unseen clips 5.83 / 8.55 / 10.92 and 14.67 /
+    # 15.66 / 17.92. Set it (5) for straps that sit off their bones on everyday motion.
+    mount_sigma_deg: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.mount_sigma_deg < 0:
+            raise ValueError("mount_sigma_deg must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
                self.smooth_sigma_deg) <= 0:
             raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma and "
