@@ -51,7 +51,7 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndar
     out = np.zeros(len(pa), dtype=bool)
     for q in range(capsules.shape[1]):
         centre = capsules[frame, q, 0, 0]  # pelvis end of the first capsule
-        near = np.flatnonzero(point_segment_distance(centre, s0, s1) < 1.2)
+        near = np.flatnonzero(~out & (point_segment_distance(centre, s0, s1) < 1.2))  # rows not yet blocked
         if not len(near):
             continue
         caps = capsules[frame[near], q]  # (k, C, 2, 3)
