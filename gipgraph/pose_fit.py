@@ -129,14 +129,11 @@ def estimate_mounts(local: np.ndarray, ori: np.ndarray, t: np.ndarray, sigma_deg
     bones = global_rotations(local, SMPL_PARENTS)[:, list(IMU_BONES)]  # (N, 5, 3, 3)
     rel = np.swapaxes(bones, -1, -2) @ ori[:, :5]  # (N, 5, 3, 3): bone^T IMU per frame
     rel = rel[np.isfinite(rel).all(axis=(1, 2, 3))]
-    n_eff = max(1.0, (t[-1] - t[0]) / MOUNT_TAU_S)
+    n_eff, prior = max(1.0, (t[-1] - t[0]) / MOUNT_TAU_S), np.radians(sigma_deg) ** 2
     out = np.broadcast_to(np.eye(3), (5, 3, 3)).copy()
-    if not len(rel):
-        return out
-    for s in range(5):
+    for s in range(5 if len(rel) else 0):
         mean = Rotation.from_matrix(rel[:, s]).mean()
         scatter = np.mean((Rotation.from_matrix(rel[:, s]) * mean.inv()).magnitude() ** 2)  # rad^2
-        prior = np.radians(sigma_deg) ** 2
         out[s] = Rotation.from_rotvec(mean.as_rotvec() * prior / (prior + scatter / n_eff)).as_matrix()
     return out
 
