@@ -237,7 +237,8 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     """The priors with each person's pose fitted (`fit_pose`), the feet and floor height that
     follow from it, and (cfg.sensor_offsets "fitted", when step 2 runs) the sensor offsets of the
-    fitted pose and shape; the motion and every sigma stay the prior's."""
+    fitted pose and shape, their sigmas cfg.fitted_offset_sigma of the prior's; the motion and its
+    sigmas stay the prior's."""
     from gipgraph.rotations import quat_to_matrix
 
     if not cfg.enabled:
@@ -251,6 +252,7 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
         if cfg.fit and cfg.sensor_offsets == "fitted":  # the network's pose with its IMU bones alone places them worse
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
             extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root)
+            extra["offset_sigma"] = prior.offset_sigma * cfg.fitted_offset_sigma
         out.append(with_pose(prior, pose, body, **extra))
     return out
 

@@ -16,7 +16,8 @@ without the `pose.`, '' = the defaults; `net` is the raw prior, `bones` step 1 a
 SCENES: pairs of clips of ../shared/motions played to 12 s and placed as the real-motion study
 places them, or `proc` (procedural, 2 people x 30 s; `procD` with every sensor misaligned on its
 bone by rotations of std D deg). Prints per scene, then mean +- std per
-variant: SIP error, angle error (deg), joint error (cm), graph rel_rmse (cm; with `graph`), fit s.
+variant: SIP error, angle error (deg), joint error (cm), graph rel_rmse (cm; with `graph`), fit s,
+the share of the sensor offsets' errors inside their sigma (`evaluation.prior_calibration`).
 """
 
 import sys
@@ -25,7 +26,7 @@ import time
 import numpy as np
 
 from gipgraph.body import load_body_model
-from gipgraph.evaluation import evaluate_priors
+from gipgraph.evaluation import evaluate_priors, prior_calibration
 from gipgraph.graph.config import PoseFitConfig, load_solver_config
 from gipgraph.motion import generate_scene, load_amass
 from gipgraph.motion.augment import extend_to, placed
@@ -72,11 +73,13 @@ def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: l
                 fit_s = time.perf_counter() - t0
                 m = evaluate_priors(priors, session, body)["mean"]
                 rel = _rel_rmse_cm(session, priors, Method.GRAPH, cfg, body) if graph else np.nan
-                row[name] = [m["sip_err_deg"], m["angle_err_deg"], m["joint_err_cm"], rel, fit_s]
+                cal = [prior_calibration(p, who, body, cfg)["off"][0] for p, who in zip(priors, session.people)]
+                off = float(np.mean(cal))
+                row[name] = [m["sip_err_deg"], m["angle_err_deg"], m["joint_err_cm"], rel, fit_s, off]
                 acc.setdefault(name, []).append(row[name])
             print(seed, "+".join(names), " | ".join(f"{k}: " + " ".join(f"{x:.2f}" for x in v) for k, v in row.items()),
                   flush=True)
-    print("variant: sip_err_deg angle_err_deg joint_err_cm rel_rmse_cm fit_s")
+    print("variant: sip_err_deg angle_err_deg joint_err_cm rel_rmse_cm fit_s offsets_in_1_sigma")
     for name, v in acc.items():
         v = np.array(v)
         print(f"{name:24s}", " ".join(f"{m:.2f} +- {s:.2f}" for m, s in zip(v.mean(0), v.std(0))))

@@ -107,10 +107,12 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
     raw = make_priors(session, "mean", 0, body, pose=PoseFitConfig(enabled=False))
     fit = fitted_priors(raw, session, body, PoseFitConfig(iterations=10))
     for a, b in zip(raw, fit):
-        assert np.array_equal(a.trans, b.trans) and np.array_equal(a.offset_sigma, b.offset_sigma)
+        assert np.array_equal(a.trans, b.trans) and np.array_equal(a.disp_sigma, b.disp_sigma)
+        np.testing.assert_allclose(b.offset_sigma, a.offset_sigma * PoseFitConfig().fitted_offset_sigma)
         assert not np.allclose(a.pose, b.pose) and not np.allclose(a.sensor_offsets, b.sensor_offsets)
     kept = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, sensor_offsets="network"))
-    assert all(np.array_equal(a.sensor_offsets, b.sensor_offsets) for a, b in zip(raw, kept))
+    assert all(np.array_equal(a.sensor_offsets, b.sensor_offsets) and np.array_equal(a.offset_sigma, b.offset_sigma)
+               for a, b in zip(raw, kept))
 
 
 def test_pose_fit_settings_are_checked():

@@ -89,6 +89,12 @@ class PoseFitConfig:
     # trained without the clips kick, spin and crawl: pairs of those, seeds 30001-30002; and
     # procedural, seeds 30001-30003), rel_rmse cm network / fitted: 19.46 / 15.38 and 6.25 / 5.87.
     sensor_offsets: str = "fitted"
+    # The fitted offsets' sigma as a fraction of the network's (with sensor_offsets "fitted"): the
+    # fitted pose places the sensors better than the network's sigmas say. Development scenes (the
+    # development network; pairs of its unseen clips and procedural, seeds 30001-30002,
+    # scripts/pose_fit_dev.py), offsets inside 1 sigma / rel_rmse cm at 1.0 / 0.8 / 0.65: clips
+    # 0.79 / 0.72 / 0.65 and 14.67 / 14.69 / 14.87, procedural 0.93 / 0.87 / 0.79 and 5.83 / 5.79 / 5.76.
+    fitted_offset_sigma: float = 0.8
     # Each bone sensor's mount (its rotation against the bone) estimated from the guessed pose
     # and taken out of its orientation before step 1, with this prior std in deg (0: the
     # orientation is the bone's as it is; pose_fit.estimate_mounts). Off by default: on motion
@@ -104,9 +110,9 @@ class PoseFitConfig:
         if self.mount_sigma_deg < 0:
             raise ValueError("mount_sigma_deg must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
-               self.smooth_sigma_deg) <= 0:
-            raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma and "
-                             "smooth_sigma_deg must be > 0")
+               self.smooth_sigma_deg, self.fitted_offset_sigma) <= 0:
+            raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma, "
+                             "smooth_sigma_deg and fitted_offset_sigma must be > 0")
         if self.iterations < 1:
             raise ValueError("iterations must be >= 1")
         if self.sensor_offsets not in ("fitted", "network"):
