@@ -112,6 +112,14 @@ def with_imu_bones(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
     return local
 
 
+def bone_to_imu(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
+    """(N, 5, 3, 3) bone^T IMU of each sensor bone (forearms, shins, head): the rotation from the
+    bone that local rotations (N, 24, 3, 3) give it to its IMU's orientation (ori (N, 6, 3, 3));
+    the identity where the two agree."""
+    bones = global_rotations(local, SMPL_PARENTS)[:, list(IMU_BONES)]  # (N, 5, 3, 3)
+    return np.swapaxes(bones, -1, -2) @ ori[:, :5]
+
+
 MOUNT_TAU_S = 1.0  # s: how long the network's error on a bone stays correlated (one sample per this)
 
 
@@ -126,14 +134,14 @@ def estimate_mounts(local: np.ndarray, ori: np.ndarray, t: np.ndarray, sigma_deg
     believed less."""
     from scipy.spatial.transform import Rotation
 
-    bones = global_rotations(local, SMPL_PARENTS)[:, list(IMU_BONES)]  # (N, 5, 3, 3)
-    rel = np.swapaxes(bones, -1, -2) @ ori[:, :5]  # (N, 5, 3, 3): bone^T IMU per frame
+    rel = bone_to_imu(local, ori)
     rel = rel[np.isfinite(rel).all(axis=(1, 2, 3))]
     n_eff, prior = max(1.0, (t[-1] - t[0]) / MOUNT_TAU_S), np.radians(sigma_deg) ** 2
     out = np.broadcast_to(np.eye(3), (5, 3, 3)).copy()
     for s in range(5 if len(rel) else 0):
-        mean = Rotation.from_matrix(rel[:, s]).mean()
-        scatter = np.mean((Rotation.from_matrix(rel[:, s]) * mean.inv()).magnitude() ** 2)  # rad^2
+        frames = Rotation.from_matrix(rel[:, s])
+        mean = frames.mean()
+        scatter = np.mean((frames * mean.inv()).magnitude() ** 2)  # rad^2
         out[s] = Rotation.from_rotvec(mean.as_rotvec() * prior / (prior + scatter / n_eff)).as_matrix()
     return out
 

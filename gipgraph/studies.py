@@ -135,7 +135,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
             for k in ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3"):
                 add(f"{name}.{k}", m[k])
         for prior, person in zip(net, session.people):
-            cal = prior_calibration(prior, person, body)
+            cal = prior_calibration(prior, person, body, cfg)
             add("off_cal", cal["off"])
             add("vel_cal", cal["vel"])
         for prior_name, priors in (("network", net), ("oracle", make_priors(session, "oracle", 0, body))):
@@ -192,7 +192,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
             session, _ = simulate_session([motion], model, seed, body=body)
             prior = make_priors(session, "network", seed, body, weights)[0]
             m = evaluate_priors([prior], session, body)["mean"]
-            cal = prior_calibration(prior, session.people[0], body)
+            cal = prior_calibration(prior, session.people[0], body, cfg)
             runs.append({**{k: m[k] for k in keys}, "off_1sigma": cal["off"][0], "vel_1sigma": cal["vel"][0]})
         split = "validation" if f.stem in VALIDATION_CLIPS else "train"
         clip_rows.append([f.stem, split] + [mean_std(r[k] for r in runs) for k in keys + ("off_1sigma", "vel_1sigma")])

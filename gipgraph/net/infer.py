@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SMPL_PARENTS, WORKING_FPS
+from gipgraph.constants import FOOT_JOINTS, WORKING_FPS
 from gipgraph.geometry import floor_height, runs_at
 from gipgraph.inertial import with_imu
 from gipgraph.net.output import NetOutput
+from gipgraph.pose_fit import bone_to_imu
 from gipgraph.priors import PersonPrior
-from gipgraph.rotations import geodesic_deg, global_rotations, matrix_to_aa
+from gipgraph.rotations import geodesic_deg, matrix_to_aa
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pt"
 
@@ -147,8 +148,7 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     trans -= trans[0]
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out.vel_logvar).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
-    bones = global_rotations(local, SMPL_PARENTS)[:, list(SENSOR_ORIENTATION_JOINTS[:5])]  # forearms, shins, head
-    misread = np.radians(geodesic_deg(bones, ori[:, :5]).mean(axis=1))
+    misread = np.radians(geodesic_deg(bone_to_imu(local, ori), np.eye(3)).mean(axis=1))  # (N,) rad
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out.contact > 0.0,
                        joints[:, list(FOOT_JOINTS)], floor_height(joints),
                        drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=NETWORK_VEL_BIAS * misread)
