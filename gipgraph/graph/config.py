@@ -176,6 +176,11 @@ class SolverConfig:
     convex_thin: int = 3
     convex_tol: float = 1e-2  # relative error tolerance of that first solve: it only has to reach the robust basin
     max_iterations: int = 30
+    # The batch LM: "schur" eliminates each keyframe's sensor points in numpy and hands gtsam the
+    # roots (graph/schur.py: the same cost, damping and optimum, the ranges and offset priors never
+    # built as gtsam factors); "gtsam" runs gtsam's LM on the whole graph of range factors.
+    # 4 people x 30 s (`gipgraph bench`, oracle): see the README's timing table.
+    optimiser: str = "schur"
     online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
     warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve
     # online: iSAM2 relinearises a variable whose update exceeds this (gtsam's default, 0.1), and
@@ -228,6 +233,8 @@ class SolverConfig:
             raise ValueError(f"online_kernel {self.online_kernel!r} not one of {', '.join(KERNELS)}")
         if self.between_stride < 0:
             raise ValueError("between_stride must be >= 0 (0: auto)")
+        if self.optimiser not in ("schur", "gtsam"):
+            raise ValueError("optimiser must be 'schur' or 'gtsam'")
         if self.range_reduce not in ("median", "none"):
             raise ValueError("range_reduce must be 'median' or 'none'")
 

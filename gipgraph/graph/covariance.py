@@ -43,19 +43,28 @@ def _columns(gfg: gtsam.GaussianFactorGraph, values: gtsam.Values):
     return out, col
 
 
-def _information(gfg: gtsam.GaussianFactorGraph, n: int) -> sp.csr_matrix:
+def _information(gfg: gtsam.GaussianFactorGraph, n: int, blocks: np.ndarray | None,
+                 root_cols: np.ndarray) -> sp.csr_matrix:
+    """J^T J of the (Jacobian) linear graph, plus the dense information blocks (K, 3P, 3P) on
+    each keyframe's root columns root_cols (K, 3P)."""
     i, j, v = gfg.sparseJacobian_()
     i, j = i.astype(np.int64) - 1, j.astype(np.int64) - 1
     keep = j < n  # the last column is the right-hand side
     jac = sp.csc_matrix((v[keep], (i[keep], j[keep])), shape=(int(i.max()) + 1, n))
-    return (jac.T @ jac).tocsr()
+    h = jac.T @ jac
+    if blocks is not None:
+        rows = np.broadcast_to(root_cols[:, :, None], blocks.shape)
+        cols = np.broadcast_to(root_cols[:, None, :], blocks.shape)
+        h = h + sp.csc_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(n, n))
+    return h.tocsr()
 
 
-def root_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, n_people: int,
-                     n_keyframes: int) -> list[np.ndarray] | None:
-    """(K, 3, 3) marginal covariance of each person's keyframe roots at `values`, or None (see
-    the module's docstring)."""
-    gfg = graph.linearize(values)
+def root_covariances(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, values: gtsam.Values,
+                     n_people: int, n_keyframes: int) -> list[np.ndarray] | None:
+    """(K, 3, 3) marginal covariance of each person's keyframe roots, from a linear graph
+    (Jacobian factors: a graph linearised at `values`, whose dimensions it reads) and dense
+    information blocks (K, 3P, 3P) on each keyframe's roots (the sensor points eliminated
+    already: graph/schur.py) or None; or None (see the module's docstring)."""
     cols, n = _columns(gfg, values)
     roots = np.full((n_keyframes, n_people), -1, dtype=np.int64)
     sensors: list[list[int]] = [[] for _ in range(n_keyframes)]
@@ -73,7 +82,7 @@ def root_covariances(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, n_
             border += span
     if (roots < 0).any():
         return None
-    h = _information(gfg, n)
+    h = _information(gfg, n, blocks, (roots[..., None] + np.arange(3)).reshape(n_keyframes, -1))
     coo = h.tocoo()
     is_root = np.zeros(n, dtype=bool)
     is_root[(roots[..., None] + np.arange(3)).ravel()] = True

@@ -8,11 +8,16 @@ Each range row is moved to its nearest keyframe with the prior's motion over the
 (d' = d - u . (dP_a - dP_b), u the unit vector between the two sensors at the initial
 estimate), then rows of one pair and keyframe are reduced to their median (config
 `range_reduce = "median"`, taking the `range_quantile` of each bin, sigma scaled by 1.25/sqrt(n)) or kept one factor each ("none").
+
+A `Problem` keeps what its factors are built from (rows, offsets, the factors on roots), so the
+batch LM takes the range and offset terms as arrays (graph/schur.py) and the gtsam range factors
+are built only where a graph is asked for (`Problem.graph`: the online tracker's start, tests).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import gtsam
@@ -25,8 +30,9 @@ from gipgraph.factors.priors import contact_prior, displacement_prior, gauge, of
 from gipgraph.factors.range import anchor_prior, sensor_range
 from gipgraph.factors.smoothness import second_difference
 from gipgraph.graph import keys
-from gipgraph.graph.config import RangeNoiseConfig, SolverConfig, between_stride
-from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points
+from gipgraph.graph.config import SolverConfig, between_stride
+from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, frame_positions
+from gipgraph.graph.schur import KERNEL_CODES, SensorTerms
 from gipgraph.inertial import second_difference_weights
 
 
@@ -103,19 +109,109 @@ class ReducedRanges:
         return np.stack([key // (span * N_SENSORS), key // N_SENSORS % span, key % N_SENSORS], axis=1)
 
 
+@dataclass(frozen=True)
+class Stage:
+    """What one LM solve of a problem takes: its range rows (the problem's own rows and its
+    between-person rows, thinned or not) with each row's sigma, kernel (schur.KERNEL_CODES)
+    and kernel threshold k in sigmas, and whether the floor factors join."""
+
+    rows: ReducedRanges
+    sigma: np.ndarray
+    kernel: np.ndarray
+    k: np.ndarray
+    floor: bool
+
+
 @dataclass
 class Problem:
-    graph: gtsam.NonlinearFactorGraph
-    initial: gtsam.Values
+    """One batch problem, kept as what its factors are built from, so that each stage of the
+    solve takes the ones it needs and the whole gtsam graph is built only where it is asked for.
+
+    rest: the factors on roots alone (motion priors, gauge or anchor priors, the floor's own
+    prior); floor: each root's height above the floor (it joins after the convex stage);
+    sensor_points (M, 3) person, keyframe, sensor of every sensor variable (keyframe-major), with
+    its offset prior: offsets (M, 3), offset_sigma (M,); own: the reduced within-person and anchor
+    rows, between: the reduced between-person rows; cfg: the noise of each kind of row."""
+
     keyframes: Keyframes
-    range_factors: RangeFactors  # the robust range factors in graph
+    initial: gtsam.Values
     n_rows: int  # range rows used
-    # For `reweighted`: the graph without its between-person ranges, the range factors in it,
-    # and the reduced between-person rows.
-    base: gtsam.NonlinearFactorGraph
-    base_ranges: RangeFactors
+    rest: gtsam.NonlinearFactorGraph
+    floor: gtsam.NonlinearFactorGraph
+    sensor_points: np.ndarray
+    offsets: np.ndarray
+    offset_sigma: np.ndarray
+    own: ReducedRanges
     between: ReducedRanges
-    sensor_points: np.ndarray  # (M, 3) person, keyframe, sensor of every sensor variable
+    cfg: SolverConfig
+
+    def stage(self, cfg: SolverConfig | None = None, thin: int = 1, floor: bool = True) -> Stage:
+        """The rows under cfg's noise (default: the problem's), every thin-th between-person
+        row (staggered over pairs and keyframes), with or without the floor."""
+        rows = self.between
+        if thin > 1:
+            rows = rows.select((_pair_phase(rows.pa, rows.ja, rows.pb, rows.jb) + rows.k) % thin == 0)
+        rows = concat_rows(self.own, rows)
+        return Stage(rows, *row_noise(rows, cfg or self.cfg), floor)
+
+    @functools.cached_property
+    def final(self) -> Stage:
+        return self.stage()
+
+    def factor_graph(self, stage: Stage) -> tuple[gtsam.NonlinearFactorGraph, RangeFactors]:
+        """The stage as gtsam factors: rest, floor (if the stage has it), offset priors and one
+        robust RangeFactor3 per row."""
+        graph = gtsam.NonlinearFactorGraph()
+        graph.push_back(self.rest)
+        for (p, k, j), offset, sigma in zip(self.sensor_points.tolist(), self.offsets, self.offset_sigma.tolist()):
+            graph.add(offset_prior(keys.root(p, k), keys.sensor(p, k, j), offset, fnoise.isotropic(3, sigma)))
+        ranges = _add_range_factors(graph, stage)
+        if stage.floor:
+            graph.push_back(self.floor)
+        return graph, ranges
+
+    @functools.cached_property
+    def _final_graph(self) -> tuple[gtsam.NonlinearFactorGraph, RangeFactors]:
+        return self.factor_graph(self.final)
+
+    @property
+    def graph(self) -> gtsam.NonlinearFactorGraph:
+        """The whole graph of the final stage as gtsam factors (the online tracker starts from it)."""
+        return self._final_graph[0]
+
+    @property
+    def range_factors(self) -> RangeFactors:
+        return self._final_graph[1]
+
+    def sensor_terms(self, stage: Stage, anchors: np.ndarray) -> SensorTerms:
+        """The stage's offset priors and ranges as arrays (graph/schur.py), anchors (A, 3) fixed."""
+        rows = stage.rows
+        order = np.argsort(rows.k, kind="stable")
+        rows = rows.select(order)
+        anchor_end = rows.pb == ANCHOR
+        far = np.zeros((len(rows), 3))
+        far[anchor_end] = anchors[rows.jb[anchor_end]]
+        a = self._point_index(rows.pa, rows.k, rows.ja)
+        b = np.where(anchor_end, -1, self._point_index(np.where(anchor_end, 0, rows.pb), rows.k, rows.jb))
+        return SensorTerms(self.sensor_points, self.offsets, self.offset_sigma, a, b, far, rows.d,
+                           stage.sigma[order], stage.kernel[order], stage.k[order])
+
+    def _point_index(self, p: np.ndarray, k: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """Index in sensor_points of each (person, keyframe, sensor)."""
+        people = len(self.keyframes.frames)
+        code = lambda pp, kk, jj: (kk.astype(np.int64) * people + pp) * N_SENSORS + jj  # noqa: E731 keyframe-major
+        sp = self.sensor_points
+        return np.searchsorted(code(sp[:, 0], sp[:, 1], sp[:, 2]), code(p, k, j))
+
+    @property
+    def factor_count(self) -> int:
+        """Factors of the final stage's graph, counted without building it."""
+        return self.rest.size() + self.floor.size() + len(self.sensor_points) + len(self.final.rows)
+
+    def root_keys(self) -> np.ndarray:
+        """(P, K) the gtsam key of each root."""
+        return np.array([[keys.root(p, k) for k in range(len(self.keyframes.t))]
+                         for p in range(len(self.keyframes.frames))], dtype=np.uint64)
 
 
 def make_keyframes(priors, hz: float) -> Keyframes:
@@ -181,21 +277,44 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     if to is not None:
         at = np.full(len(ranges), float(to))
     k = np.clip(np.rint(at), 0, len(kf.t) - 1).astype(np.int64)
-    delta = np.zeros((len(ranges), 3))  # (motion of end a) - (motion of end b) from keyframe to row time
-    end_a, end_b = np.zeros((len(ranges), 3)), np.zeros((len(ranges), 3))
+    d = np.empty(len(ranges))
+    for lo in range(0, len(ranges), _ROW_CHUNK):
+        rows = slice(lo, lo + _ROW_CHUNK)
+        d[rows] = _moved_chunk(ranges.part(rows), k[rows], priors, kf, sensors0, anchors)
+    return k, d
+
+
+# Rows taken at a time where every row costs a few arrays: this VM's first touch of fresh memory
+# costs ~5 ms per MB, and chunks this size reuse the same few MB (16 people x 15 s, 2.6 M rows:
+# moving them 5.7 -> 1.4 s).
+_ROW_CHUNK = 1 << 16
+
+
+def _moved_chunk(ranges: Ranges, k: np.ndarray, priors, kf: Keyframes, sensors0: np.ndarray,
+                 anchors: np.ndarray) -> np.ndarray:
+    """`_moved_ranges`' distances for rows at keyframes k."""
+    # Both ends of every row at once (a then b): an end's point at the row's time (linear
+    # between the prior's frames, as prior_points) less its point at the keyframe's frame, read
+    # from the rows' frames only (a tracker's prior is its whole stream).
+    n = len(ranges)
+    person, sensor = np.concatenate([ranges.pa, ranges.pb]), np.concatenate([ranges.ja, ranges.jb])
+    kk, times = np.concatenate([k, k]), np.concatenate([ranges.t, ranges.t])
+    move = np.zeros((2 * n, 3))
+    ends = np.zeros((2 * n, 3))  # the end's current estimate at the keyframe
     for p, prior in enumerate(priors):
-        for people, sensors, sign, end in ((ranges.pa, ranges.ja, 1.0, end_a), (ranges.pb, ranges.jb, -1.0, end_b)):
-            rows = np.flatnonzero(people == p)
-            if rows.size:
-                kk, j = k[rows], sensors[rows]
-                # The keyframe variable stands for the prior frame nearest the keyframe time.
-                delta[rows] += sign * (prior_points(prior, ranges.t[rows], j) - prior.sensors_at(kf.frames[p][kk], j))
-                end[rows] = sensors0[p, kk, j]
-    anc = ranges.pb == ANCHOR
-    end_b[anc] = anchors[ranges.jb[anc]] if anc.any() else end_b[anc]
-    u = end_a - end_b
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
-    return k, ranges.d - np.einsum("ki,ki->k", u, delta)
+        mine = np.flatnonzero(person == p)
+        j, kp = sensor[mine], kk[mine]
+        f = frame_positions(prior.t, times[mine])
+        lo = np.clip(np.floor(f).astype(np.int64), 0, max(len(prior.t) - 2, 0))
+        hi, w = np.minimum(lo + 1, len(prior.t) - 1), (f - lo)[:, None]
+        at_key = kf.frames[p][kp]
+        move[mine] = (prior.sensors_at(lo, j) * (1 - w) + prior.sensors_at(hi, j) * w - prior.sensors_at(at_key, j))
+        ends[mine] = sensors0[p, kp, j]
+    anchor = np.flatnonzero(person == ANCHOR)
+    ends[anchor] = anchors[sensor[anchor]] if len(anchor) else ends[anchor]
+    u = ends[:n] - ends[n:]
+    u /= np.maximum(np.sqrt(np.einsum("ki,ki->k", u, u)), 1e-9)[:, None]
+    return ranges.d - np.einsum("ki,ki->k", u, move[:n] - move[n:])
 
 
 def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float) -> ReducedRanges:
@@ -208,31 +327,47 @@ def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float) ->
     return ReducedRanges(*rows.T, d, counts)
 
 
-def _range_noise(cfg: RangeNoiseConfig, count: int):
-    sigma = cfg.sigma * (1.25 / np.sqrt(count) if count > 1 else 1.0)
-    return fnoise.robust(1, sigma, cfg.kernel, cfg.k), sigma
+def concat_rows(*parts: ReducedRanges) -> ReducedRanges:
+    return ReducedRanges(*(np.concatenate([getattr(r, f.name) for r in parts]) for f in dataclasses.fields(ReducedRanges)))
+
+
+def row_noise(rows: ReducedRanges, cfg: SolverConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row: (sigma, kernel code, kernel threshold k in sigmas; inf where there is no
+    kernel) from cfg's noise for its kind (same person, between people, to an anchor); a row
+    reduced from n > 1 rows has its sigma scaled by 1.25 / sqrt(n)."""
+    kind = np.where(rows.pb == ANCHOR, 2, np.where(rows.pa == rows.pb, 0, 1))
+    configs = (cfg.same, cfg.between, cfg.anchor)
+    base = np.array([c.sigma for c in configs])[kind]
+    sigma = base * np.where(rows.count > 1, 1.25 / np.sqrt(np.maximum(rows.count, 1)), 1.0)
+    code = np.array([KERNEL_CODES[c.kernel] for c in configs])[kind]
+    k = np.array([c.k if c.kernel != "none" else np.inf for c in configs])[kind]
+    return sigma, code, k
+
+
+_KERNEL_NAMES = {code: name for name, code in KERNEL_CODES.items()}
+
+
+def _add_range_factors(graph, stage: Stage) -> RangeFactors:
+    """One robust RangeFactor3 per row of the stage; returns them as a RangeFactors."""
+    rows = stage.rows
+    anchor_end = rows.pb == ANCHOR
+    key_a = keys.sensor_array(rows.pa, rows.k, rows.ja)
+    key_b = keys.sensor_array(np.where(anchor_end, 0, rows.pb), rows.k, rows.jb)
+    for i in np.flatnonzero(anchor_end):
+        key_b[i] = keys.anchor(int(rows.jb[i]))
+    cache = {}
+    for ka, kb, d, sigma, code, k in zip(key_a, key_b, rows.d.tolist(), stage.sigma.tolist(), stage.kernel.tolist(),
+                                          stage.k.tolist()):
+        if (sigma, code, k) not in cache:
+            cache[(sigma, code, k)] = fnoise.robust(1, sigma, _KERNEL_NAMES[code], k if np.isfinite(k) else 1.0)
+        graph.add(sensor_range(ka, kb, d, cache[(sigma, code, k)]))
+    return RangeFactors(np.array(key_a, dtype=np.uint64), np.array(key_b, dtype=np.uint64),
+                        np.asarray(rows.d, dtype=np.float64), stage.sigma, stage.k)
 
 
 def _add_ranges(graph, rows: ReducedRanges, cfg: SolverConfig) -> RangeFactors:
-    """One robust RangeFactor3 per reduced row; returns them as a RangeFactors."""
-    pa, ja, pb, jb, k, dists = rows.pa, rows.ja, rows.pb, rows.jb, rows.k, rows.d
-    anchor_end = pb == ANCHOR
-    key_a = keys.sensor_array(pa, k, ja)
-    key_b = keys.sensor_array(np.where(anchor_end, 0, pb), k, jb)
-    for i in np.flatnonzero(anchor_end):
-        key_b[i] = keys.anchor(int(jb[i]))
-    kind = np.where(anchor_end, 2, np.where(pa == pb, 0, 1))
-    configs = (cfg.same, cfg.between, cfg.anchor)
-    cache = {}
-    sigma, limit = np.empty(len(dists)), np.empty(len(dists))
-    for i, (ka, kb, d, n, c) in enumerate(zip(key_a, key_b, dists.tolist(), rows.count.tolist(), kind.tolist())):
-        if (c, n) not in cache:
-            cache[(c, n)] = _range_noise(configs[c], n)
-        model, sigma[i] = cache[(c, n)]
-        graph.add(sensor_range(ka, kb, d, model))
-        limit[i] = configs[c].k if configs[c].kernel != "none" else np.inf
-    return RangeFactors(np.array(key_a, dtype=np.uint64), np.array(key_b, dtype=np.uint64),
-                        np.asarray(dists, dtype=np.float64), sigma, limit)
+    """One robust RangeFactor3 per reduced row under cfg's noise (the online tracker's)."""
+    return _add_range_factors(graph, Stage(rows, *row_noise(rows, cfg), floor=False))
 
 
 def blind_steps(prior, frames: np.ndarray, gap_s: float) -> np.ndarray:
@@ -328,12 +463,24 @@ def initial_floor(priors, kf: Keyframes, roots0: np.ndarray) -> np.ndarray:
     return np.array([0.0, 0.0, float(np.median(np.concatenate(below)))])
 
 
-def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray, scales: list | None = None) -> None:
-    for p, kk, j in needed.tolist():
+def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray) -> None:
+    sigmas, offsets = offset_terms(priors, kf, needed)
+    for (p, kk, j), offset, sigma in zip(needed.tolist(), offsets, sigmas.tolist()):
+        graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), offset, fnoise.isotropic(3, sigma)))
+
+
+def offset_terms(priors, kf: Keyframes, needed: np.ndarray, scales: list | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The offset prior of each sensor point needed (M, 3: person, keyframe, sensor): (sigma (M,),
+    offset from the root (M, 3)) at its keyframe's prior frame; scales: per person (offset (K,),
+    displacement (K,)) sigma scales (`prior_check`), or None."""
+    sigma, offset = np.empty(len(needed)), np.empty((len(needed), 3))
+    for p, prior in enumerate(priors):
+        mine = np.flatnonzero(needed[:, 0] == p)
+        kk, j = needed[mine, 1], needed[mine, 2]
         frame = kf.frames[p][kk]
-        sigma = float(priors[p].offset_sigma[frame, j]) * (1.0 if scales is None else float(scales[p][0][kk]))
-        graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), priors[p].sensor_offsets[frame, j],
-                               fnoise.isotropic(3, sigma)))
+        sigma[mine] = prior.offset_sigma[frame, j] * (1.0 if scales is None else scales[p][0][kk])
+        offset[mine] = prior.sensor_offsets[frame, j]
+    return sigma, offset
 
 
 def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.ndarray, sensors0: np.ndarray,
@@ -361,7 +508,7 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
                   keyframe_hz: float | None = None, scales: list | None = None) -> Problem:
-    """The whole graph, keyframes at keyframe_hz (default cfg's), initial values from `start`:
+    """The whole problem, keyframes at keyframe_hz (default cfg's), initial values from `start`:
     per person, the trans (N, 3) in the shared frame on the prior's frames. scales: per person
     (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
@@ -372,49 +519,31 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     rng_used = ranges.select(use)
     k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, between_stride(cfg, len(priors)))
     rows = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
-    graph = gtsam.NonlinearFactorGraph()
-    robust = _add_ranges(graph, rows.select(~rows.between), cfg)
     needed = rows.sensor_points()
-    _add_offsets(graph, priors, kf, needed, scales)
-    _add_motion(graph, priors, kf, roots0, cfg, scales=scales)
-    if cfg.floor_sigma > 0:
-        floor0 = initial_floor(priors, kf, roots0)
-        graph.add(floor_anchor(keys.floor(), floor0))
-    if len(anchors):
-        for a, pos in enumerate(anchors):
-            graph.add(anchor_prior(keys.anchor(a), pos))
-    else:
-        graph.add(gauge(keys.root(0, 0), roots0[0, 0]))
+    needed = needed[np.lexsort((needed[:, 2], needed[:, 0], needed[:, 1]))]  # keyframe-major
+    offset_sigma, offsets = offset_terms(priors, kf, needed, scales)
+    rest = gtsam.NonlinearFactorGraph()
+    _add_motion(rest, priors, kf, roots0, cfg, scales=scales)
     initial = gtsam.Values()
     for p in range(len(priors)):
         for kk in range(len(kf.t)):
             initial.insert(keys.root(p, kk), roots0[p, kk])
     for p, kk, j in needed.tolist():
         initial.insert(keys.sensor(p, kk, j), sensors0[p, kk, j])
-    for a, pos in enumerate(anchors):
-        initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
+    if len(anchors):
+        for a, pos in enumerate(anchors):
+            rest.add(anchor_prior(keys.anchor(a), pos))
+            initial.insert(keys.anchor(a), np.asarray(pos, dtype=float))
+    else:
+        rest.add(gauge(keys.root(0, 0), roots0[0, 0]))
+    # The floor joins after the convex (Huber) stage, which solves without it: a start metres
+    # off escapes through the vertical, which the floor would close (a 4-person scene from real
+    # clips ended 6 m off with the floor in that stage, 0.3 m without it).
+    floor = gtsam.NonlinearFactorGraph()
     if cfg.floor_sigma > 0:
+        floor0 = initial_floor(priors, kf, roots0)
+        rest.add(floor_anchor(keys.floor(), floor0))
         initial.insert(keys.floor(), floor0)
-    base, base_ranges = gtsam.NonlinearFactorGraph(), robust
-    base.push_back(graph)
-    between_rows = rows.select(rows.between)
-    robust += _add_ranges(graph, between_rows, cfg)
-    # The floor joins after the convex (Huber) stage, which solves `base` plus thinned ranges: a
-    # start metres off escapes through the vertical, which the floor would close (a 4-person
-    # scene from real clips ended 6 m off with the floor in that stage, 0.3 m without it).
-    _add_floor(graph, priors, kf, cfg)
-    return Problem(graph, initial, kf, robust, int(use.sum()), base, base_ranges, between_rows, needed)
-
-
-def reweighted(problem: Problem, cfg: SolverConfig, initial: gtsam.Values, thin: int = 1) -> Problem:
-    """The same problem with the between-person ranges under `cfg.between` (kernel, sigma) and
-    a new initial estimate; every other factor is shared, not rebuilt. The motion priors'
-    linearisation points stay valid: the second-difference factor is exactly linear.
-    With thin m > 1, only every m-th between-person factor (staggered over pairs and keyframes) is kept."""
-    graph = gtsam.NonlinearFactorGraph()
-    graph.push_back(problem.base)
-    rows = problem.between
-    if thin > 1:
-        rows = rows.select((_pair_phase(rows.pa, rows.ja, rows.pb, rows.jb) + rows.k) % thin == 0)
-    robust = problem.base_ranges + _add_ranges(graph, rows, cfg)
-    return dataclasses.replace(problem, graph=graph, initial=initial, range_factors=robust)
+        _add_floor(floor, priors, kf, cfg)
+    return Problem(kf, initial, int(use.sum()), rest, floor, needed, offsets, offset_sigma,
+                   rows.select(~rows.between), rows.select(rows.between), cfg)

@@ -34,6 +34,10 @@ class Ranges:
     def select(self, mask: np.ndarray) -> "Ranges":
         return Ranges(*(getattr(self, f)[mask] for f in RANGE_FIELDS))
 
+    def part(self, rows: slice) -> "Ranges":
+        """The rows of a slice (views, no copy)."""
+        return Ranges(*(getattr(self, f)[rows] for f in RANGE_FIELDS))
+
     @property
     def between(self) -> np.ndarray:
         return (self.pa != self.pb) & (self.pa != ANCHOR) & (self.pb != ANCHOR)

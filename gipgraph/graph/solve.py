@@ -15,7 +15,8 @@ from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
 from gipgraph.graph.prior_check import prior_scales
-from gipgraph.graph.problem import Problem, build_problem, motion_terms, reweighted, to_frames
+from gipgraph.graph.problem import Problem, Stage, build_problem, motion_terms, to_frames
+from gipgraph.graph.schur import SchurLM
 from gipgraph.graph.ranges import Ranges
 
 
@@ -39,20 +40,22 @@ class Solution:
             raise TypeError(f"Solution.stats holds scalars only; {arrays[0]!r} is a {type(self.stats[arrays[0]]).__name__}")
 
 
-def _covariances(problem: Problem, result: gtsam.Values, n_people: int) -> list[np.ndarray] | None:
-    """(K, 3, 3) marginal covariance of each person's keyframe roots (graph/covariance.py; where
-    the problem does not have its structure, gtsam.Marginals), or None when singular."""
+def _covariances(problem: Problem, result: gtsam.Values, anchors: np.ndarray) -> list[np.ndarray] | None:
+    """(K, 3, 3) marginal covariance of each person's keyframe roots at `result`, from the final
+    stage with its sensor points eliminated (graph/schur.py, graph/covariance.py; where that
+    does not have its structure, gtsam.Marginals on the whole graph), or None when singular."""
     from gipgraph.graph.covariance import root_covariances
 
-    kcount = len(problem.keyframes.t)
-    fast = root_covariances(problem.graph, result, n_people, kcount)
+    lm = _schur(problem, problem.final, anchors)
+    people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
+    fast = root_covariances(*lm.reduced_system(*lm.split(result)), result, people, kcount)
     if fast is not None:
         return fast
     try:
         marginals = gtsam.Marginals(problem.graph, result)
     except RuntimeError:
         return None
-    return [np.stack([marginals.marginalCovariance(keys.root(p, k)) for k in range(kcount)]) for p in range(n_people)]
+    return [np.stack([marginals.marginalCovariance(keys.root(p, k)) for k in range(kcount)]) for p in range(people)]
 
 
 def frame_covariances(priors, kf, covs_kf: list[np.ndarray]) -> list[np.ndarray]:
@@ -64,11 +67,25 @@ def frame_covariances(priors, kf, covs_kf: list[np.ndarray]) -> list[np.ndarray]
     return out
 
 
-def optimise(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
+def _schur(problem: Problem, stage: Stage, anchors: np.ndarray) -> SchurLM:
+    rest = gtsam.NonlinearFactorGraph()
+    rest.push_back(problem.rest)
+    if stage.floor:
+        rest.push_back(problem.floor)
+    return SchurLM(rest, problem.sensor_terms(stage, anchors), problem.root_keys())
+
+
+def optimise(problem: Problem, stage: Stage, initial: gtsam.Values, anchors: np.ndarray,
+             cfg: SolverConfig) -> tuple[gtsam.Values, int]:
+    """LM on one stage of the problem from `initial`: (solution, iterations), by cfg.optimiser."""
+    if cfg.optimiser == "schur":
+        lm = _schur(problem, stage, anchors)
+        values, sensors, iterations = lm.optimise(*lm.split(initial), cfg.max_iterations, cfg.relative_error_tol)
+        return lm.join(values, sensors), iterations
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(cfg.max_iterations)
     params.setRelativeErrorTol(cfg.relative_error_tol)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.graph, problem.initial, params)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.factor_graph(stage)[0], initial, params)
     return optimizer.optimize(), optimizer.iterations()
 
 
@@ -79,7 +96,7 @@ def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
     return [to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
-def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:
+def _robust_solve(problem: Problem, anchors: np.ndarray, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:
     """LM on the problem from its initial values: (solution, iterations, the convex stage's
     solution: every range pulls there, none is rejected; the solution itself without that stage)."""
     first, result = 0, None
@@ -89,9 +106,9 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, in
         # between-person factor); the robust one then starts where the ranges agree, on all of them.
         convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=HUBER_K),
                                      relative_error_tol=cfg.convex_tol)
-        result, first = optimise(reweighted(problem, convex, problem.initial, cfg.convex_thin), convex)
-        problem = dataclasses.replace(problem, initial=result)
-    final, second = optimise(problem, cfg)
+        result, first = optimise(problem, problem.stage(convex, cfg.convex_thin, floor=False), problem.initial,
+                                 anchors, convex)
+    final, second = optimise(problem, problem.final, problem.initial if result is None else result, anchors, cfg)
     return final, first + second, final if result is None else result
 
 
@@ -114,7 +131,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
-    result, iterations, convex = _robust_solve(problem, cfg)
+    result, iterations, convex = _robust_solve(problem, anchors, cfg)
     check = cfg.prior_check
     terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
     used = None
@@ -128,7 +145,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         t = time.perf_counter()
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales)
         build_s += time.perf_counter() - t
-        result, more, convex = _robust_solve(problem, cfg)
+        result, more, convex = _robust_solve(problem, anchors, cfg)
         iterations += more
     return LocalSolve(problem, result, iterations, build_s)
 
@@ -163,12 +180,13 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     t3 = time.perf_counter()
     trans = _trans(priors, problem, result)
     kf = problem.keyframes
-    covs_kf = _covariances(problem, result, len(priors)) if covariance else None
+    covs_kf = _covariances(problem, result, anchors) if covariance else None
     covs = frame_covariances(priors, kf, covs_kf) if covs_kf is not None else [None] * len(priors)
     t4 = time.perf_counter()
+    final = _schur(problem, problem.final, anchors)
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
-             "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.graph.size(),
+             "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.factor_count,
              "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
-             "range_factors": len(problem.range_factors), "outliers": problem.range_factors.outliers(result),
-             "error_initial": problem.graph.error(problem.initial), "error_final": problem.graph.error(result)}
+             "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(final.split(result)[1]),
+             "error_initial": final.error(*final.split(problem.initial)), "error_final": final.error(*final.split(result))}
     return Solution(trans, covs, offsets, stats)

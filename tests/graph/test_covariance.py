@@ -17,7 +17,7 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
     ranges = resolve_ranges(session, session.ids)
     seen = {}
 
-    def keep(problem, result, n_people):
+    def keep(problem, result, anchors):
         seen["problem"], seen["result"] = problem, result
         return None
 
@@ -27,13 +27,16 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
     graph_solve.solve_graph(priors, ranges, np.zeros((0, 3)), cfg)
     problem, result = seen["problem"], seen["result"]
     k = len(problem.keyframes.t)
-    fast = root_covariances(problem.graph, result, len(priors), k)
     marginals = gtsam.Marginals(problem.graph, result)
-    for p, cov in enumerate(fast):
+    whole = root_covariances(problem.graph.linearize(result), None, result, len(priors), k)
+    lm = graph_solve._schur(problem, problem.final, np.zeros((0, 3)))
+    reduced = root_covariances(*lm.reduced_system(*lm.split(result)), result, len(priors), k)  # sensors eliminated first
+    for p in range(len(priors)):
         ref = np.stack([marginals.marginalCovariance(keys.root(p, i)) for i in range(k)])
-        np.testing.assert_allclose(cov, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
+        for got in (whole[p], reduced[p]):
+            np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
     # a factor across keyframes between sensor points breaks the structure: None, and the caller falls back
     graph = problem.graph.clone()
     graph.add(gtsam.BetweenFactorPoint3(keys.sensor(0, 0, 0), keys.sensor(0, 2, 0), np.zeros(3),
                                         gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
-    assert root_covariances(graph, result, len(priors), k) is None
+    assert root_covariances(graph.linearize(result), None, result, len(priors), k) is None

@@ -1,0 +1,320 @@
+"""Levenberg-Marquardt on the batch graph with its sensor points eliminated in numpy.
+
+The batch graph's sensor points s[p, k, j] carry two factor families: the offset prior
+(factors/priors.offset_prior: e = (s - r[p, k] - o) / sigma_o, 3-D) and the robust range
+(factors/range.py: e = (|s_a - s_b| - d) / sigma, 1-D, de/ds_a = u^T / sigma = -de/ds_b, under
+an M-estimator: cost rho(e), whitened system scaled by sqrt(w(e)) as gtsam's Robust model does).
+Every range is moved to a keyframe, so a keyframe's sensor points touch only each other, that
+keyframe's roots and fixed anchors. Tens of thousands of such factors are most of what gtsam's
+LM eliminates (4 people x 30 s: 41,400 ranges over 3,600 points, ~80 ms an elimination).
+
+Here they are `SensorTerms` arrays instead. Each LM step linearises them in numpy (vectorised),
+eliminates each keyframe's sensor points by a dense Schur complement
+    H_red = H_rr - H_rs (H_ss + lambda I)^-1 H_sr,    g_red = g_r - H_rs (H_ss + lambda I)^-1 g_s
+and hands gtsam one HessianFactor per keyframe on its roots, beside the rest of the graph (motion,
+floor, gauge) linearised by gtsam; gtsam solves the roots, the sensor points follow by
+back-substitution. The cost, its linearisation and the damping (lambda I on every variable,
+lambda from 1e-5, x10 / /10, up to 1e5) are gtsam's LM's, so the optimum is the same (the tests
+compare both); a step is taken where it lowers the cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from gipgraph.constants import N_SENSORS
+from gipgraph.graph import keys
+
+KERNEL_CODES = {"none": 0, "huber": 1, "cauchy": 2, "geman_mcclure": 3, "tukey": 4}
+
+_LAMBDA0, _LAMBDA_FACTOR, _LAMBDA_MAX = 1e-5, 10.0, 1e5  # gtsam.LevenbergMarquardtParams' defaults
+_ABSOLUTE_TOL = 1e-5  # gtsam's absoluteErrorTol
+_CHUNK_FLOATS = 4_000_000  # keyframes per chunk: about this many floats in its (3N, 3N) blocks
+
+
+def robust_loss(e: np.ndarray, kernel: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cost rho(e), weight w(e)) of whitened residuals e under each row's kernel (KERNEL_CODES)
+    with threshold k (in sigmas), as gtsam.noiseModel.mEstimator defines them."""
+    a, e2 = np.abs(e), e * e
+    rho, w = 0.5 * e2, np.ones_like(e)
+    huber, cauchy, gm, tukey = (kernel == c for c in (1, 2, 3, 4))
+    out = huber & (a > k)
+    rho[out], w[out] = k[out] * a[out] - 0.5 * k[out] ** 2, k[out] / a[out]
+    c2 = k[cauchy] ** 2
+    rho[cauchy], w[cauchy] = 0.5 * c2 * np.log1p(e2[cauchy] / c2), 1.0 / (1.0 + e2[cauchy] / c2)
+    c2 = k[gm] ** 2
+    rho[gm], w[gm] = 0.5 * c2 * e2[gm] / (c2 + e2[gm]), c2**2 / (c2 + e2[gm]) ** 2
+    c2, inside = k[tukey] ** 2, a[tukey] <= k[tukey]
+    q = 1.0 - e2[tukey] / c2
+    rho[tukey] = np.where(inside, c2 / 6.0 * (1.0 - q**3), c2 / 6.0)
+    w[tukey] = np.where(inside, q**2, 0.0)
+    return rho, w
+
+
+@dataclass(frozen=True)
+class SensorTerms:
+    """The offset priors and ranges on a problem's sensor points, as arrays.
+
+    points (M, 3): person, keyframe, sensor of each sensor point, sorted by keyframe; its offset
+    prior: offset (M, 3) from the root, sigma offset_sigma (M,). Ranges (R,), sorted by keyframe:
+    ends a (into points) and b (into points, or -1: the fixed position anchor (R, 3)), distance
+    d, sigma, kernel (KERNEL_CODES) and its threshold k in sigmas."""
+
+    points: np.ndarray
+    offset: np.ndarray
+    offset_sigma: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    anchor: np.ndarray
+    d: np.ndarray
+    sigma: np.ndarray
+    kernel: np.ndarray
+    k: np.ndarray
+
+    def cost(self, roots: np.ndarray, sensors: np.ndarray, ranges=None) -> float:
+        """Their share of the graph's error at roots (P, K, 3) and sensor points (M, 3) (ranges:
+        what `ranges(sensors)` gives, where the caller has it)."""
+        rho, _, _ = self.ranges(sensors) if ranges is None else ranges
+        eps = (sensors - roots[self.points[:, 0], self.points[:, 1]] - self.offset) / self.offset_sigma[:, None]
+        return float(0.5 * np.sum(eps * eps) + rho.sum())
+
+    def outliers(self, sensors: np.ndarray) -> int:
+        """How many ranges' whitened residuals lie beyond their kernel's threshold k."""
+        _, _, (_, e) = self.ranges(sensors)
+        return int(np.count_nonzero(np.abs(e) > self.k))
+
+    def ranges(self, sensors: np.ndarray):
+        """At sensor points (M, 3), per range: (cost rho, weight w, (whitened Jacobian de/ds_a
+        (R, 3), whitened residual e))."""
+        diff = sensors[self.a] - np.where((self.b >= 0)[:, None], sensors[np.maximum(self.b, 0)], self.anchor)
+        dist = np.sqrt(np.einsum("ri,ri->r", diff, diff))
+        e = (dist - self.d) / self.sigma
+        rho, w = robust_loss(e, self.kernel, self.k)
+        jac = diff / (np.maximum(dist, 1e-12) * self.sigma)[:, None]
+        return rho, w, (jac, e)
+
+
+@dataclass
+class _Chunk:
+    """Keyframes [k0, k1) of the undamped linear system at one state: per keyframe its sensor
+    slots n = person * 6 + sensor (N = 6 P; a slot without a point is inert, its own block I)."""
+
+    k0: int
+    k1: int
+    hss: np.ndarray  # (C, 3N, 3N)  J^T W J of the sensor slots
+    hsr: np.ndarray  # (C, 3N, 3P)  -I / sigma_o^2 between a slot and its own root
+    hrr: np.ndarray  # (C, 3P, 3P)
+    gs: np.ndarray  # (C, 3N)  gradient J^T W e
+    gr: np.ndarray  # (C, 3P)
+    point: np.ndarray  # (m,) indices of its points
+    slot: np.ndarray  # (m,) their flat slots (keyframe - k0) * N + n
+
+
+@dataclass
+class _Step:
+    """A damped system's solution on one chunk: X = (H_ss + lambda I)^-1 [H_sr | g_s]."""
+
+    x_r: np.ndarray  # (C, 3N, 3P)
+    x_g: np.ndarray  # (C, 3N)
+
+
+def _cover(people: int) -> list[tuple[tuple[int, ...], set[tuple[int, int]]]]:
+    """Pieces of at most three of a keyframe's P roots that hold every block (a, b), a <= b, of
+    its P x P information exactly once: (the piece's roots, the blocks it holds). Root c with two
+    of the roots before it at a time: sum over c of ceil(c / 2) pieces (64 for 16 people)."""
+    if people == 1:
+        return [((0,), {(0, 0)})]
+    done: set[tuple[int, int]] = set()
+    out = []
+    for c in range(1, people):
+        for i in range(0, c, 2):
+            nodes = tuple(range(i, min(i + 2, c))) + (c,)
+            mine = {(a, b) for x, a in enumerate(nodes) for b in nodes[x:] if (a, b) not in done}
+            done |= mine
+            out.append((nodes, mine))
+    return out
+
+
+class SchurLM:
+    """LM over `rest` (a graph on the roots, the floor and the anchors: everything but the
+    sensor terms) and `terms`; root_keys (P, K): the gtsam key of each root."""
+
+    def __init__(self, rest: gtsam.NonlinearFactorGraph, terms: SensorTerms, root_keys: np.ndarray):
+        self.rest, self.terms, self.root_keys = rest, terms, root_keys.astype(np.uint64)
+        self.people, self.keyframes = root_keys.shape
+        n = self.people * N_SENSORS
+        per = max(1, _CHUNK_FLOATS // (9 * n * n))
+        starts = list(range(0, self.keyframes, per)) + [self.keyframes]
+        self.bounds = list(zip(starts[:-1], starts[1:]))
+        self.point_at = np.searchsorted(terms.points[:, 1], starts)
+        self.row_at = np.searchsorted(terms.points[terms.a, 1], starts)
+        self._ranges_at = None
+        self.pieces = _cover(self.people)
+        self.owner = np.kron(np.repeat(np.eye(self.people), N_SENSORS, axis=0), np.eye(3))  # (3N, 3P) slot -> its root
+
+    def split(self, values: gtsam.Values) -> tuple[gtsam.Values, np.ndarray]:
+        """A problem's values -> (those of the rest: roots, floor, anchors; sensor points (M, 3))."""
+        order = np.array(values.keys(), dtype=np.uint64)
+        points = gtsam.utilities.extractPoint3(values)
+        sensor_keys = np.array(keys.sensor_array(*self.terms.points.T), dtype=np.uint64)
+        is_sensor = np.zeros(len(order), dtype=bool)
+        at = np.searchsorted(order, sensor_keys)
+        is_sensor[at] = True
+        rest = gtsam.Values()
+        for key, point in zip(order[~is_sensor].tolist(), points[~is_sensor]):
+            rest.insert(key, point)
+        return rest, points[at]
+
+    def join(self, rest: gtsam.Values, sensors: np.ndarray) -> gtsam.Values:
+        """`split` undone."""
+        values = gtsam.Values(rest)
+        for key, point in zip(keys.sensor_array(*self.terms.points.T), sensors):
+            values.insert(key, point)
+        return values
+
+    def reduced_system(self, values: gtsam.Values, sensors: np.ndarray) -> tuple[gtsam.GaussianFactorGraph, np.ndarray]:
+        """The undamped linear system at (values, sensors) with the sensor points eliminated:
+        (the rest linearised, information (K, 3P, 3P) of the sensor terms on each keyframe's roots)."""
+        roots = self.roots(values)
+        blocks = [self._damped(self._linearise(c, roots, sensors), 0.0)[1] for c in range(len(self.bounds))]
+        return self.rest.linearize(values), np.concatenate(blocks)
+
+    def roots(self, values: gtsam.Values) -> np.ndarray:
+        """(P, K, 3) the roots in `values`."""
+        order = np.array(values.keys(), dtype=np.uint64)
+        return gtsam.utilities.extractPoint3(values)[np.searchsorted(order, self.root_keys)]
+
+    def error(self, values: gtsam.Values, sensors: np.ndarray) -> float:
+        return self.rest.error(values) + self.terms.cost(self.roots(values), sensors, self._ranges(sensors))
+
+    def _ranges(self, sensors: np.ndarray):
+        """terms.ranges(sensors), kept for the sensors last asked about (LM linearises where it
+        last measured the error)."""
+        if self._ranges_at is None or self._ranges_at[0] is not sensors:
+            self._ranges_at = (sensors, self.terms.ranges(sensors))
+        return self._ranges_at[1]
+
+    def _linearise(self, c: int, roots: np.ndarray, sensors: np.ndarray) -> _Chunk:
+        t, n = self.terms, self.people * N_SENSORS
+        n3 = 3 * n
+        k0, k1 = self.bounds[c]
+        size = k1 - k0
+        pts = np.arange(self.point_at[c], self.point_at[c + 1])
+        pk = t.points[pts]
+        slot = (pk[:, 1] - k0) * n + pk[:, 0] * N_SENSORS + pk[:, 2]  # flat over the chunk's keyframes
+        where = np.full(len(t.points), -1, dtype=np.int64)
+        where[pts] = slot
+        # offset priors: e = (s - r - o) / sigma_o, J = I / sigma_o on s, -I / sigma_o on r
+        inv = np.zeros(size * n)
+        inv[slot] = 1.0 / t.offset_sigma[pts] ** 2
+        gs = np.zeros((size * n, 3))
+        gs[slot] = (sensors[pts] - roots[pk[:, 0], pk[:, 1]] - t.offset[pts]) * inv[slot, None]
+        gr = -(gs.reshape(size, n3) @ self.owner)
+        # ranges: w J^T J on the (a, a) and (b, b) blocks, its negative on (a, b) and (b, a)
+        rows = slice(self.row_at[c], self.row_at[c + 1])
+        _, w, (jac, e) = self._ranges(sensors)
+        w, jac, e = w[rows], jac[rows], e[rows]
+        pair = t.b[rows] >= 0
+        sa, sb = where[t.a[rows]], where[t.b[rows][pair]]
+        jj = (w[:, None, None] * jac[:, :, None] * jac[:, None, :]).reshape(-1, 9)  # (R, 9)
+        ge = (w * e)[:, None] * jac  # (R, 3)
+        # the (a, a) and (b, b) blocks summed per slot, the (a, b) blocks per slot pair, then
+        # H_ss = diagonal + off + off^T
+        ends = np.concatenate([sa, sb])
+        diag_blocks = np.bincount((9 * ends[:, None] + np.arange(9)).ravel(), np.concatenate([jj, jj[pair]]).ravel(),
+                                  9 * size * n).reshape(size, n, 3, 3)
+        at = (sa[pair] // n) * n3 * n3 + 3 * (sa[pair] % n) * n3 + 3 * (sb % n)  # each (a, b) block's corner
+        corner = (np.arange(3)[:, None] * n3 + np.arange(3)).ravel()
+        hss = np.bincount((at[:, None] + corner).ravel(), -jj[pair].ravel(), size * n3 * n3).reshape(size, n3, n3)
+        hss += hss.transpose(0, 2, 1)
+        inv_s = inv.reshape(size, n)
+        diag_blocks += np.where(inv_s > 0, inv_s, 1.0)[..., None, None] * np.eye(3)  # an inert slot's block is I
+        view = hss.reshape(size, n, 3, n, 3)
+        slots = np.arange(n)
+        view[:, slots, :, slots, :] += diag_blocks.transpose(1, 0, 2, 3)
+        grad = np.concatenate([ge, -ge[pair]])
+        gs += np.bincount((3 * ends[:, None] + np.arange(3)).ravel(), grad.ravel(), 3 * size * n).reshape(-1, 3)
+        inv3 = np.repeat(inv_s, 3, axis=1)  # (C, 3N)
+        hsr = -inv3[:, :, None] * self.owner
+        hrr = np.zeros((size, 3 * self.people, 3 * self.people))
+        d = np.arange(3 * self.people)
+        hrr[:, d, d] = inv3 @ self.owner
+        return _Chunk(k0, k1, hss, hsr, hrr, gs.reshape(size, n3), gr, pts, slot)
+
+    def _damped(self, ch: _Chunk, lam: float) -> tuple[_Step, np.ndarray, np.ndarray]:
+        """The chunk's sensor slots eliminated at damping lam: (their solution, reduced
+        information (C, 3P, 3P) and gradient (C, 3P) on the roots)."""
+        a = ch.hss + lam * np.eye(ch.hss.shape[1])
+        x = np.linalg.solve(a, np.concatenate([ch.hsr, ch.gs[..., None]], axis=2))
+        step = _Step(x[..., :-1], x[..., -1])
+        hsr_t = ch.hsr.transpose(0, 2, 1)
+        return step, ch.hrr - hsr_t @ step.x_r, ch.gr - np.einsum("cij,cj->ci", hsr_t, step.x_g)
+
+    def _root_factors(self, k0: int, h: np.ndarray, g: np.ndarray) -> list[gtsam.HessianFactor]:
+        """Keyframes k0.. : 0.5 dr^T h dr + g^T dr on each one's P roots dr, as HessianFactors
+        of at most three roots (what the Python wrapper builds), `_cover(P)`'s pieces. A piece
+        may be indefinite alone; gtsam eliminates a root with every piece that holds it, and
+        their sum is h's."""
+        out, zero3, zero = [], np.zeros((3, 3)), np.zeros(3)
+        for c in range(len(h)):
+            keys = self.root_keys[:, k0 + c].tolist()
+            block = lambda a, b, mine: h[c, 3 * a:3 * a + 3, 3 * b:3 * b + 3] if (a, b) in mine else zero3  # noqa: E731
+            grad = lambda a, mine: -g[c, 3 * a:3 * a + 3] if (a, a) in mine else zero  # noqa: E731
+            for nodes, mine in self.pieces:
+                args = [keys[a] for a in nodes]
+                for x, a in enumerate(nodes):
+                    args += [block(a, b, mine) for b in nodes[x:]] + [grad(a, mine)]
+                out.append(gtsam.HessianFactor(*args, 0.0))
+        return out
+
+    def _step(self, lin: gtsam.GaussianFactorGraph, chunks: list[_Chunk], values: gtsam.Values,
+              lam: float) -> tuple[gtsam.VectorValues, np.ndarray]:
+        """The damped LM step: (delta of the rest's variables, delta of the sensor points (M, 3))."""
+        system = gtsam.GaussianFactorGraph()
+        system.push_back(lin)
+        steps = []
+        for ch in chunks:
+            step, h, g = self._damped(ch, lam)
+            steps.append(step)
+            for f in self._root_factors(ch.k0, h, g):
+                system.push_back(f)
+        damp = np.sqrt(lam) * np.eye(3)
+        for key in values.keys():
+            system.push_back(gtsam.JacobianFactor(key, damp, np.zeros(3), gtsam.noiseModel.Unit.Create(3)))
+        delta = system.optimize()
+        droots = np.stack([delta.at(int(key)) for key in self.root_keys.ravel()]).reshape(self.people, self.keyframes, 3)
+        dsens = np.zeros((len(self.terms.points), 3))
+        for ch, step in zip(chunks, steps):
+            dr = droots[:, ch.k0:ch.k1].transpose(1, 0, 2).reshape(ch.k1 - ch.k0, -1)  # (C, 3P)
+            ds = -(step.x_g + np.einsum("cij,cj->ci", step.x_r, dr))  # (C, 3N)
+            dsens[ch.point] = ds.reshape(-1, 3)[ch.slot]
+        return delta, dsens
+
+    def optimise(self, values: gtsam.Values, sensors: np.ndarray, max_iterations: int,
+                 relative_tol: float) -> tuple[gtsam.Values, np.ndarray, int]:
+        """LM from (values, sensors): (values, sensor points (M, 3), iterations)."""
+        lam, error = _LAMBDA0, self.error(values, sensors)
+        iterations = 0
+        while iterations < max_iterations:
+            iterations += 1
+            roots = self.roots(values)
+            chunks = [self._linearise(c, roots, sensors) for c in range(len(self.bounds))]
+            lin = self.rest.linearize(values)
+            while True:
+                delta, dsens = self._step(lin, chunks, values, lam)
+                new_values, new_sensors = values.retract(delta), sensors + dsens
+                new_error = self.error(new_values, new_sensors)
+                if new_error < error:
+                    lam = max(lam / _LAMBDA_FACTOR, 0.0)
+                    break
+                lam *= _LAMBDA_FACTOR
+                if lam > _LAMBDA_MAX:
+                    return values, sensors, iterations
+            decrease = error - new_error
+            values, sensors, error = new_values, new_sensors, new_error
+            if decrease <= _ABSOLUTE_TOL or decrease <= relative_tol * (error + decrease):
+                break
+        return values, sensors, iterations
