@@ -62,8 +62,9 @@ def solve_one(session_path: str | Path, out_path: str | Path, opts: SolveOptions
     from gipgraph.graph.config import load_solver_config
     from gipgraph.io.result import write_result
     from gipgraph.pipeline import solve_session
-    from gipgraph.runtime import configure_torch, set_progress
+    from gipgraph.runtime import configure_memory, configure_torch, set_progress
 
+    configure_memory()
     configure_torch(1)
     set_progress(False)
     name = name or Path(session_path).name

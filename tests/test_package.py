@@ -56,3 +56,14 @@ def test_installed_wheel_simulates_and_solves_outside_the_checkout(installed, tm
     solve = _run(target, tmp_path, "-m", "gipgraph", "solve", "s.h5", "--no-cov", "-o", "r.h5")
     assert solve.returncode == 0, solve.stderr
     assert (tmp_path / "r.h5").is_file()
+
+
+def test_configure_memory_keeps_numpy_working():
+    """glibc's heap settings change where memory comes from, never what a computation gives."""
+    import numpy as np
+
+    from gipgraph.runtime import configure_memory
+
+    assert configure_memory() in (True, False)
+    a = np.arange(3_000_000, dtype=np.float64)
+    assert float((a + a).sum()) == 2 * float(a.sum())

@@ -26,8 +26,9 @@ def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
     from gipgraph.graph.config import load_solver_config
     from gipgraph.io.session import read_session
     from gipgraph.pipeline import Method, make_priors, solve
-    from gipgraph.runtime import configure_torch
+    from gipgraph.runtime import configure_memory, configure_torch
 
+    configure_memory()
     configure_torch()
     session = read_session(session_path)
     priors = make_priors(session, "oracle", 0, load_body_model())

@@ -267,9 +267,10 @@ def main(argv: list[str] | None = None) -> int:
     level = logging.ERROR if args.quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)]
     logging.basicConfig(level=level, format="%(name)s: %(message)s", stream=sys.stderr, force=True)
     from gipgraph.errors import input_errors, one_line
-    from gipgraph.runtime import configure_torch, set_progress
+    from gipgraph.runtime import configure_memory, configure_torch, set_progress
 
     set_progress(not args.quiet)
+    configure_memory()
     try:
         configure_torch()
         output, code = _run(args), 0

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gipgraph.graph.config import OffsetSearchConfig
-from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, prior_points
+from gipgraph.graph.ranges import ANCHOR, Ranges, bin_runs, prior_points
 
 
 def _huber(r: np.ndarray, k: float) -> np.ndarray:
@@ -99,10 +99,9 @@ def bin_ranges(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchCon
     `initial_offsets` and `offset_track`."""
     t0 = min(pr.t[0] for pr in priors)
     r = ranges.select(ranges.between | ranges.to_anchor)
-    keys = np.stack([r.pa, r.ja, r.pb, r.jb, np.floor((r.t - t0) / cfg.bin_s).astype(np.int64)], axis=1)
-    ukeys, d, _ = bin_medians(keys, r.d)
+    columns = [r.pa, r.ja, r.pb, r.jb, np.floor((r.t - t0) / cfg.bin_s).astype(np.int64)]
     # Bin times by the median of their bin, so both ends are taken at one instant.
-    _, tmed, _ = bin_medians(keys, r.t)
+    ukeys, (d, tmed), _ = bin_runs(columns, [r.d, r.t], 0.5, block=4)
     pa, ja, pb, jb = ukeys[:, :4].T
     pos_a, pos_b = np.zeros((len(d), 3)), np.zeros((len(d), 3))
     for p, prior in enumerate(priors):

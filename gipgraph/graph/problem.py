@@ -31,7 +31,7 @@ from gipgraph.factors.range import anchor_prior, sensor_range
 from gipgraph.factors.smoothness import second_difference
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig, between_stride
-from gipgraph.graph.ranges import ANCHOR, Ranges, bin_medians, frame_positions
+from gipgraph.graph.ranges import ANCHOR, Ranges, bin_runs, frame_positions
 from gipgraph.graph.schur import KERNEL_CODES, SensorTerms
 from gipgraph.inertial import second_difference_weights
 
@@ -131,7 +131,8 @@ class Problem:
     prior); floor: each root's height above the floor (it joins after the convex stage);
     sensor_points (M, 3) person, keyframe, sensor of every sensor variable (keyframe-major), with
     its offset prior: offsets (M, 3), offset_sigma (M,); own: the reduced within-person and anchor
-    rows, between: the reduced between-person rows; cfg: the noise of each kind of row."""
+    rows, between: the reduced between-person rows; cfg: the noise of each kind of row; anchors
+    (A, 3): the fixed anchors' positions."""
 
     keyframes: Keyframes
     initial: gtsam.Values
@@ -144,6 +145,7 @@ class Problem:
     own: ReducedRanges
     between: ReducedRanges
     cfg: SolverConfig
+    anchors: np.ndarray  # (A, 3) fixed anchor positions
 
     def stage(self, cfg: SolverConfig | None = None, thin: int = 1, floor: bool = True) -> Stage:
         """The rows under cfg's noise (default: the problem's), every thin-th between-person
@@ -183,14 +185,14 @@ class Problem:
     def range_factors(self) -> RangeFactors:
         return self._final_graph[1]
 
-    def sensor_terms(self, stage: Stage, anchors: np.ndarray) -> SensorTerms:
-        """The stage's offset priors and ranges as arrays (graph/schur.py), anchors (A, 3) fixed."""
+    def sensor_terms(self, stage: Stage) -> SensorTerms:
+        """The stage's offset priors and ranges as arrays (graph/schur.py), the anchors fixed."""
         rows = stage.rows
         order = np.argsort(rows.k, kind="stable")
         rows = rows.select(order)
         anchor_end = rows.pb == ANCHOR
         far = np.zeros((len(rows), 3))
-        far[anchor_end] = anchors[rows.jb[anchor_end]]
+        far[anchor_end] = self.anchors[rows.jb[anchor_end]]
         a = self._point_index(rows.pa, rows.k, rows.ja)
         b = np.where(anchor_end, -1, self._point_index(np.where(anchor_end, 0, rows.pb), rows.k, rows.jb))
         return SensorTerms(self.sensor_points, self.offsets, self.offset_sigma, a, b, far, rows.d,
@@ -320,10 +322,10 @@ def _moved_chunk(ranges: Ranges, k: np.ndarray, priors, kf: Keyframes, sensors0:
 def _reduce(ranges: Ranges, k: np.ndarray, d: np.ndarray, how: str, q: float) -> ReducedRanges:
     """The rows at keyframes k with distances d, one per pair and keyframe (their q-quantile) or,
     with how "none", each on its own."""
-    rows = np.stack([ranges.pa, ranges.ja, ranges.pb, ranges.jb, k], axis=1)
+    columns = [ranges.pa, ranges.ja, ranges.pb, ranges.jb, k]
     if how == "none":
-        return ReducedRanges(*rows.T, d, np.ones(len(d), dtype=np.int64))
-    rows, d, counts = bin_medians(rows, d, q)
+        return ReducedRanges(*columns, d, np.ones(len(d), dtype=np.int64))
+    rows, (d,), counts = bin_runs(columns, [d], q, block=4)
     return ReducedRanges(*rows.T, d, counts)
 
 
@@ -546,4 +548,4 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         initial.insert(keys.floor(), floor0)
         _add_floor(floor, priors, kf, cfg)
     return Problem(kf, initial, int(use.sum()), rest, floor, needed, offsets, offset_sigma,
-                   rows.select(~rows.between), rows.select(rows.between), cfg)
+                   rows.select(~rows.between), rows.select(rows.between), cfg, np.asarray(anchors, dtype=float))

@@ -153,3 +153,29 @@ def bin_medians(keys: np.ndarray, values: np.ndarray, q: float = 0.5) -> tuple[n
     frac = pos - lo
     hi = np.minimum(lo + 1, counts - 1)
     return keys[order[starts]], (1 - frac) * v[starts + lo] + frac * v[starts + hi], counts
+
+
+_BIN_ROWS = 1 << 16  # rows binned at a time by `bin_runs` (this VM's first touch of fresh memory is slow)
+
+
+def bin_runs(columns: list[np.ndarray], values: list[np.ndarray], q: float,
+             block: int) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """`bin_medians` of each of `values` over the key rows (R, C) stacked from `columns`, taken
+    in runs of about _BIN_ROWS rows cut where columns[block] (a time bin, a keyframe) changes:
+    where that column never decreases, no group spans two runs and the groups are bin_medians'
+    own, ordered by run (then lexicographically); where it does decrease, one run of all rows.
+    Returns (unique keys (G, C), the quantile of each of `values` per group, counts)."""
+    b = columns[block]
+    n = len(b)
+    cuts = [0, n]
+    if n > _BIN_ROWS and np.all(b[1:] >= b[:-1]):
+        cuts = np.unique(np.concatenate([[0], np.searchsorted(b, b[np.arange(_BIN_ROWS, n, _BIN_ROWS)]), [n]])).tolist()
+    keys, out, counts = [], [[] for _ in values], []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        rows = np.stack([c[lo:hi] for c in columns], axis=1)
+        for i, v in enumerate(values):
+            k, med, cnt = bin_medians(rows, v[lo:hi], q)
+            out[i].append(med)
+        keys.append(k)
+        counts.append(cnt)
+    return np.concatenate(keys), [np.concatenate(o) for o in out], np.concatenate(counts)

@@ -40,13 +40,13 @@ class Solution:
             raise TypeError(f"Solution.stats holds scalars only; {arrays[0]!r} is a {type(self.stats[arrays[0]]).__name__}")
 
 
-def _covariances(problem: Problem, result: gtsam.Values, anchors: np.ndarray) -> list[np.ndarray] | None:
+def _covariances(problem: Problem, result: gtsam.Values) -> list[np.ndarray] | None:
     """(K, 3, 3) marginal covariance of each person's keyframe roots at `result`, from the final
     stage with its sensor points eliminated (graph/schur.py, graph/covariance.py; where that
     does not have its structure, gtsam.Marginals on the whole graph), or None when singular."""
     from gipgraph.graph.covariance import root_covariances
 
-    lm = _schur(problem, problem.final, anchors)
+    lm = _schur(problem, problem.final)
     people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
     fast = root_covariances(*lm.reduced_system(*lm.split(result)), result, people, kcount)
     if fast is not None:
@@ -67,19 +67,18 @@ def frame_covariances(priors, kf, covs_kf: list[np.ndarray]) -> list[np.ndarray]
     return out
 
 
-def _schur(problem: Problem, stage: Stage, anchors: np.ndarray) -> SchurLM:
+def _schur(problem: Problem, stage: Stage) -> SchurLM:
     rest = gtsam.NonlinearFactorGraph()
     rest.push_back(problem.rest)
     if stage.floor:
         rest.push_back(problem.floor)
-    return SchurLM(rest, problem.sensor_terms(stage, anchors), problem.root_keys())
+    return SchurLM(rest, problem.sensor_terms(stage), problem.root_keys())
 
 
-def optimise(problem: Problem, stage: Stage, initial: gtsam.Values, anchors: np.ndarray,
-             cfg: SolverConfig) -> tuple[gtsam.Values, int]:
+def optimise(problem: Problem, stage: Stage, initial: gtsam.Values, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
     """LM on one stage of the problem from `initial`: (solution, iterations), by cfg.optimiser."""
     if cfg.optimiser == "schur":
-        lm = _schur(problem, stage, anchors)
+        lm = _schur(problem, stage)
         values, sensors, iterations = lm.optimise(*lm.split(initial), cfg.max_iterations, cfg.relative_error_tol)
         return lm.join(values, sensors), iterations
     params = gtsam.LevenbergMarquardtParams()
@@ -96,7 +95,7 @@ def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
     return [to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
-def _robust_solve(problem: Problem, anchors: np.ndarray, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:
+def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:
     """LM on the problem from its initial values: (solution, iterations, the convex stage's
     solution: every range pulls there, none is rejected; the solution itself without that stage)."""
     first, result = 0, None
@@ -106,9 +105,8 @@ def _robust_solve(problem: Problem, anchors: np.ndarray, cfg: SolverConfig) -> t
         # between-person factor); the robust one then starts where the ranges agree, on all of them.
         convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=HUBER_K),
                                      relative_error_tol=cfg.convex_tol)
-        result, first = optimise(problem, problem.stage(convex, cfg.convex_thin, floor=False), problem.initial,
-                                 anchors, convex)
-    final, second = optimise(problem, problem.final, problem.initial if result is None else result, anchors, cfg)
+        result, first = optimise(problem, problem.stage(convex, cfg.convex_thin, floor=False), problem.initial, convex)
+    final, second = optimise(problem, problem.final, problem.initial if result is None else result, cfg)
     return final, first + second, final if result is None else result
 
 
@@ -131,7 +129,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
-    result, iterations, convex = _robust_solve(problem, anchors, cfg)
+    result, iterations, convex = _robust_solve(problem, cfg)
     check = cfg.prior_check
     terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
     used = None
@@ -145,7 +143,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         t = time.perf_counter()
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales)
         build_s += time.perf_counter() - t
-        result, more, convex = _robust_solve(problem, anchors, cfg)
+        result, more, convex = _robust_solve(problem, cfg)
         iterations += more
     return LocalSolve(problem, result, iterations, build_s)
 
@@ -180,13 +178,14 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     t3 = time.perf_counter()
     trans = _trans(priors, problem, result)
     kf = problem.keyframes
-    covs_kf = _covariances(problem, result, anchors) if covariance else None
+    covs_kf = _covariances(problem, result) if covariance else None
     covs = frame_covariances(priors, kf, covs_kf) if covs_kf is not None else [None] * len(priors)
     t4 = time.perf_counter()
-    final = _schur(problem, problem.final, anchors)
+    final = _schur(problem, problem.final)
+    (_, sensors), start_values = final.split(result), final.split(problem.initial)
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
              "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.factor_count,
              "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
-             "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(final.split(result)[1]),
-             "error_initial": final.error(*final.split(problem.initial)), "error_final": final.error(*final.split(result))}
+             "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(sensors),
+             "error_initial": final.error(*start_values), "error_final": final.error(*final.split(result))}
     return Solution(trans, covs, offsets, stats)

@@ -17,7 +17,7 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
     ranges = resolve_ranges(session, session.ids)
     seen = {}
 
-    def keep(problem, result, anchors):
+    def keep(problem, result):
         seen["problem"], seen["result"] = problem, result
         return None
 
@@ -29,7 +29,7 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
     k = len(problem.keyframes.t)
     marginals = gtsam.Marginals(problem.graph, result)
     whole = root_covariances(problem.graph.linearize(result), None, result, len(priors), k)
-    lm = graph_solve._schur(problem, problem.final, np.zeros((0, 3)))
+    lm = graph_solve._schur(problem, problem.final)
     reduced = root_covariances(*lm.reduced_system(*lm.split(result)), result, len(priors), k)  # sensors eliminated first
     for p in range(len(priors)):
         ref = np.stack([marginals.marginalCovariance(keys.root(p, i)) for i in range(k)])

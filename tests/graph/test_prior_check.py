@@ -18,7 +18,7 @@ def _scales(session, priors, cfg):
     off = dataclasses.replace(cfg, prior_check=dataclasses.replace(cfg.prior_check, rounds=0))
     start, _ = start_positions(priors, ranges, np.zeros((0, 3)), off)
     problem = build_problem(priors, ranges, start, np.zeros((0, 3)), off)
-    _, _, convex = _robust_solve(problem, np.zeros((0, 3)), off)  # the check reads the convex stage, as local_solve does
+    _, _, convex = _robust_solve(problem, off)  # the check reads the convex stage, as local_solve does
     return prior_scales(priors, problem, convex, lambda p, f: motion_terms(p, f, cfg),
                         dataclasses.replace(cfg.prior_check, window_s=2.0, max_scale=10.0))
 

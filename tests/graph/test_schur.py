@@ -55,7 +55,7 @@ def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored
     problem, _ = _problem(session, body, anchors)
     for stage in (problem.final, problem.stage(thin=3, floor=False)):
         graph, _ = problem.factor_graph(stage)
-        lm = graph_solve._schur(problem, stage, anchors)
+        lm = graph_solve._schur(problem, stage)
         assert lm.error(*lm.split(problem.initial)) == pytest.approx(graph.error(problem.initial), rel=1e-12)
         full = graph.linearize(problem.initial).optimize()
         lin, blocks = lm.reduced_system(*lm.split(problem.initial))
@@ -80,11 +80,10 @@ def _gradients(lm, problem):
 def test_schur_lm_reaches_gtsams_optimum(gipdb_session, body):
     """Both stages of the robust solve, each optimiser: the same solution and iterations."""
     problem, cfg = _problem(gipdb_session[0], body)
-    anchors = np.zeros((0, 3))
     got = {}
     for optimiser in ("schur", "gtsam"):
         c = dataclasses.replace(cfg, optimiser=optimiser)
-        got[optimiser] = graph_solve._robust_solve(problem, anchors, c)
+        got[optimiser] = graph_solve._robust_solve(problem, c)
     (a, ia, ca), (b, ib, cb) = got["schur"], got["gtsam"]
     assert ia == ib
     for key in list(problem.root_keys().ravel().tolist()) + [keys.floor(), keys.sensor(0, 3, 2)]:
@@ -98,11 +97,11 @@ def test_chunks_split_keyframes_without_changing_the_step(gipdb_session, body, m
     import gipgraph.graph.schur as schur
 
     problem, cfg = _problem(gipdb_session[0], body)
-    whole = graph_solve.optimise(problem, problem.final, problem.initial, np.zeros((0, 3)), cfg)[0]
+    whole = graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0]
     monkeypatch.setattr(schur, "_CHUNK_FLOATS", 9 * 12 * 12 * 7)  # 7 keyframes a chunk (2 people: N = 12)
-    lm = graph_solve._schur(problem, problem.final, np.zeros((0, 3)))
+    lm = graph_solve._schur(problem, problem.final)
     assert len(lm.bounds) > 3
-    chunked = graph_solve.optimise(problem, problem.final, problem.initial, np.zeros((0, 3)), cfg)[0]
+    chunked = graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0]
     for key in problem.root_keys().ravel().tolist():
         np.testing.assert_allclose(chunked.atPoint3(key), whole.atPoint3(key), atol=1e-10)
 
