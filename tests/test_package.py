@@ -64,6 +64,8 @@ def test_configure_memory_keeps_numpy_working():
 
     from gipgraph.runtime import configure_memory
 
-    assert configure_memory() in (True, False)
+    import platform
+
+    assert configure_memory() == (platform.libc_ver()[0] == "glibc")
     a = np.arange(3_000_000, dtype=np.float64)
     assert float((a + a).sum()) == 2 * float(a.sum())

@@ -10,6 +10,11 @@ import numpy as np
 from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance, segment_segment_distance
 from gipgraph.synth.noise import RangeNoise, UwbNoise
 
+# Rows tested against the bodies at a time: small enough that the capsule test's temporaries
+# (rows x capsules x 3) reuse a few MB; the first touch of fresh memory costs ~5 ms per MB on
+# these VMs (16 people x 10 s: 200,000 rows a chunk 38 s, 16,384 30 s; with the capsules' reach 18 s).
+_BLOCKED_ROWS = 1 << 14
+_NEAR_M = 1.2  # a body whose pelvis is farther than this from a path is taken not to block it
 TRIM_M = 0.06  # the first and last 6 cm of a path: the sensors sit on (or just inside) the capsules
 
 
@@ -35,14 +40,34 @@ def sensor_pairs(n_people: int, n_sensors: int = 6) -> np.ndarray:
     return np.array(within + between, dtype=np.int32).reshape(-1, 2)
 
 
-def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndarray,
+@dataclass(frozen=True)
+class Bodies:
+    """Everybody's capsules, per frame: end points (F, P, C, 2, 3), radii (C,), and for the
+    quick test, each capsule's midpoint (F, P, C, 3) and reach (F, P, C): half its length
+    plus its radius, so that no point of it lies farther than that from its midpoint."""
+
+    capsules: np.ndarray
+    radii: np.ndarray
+    mid: np.ndarray
+    reach: np.ndarray
+
+    @classmethod
+    def of(cls, capsules: np.ndarray, radii: np.ndarray) -> "Bodies":
+        axis = capsules[..., 1, :] - capsules[..., 0, :]
+        return cls(capsules, radii, capsules.mean(axis=-2), 0.5 * np.sqrt(np.einsum("...i,...i->...", axis, axis)) + radii)
+
+
+def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray | Bodies, radii: np.ndarray | None = None,
             frame: np.ndarray | None = None) -> np.ndarray:
     """(K,) whether the path pa->pb (trimmed at both ends) passes through any capsule.
 
-    capsules: (K, P, C, 2, 3) capsule end points of P people at the events' times, or with
-    `frame` (K,) (F, P, C, 2, 3) per frame, row k at frame[k] (no per-row copy of every body);
-    radii (C,). People far from the path are skipped before the exact segment-capsule test.
+    capsules: (K, P, C, 2, 3) capsule end points of P people at the events' times with radii
+    (C,), or the Bodies of F frames and `frame` (K,), row k at frame[k] (no per-row copy of
+    every body). People far from the path are skipped, then capsules whose midpoint is beyond
+    their reach of it, before the exact segment-capsule test.
     """
+    bodies = capsules if isinstance(capsules, Bodies) else Bodies.of(capsules, radii)
+    capsules, radii, mid, reach = bodies.capsules, bodies.radii, bodies.mid, bodies.reach
     direction = pb - pa
     length = np.linalg.norm(direction, axis=1, keepdims=True)
     trim = np.minimum(TRIM_M, 0.45 * length) / np.maximum(length, 1e-9)
@@ -51,12 +76,16 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray, radii: np.ndar
     out = np.zeros(len(pa), dtype=bool)
     for q in range(capsules.shape[1]):
         centre = capsules[frame, q, 0, 0]  # pelvis end of the first capsule
-        near = np.flatnonzero(~out & (point_segment_distance(centre, s0, s1) < 1.2))  # rows not yet blocked
+        near = np.flatnonzero(~out & (point_segment_distance(centre, s0, s1) < _NEAR_M))  # rows not yet blocked
         if not len(near):
             continue
-        caps = capsules[frame[near], q]  # (k, C, 2, 3)
-        d = segment_segment_distance(s0[near, None], s1[near, None], caps[:, :, 0], caps[:, :, 1])
-        out[near] |= (d < radii[None]).any(axis=1)
+        fq = frame[near]
+        row, cap = np.nonzero(point_segment_distance(mid[fq, q], s0[near, None], s1[near, None]) < reach[fq, q])
+        if not len(row):
+            continue
+        caps = capsules[fq[row], q, cap]  # (m, 2, 3)
+        d = segment_segment_distance(s0[near[row]], s1[near[row]], caps[:, 0], caps[:, 1])
+        out[near[row[d < radii[cap]]]] = True
     return out
 
 
@@ -131,11 +160,11 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
     radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
     frame = np.clip(np.rint(t * fps).astype(np.int64), 0, n_frames - 1)
-    capsules = joints[:, :, ends]  # (T, P, C, 2, 3)
+    bodies = Bodies.of(joints[:, :, ends], radii)  # capsules (T, P, C, 2, 3)
     nlos = np.zeros(len(t), dtype=bool)
-    for s in range(0, len(t), 200_000):  # chunks bound the memory of the capsule test
-        sl = slice(s, s + 200_000)
-        nlos[sl] = blocked(pa[sl], pb[sl], capsules, radii, frame[sl])
+    for s in range(0, len(t), _BLOCKED_ROWS):
+        sl = slice(s, s + _BLOCKED_ROWS)
+        nlos[sl] = blocked(pa[sl], pb[sl], bodies, frame=frame[sl])
     d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
     for kind, rows in ((noise.same, same), (noise.between, ~same)):
         z = None

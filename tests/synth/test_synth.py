@@ -80,6 +80,30 @@ def test_a_body_in_between_blocks_the_path():
     assert through[0] and not beside[0]
 
 
+def test_the_capsules_quick_test_keeps_the_exact_answer(rng):
+    """`blocked` skips capsules whose midpoint is beyond their reach of the path: on random
+    paths through random bodies it answers as the exact test of every capsule near the path."""
+    from gipgraph.geometry import point_segment_distance, segment_segment_distance
+    from gipgraph.synth.uwb import TRIM_M, _NEAR_M
+
+    n, people, c = 4000, 3, 9
+    pelvis = rng.uniform(-1.5, 1.5, (n, people, 1, 1, 3))
+    caps = pelvis + rng.normal(0.0, 0.5, (n, people, c, 2, 3))
+    caps[:, :, 0, 0] = pelvis[:, :, 0, 0]  # the first capsule starts at the pelvis, as the body's do
+    radii = rng.uniform(0.05, 0.3, c)
+    pa, pb = rng.uniform(-3.0, 3.0, (n, 3)), rng.uniform(-3.0, 3.0, (n, 3))
+    length = np.linalg.norm(pb - pa, axis=1, keepdims=True)
+    trim = np.minimum(TRIM_M, 0.45 * length) / length
+    s0, s1 = pa + trim * (pb - pa), pb - trim * (pb - pa)
+    exact = np.zeros(n, dtype=bool)
+    for q in range(people):
+        near = point_segment_distance(caps[:, q, 0, 0], s0, s1) < _NEAR_M
+        d = segment_segment_distance(s0[:, None], s1[:, None], caps[:, q, :, 0], caps[:, q, :, 1])
+        exact |= near & (d < radii).any(axis=1)
+    assert 0.1 < exact.mean() < 0.9
+    np.testing.assert_array_equal(blocked(pa, pb, caps, radii), exact)
+
+
 def test_nlos_is_more_frequent_when_people_are_close(body, rng):
     """Two standing people with random headings: the share of the 36 between-person paths that
     pass through a body falls with their distance (the partner fills more of the view up close).
