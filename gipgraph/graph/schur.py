@@ -32,9 +32,9 @@ KERNEL_CODES = {"none": 0, "huber": 1, "cauchy": 2, "geman_mcclure": 3, "tukey":
 
 _LAMBDA0, _LAMBDA_FACTOR, _LAMBDA_MAX = 1e-5, 10.0, 1e5  # gtsam.LevenbergMarquardtParams' defaults
 _ABSOLUTE_TOL = 1e-5  # gtsam's absoluteErrorTol
-# keyframes per chunk: about this many floats in its (3N, 3N) blocks. Small enough (8 MB) that
-# glibc serves each chunk's arrays from memory it has used before: the first touch of fresh memory
-# costs ~5 ms per MB on these VMs (16 people x 15 s, one LM step: 4M floats 0.40 s, 1M 0.2x s).
+# Keyframes per chunk: about this many floats in its (3N, 3N) blocks, 8 MB, so that each chunk's
+# arrays come from memory the C heap has used before (runtime.configure_memory): the first touch
+# of fresh memory costs ~5 ms per MB on these VMs. It also bounds the memory of large groups.
 _CHUNK_FLOATS = 1_000_000
 
 
@@ -314,7 +314,7 @@ class SchurLM:
                 new_values, new_sensors = values.retract(delta), sensors + dsens
                 new_error = self.error(new_values, new_sensors)
                 if new_error < error:
-                    lam = max(lam / _LAMBDA_FACTOR, 0.0)
+                    lam /= _LAMBDA_FACTOR
                     break
                 lam *= _LAMBDA_FACTOR
                 if lam > _LAMBDA_MAX:
