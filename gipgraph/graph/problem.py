@@ -165,8 +165,7 @@ class Problem:
         robust RangeFactor3 per row."""
         graph = gtsam.NonlinearFactorGraph()
         graph.push_back(self.rest)
-        for (p, k, j), offset, sigma in zip(self.sensor_points.tolist(), self.offsets, self.offset_sigma.tolist()):
-            graph.add(offset_prior(keys.root(p, k), keys.sensor(p, k, j), offset, fnoise.isotropic(3, sigma)))
+        _add_offset_priors(graph, self.sensor_points, self.offsets, self.offset_sigma)
         ranges = _add_range_factors(graph, stage)
         if stage.floor:
             graph.push_back(self.floor)
@@ -465,8 +464,8 @@ def initial_floor(priors, kf: Keyframes, roots0: np.ndarray) -> np.ndarray:
     return np.array([0.0, 0.0, float(np.median(np.concatenate(below)))])
 
 
-def _add_offsets(graph, priors, kf: Keyframes, needed: np.ndarray) -> None:
-    sigmas, offsets = offset_terms(priors, kf, needed)
+def _add_offset_priors(graph, needed: np.ndarray, offsets: np.ndarray, sigmas: np.ndarray) -> None:
+    """One offset prior per sensor point needed (M, 3: person, keyframe, sensor)."""
     for (p, kk, j), offset, sigma in zip(needed.tolist(), offsets, sigmas.tolist()):
         graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), offset, fnoise.isotropic(3, sigma)))
 
@@ -498,7 +497,8 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
     rows = _reduce(rng_used, kk, d, cfg.range_reduce, cfg.range_quantile)
     _add_ranges(graph, rows, cfg)
     needed = rows.sensor_points()
-    _add_offsets(graph, priors, kf, needed)
+    sigmas, offsets = offset_terms(priors, kf, needed)
+    _add_offset_priors(graph, needed, offsets, sigmas)
     _add_motion(graph, priors, kf, roots0, cfg, first=k)
     _add_floor(graph, priors, kf, cfg, first=k)
     for p in range(len(priors)):
