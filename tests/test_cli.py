@@ -202,8 +202,10 @@ def test_study_and_bench_write_json(tmp_path, capsys):
     assert tables[0]["headers"][-1] == "graph rel_rmse cm" and set(tables[0]["rows"][0][-1]) == {"mean", "std"}
     assert main(["bench", "-q", "--lengths", "5", "--people", "2", "--methods", "graph", "--repeat", "1",
                  "--json", str(bench)]) == 0
-    rows = json.loads(bench.read_text())[0]["rows"]
+    table = json.loads(bench.read_text())[0]
+    rows = table["rows"]
     assert rows[0][:2] == [2, 5.0] and rows[0][3] > 0
+    assert table["headers"][-1] == "graph rel_rmse cm" and 0 < rows[0][-1] < 20  # oracle prior: a few cm
 
 
 def test_every_public_name_is_documented():

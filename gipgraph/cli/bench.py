@@ -6,7 +6,8 @@ every method (graph: batch LM; isam2: the online tracker replayed frame by frame
 percentile of its per-frame update time; lbfgs: the paper's) in a fresh child process (timing the fastest of a few runs) whose resident high-water mark is reset just before the
 solve, so the peak memory is the method's own (Linux /proc; elsewhere ru_maxrss of the child),
 the session and priors included; `added MB` is that peak less the resident size just before the
-solve: what the method itself holds (an online tracker's growth with the session's length).
+solve: what the method itself holds (an online tracker's growth with the session's length); and
+beside them each method's accuracy, the mean rel_rmse of its last run against the truth.
 """
 
 from __future__ import annotations
@@ -23,25 +24,29 @@ def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
     import time
 
     from gipgraph.body import load_body_model
+    from gipgraph.evaluation import evaluate_result
     from gipgraph.graph.config import load_solver_config
     from gipgraph.io.session import read_session
-    from gipgraph.pipeline import Method, make_priors, solve
+    from gipgraph.pipeline import Method, make_priors, make_result, solve
     from gipgraph.runtime import configure_memory, configure_torch
 
     configure_memory()
     configure_torch()
     session = read_session(session_path)
-    priors = make_priors(session, "oracle", 0, load_body_model())
+    body = load_body_model()
+    priors = make_priors(session, "oracle", 0, body)
+    cfg = load_solver_config()
     _reset_peak()
     before = _rss_mb()
     times = []
     for _ in range(repeat):  # the fastest of `repeat` runs: this machine's timings wander by ~30 %
         t = time.perf_counter()
-        stats = solve(session, priors, Method(method), load_solver_config(), covariance=False).stats
-        times.append(stats.get("graph_s", time.perf_counter() - t))
+        sol = solve(session, priors, Method(method), cfg, covariance=False)
+        times.append(sol.stats.get("graph_s", time.perf_counter() - t))
     peak = _peak_mb()
-    queue.put({"graph_s": min(times), "peak_mb": peak, "added_mb": peak - before, "ranges": stats.get("ranges_used"),
-               "update_ms_p95": stats.get("update_ms_p95")})
+    rel = evaluate_result(make_result(priors, sol, Method(method), cfg), session, body, with_pose=False)
+    queue.put({"graph_s": min(times), "peak_mb": peak, "added_mb": peak - before, "ranges": sol.stats.get("ranges_used"),
+               "update_ms_p95": sol.stats.get("update_ms_p95"), "rel_rmse_cm": rel["mean"]["rel_rmse_cm"]})
 
 
 def _reset_peak() -> None:
@@ -107,10 +112,11 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
             row = [n, length, cells[methods[0]]["ranges"]]
             for m in methods:
                 row += [cells[m]["graph_s"], cells[m]["peak_mb"], cells[m]["added_mb"]] + \
-                    ([cells[m]["update_ms_p95"]] if m == "isam2" else [])
+                    ([cells[m]["update_ms_p95"]] if m == "isam2" else []) + [cells[m]["rel_rmse_cm"]]
             rows.append(row)
     headers = ["people", "seconds", "ranges"] + [h for m in methods for h in (f"{m} s", f"{m} peak MB", f"{m} added MB")
-                                                 + (("isam2 update p95 ms",) if m == "isam2" else ())]
+                                                 + (("isam2 update p95 ms",) if m == "isam2" else ())
+                                                 + (f"{m} rel_rmse cm",)]
     return Table(headers, rows, f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, "
                  "else one) and peak resident memory, oracle prior, gipdb noise", digits=3)
 
