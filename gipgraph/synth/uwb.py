@@ -155,16 +155,16 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     same = (a // n_sensors) == (b // n_sensors)
     drop = rng.uniform(size=len(t)) < np.where(same, noise.same.dropout, noise.between.dropout)
     t, a, b, same, pair_id, slot_id = t[~drop], a[~drop], b[~drop], same[~drop], pair_id[~drop], slot_id[~drop]
-    pa, pb = interp_rows(points, t * fps, a), interp_rows(points, t * fps, b)
-    d_true = np.linalg.norm(pa - pb, axis=1)
     ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
     radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
-    frame = np.clip(np.rint(t * fps).astype(np.int64), 0, n_frames - 1)
     bodies = Bodies.of(joints[:, :, ends], radii)  # capsules (T, P, C, 2, 3)
-    nlos = np.zeros(len(t), dtype=bool)
-    for s in range(0, len(t), _BLOCKED_ROWS):
+    d_true, nlos = np.empty(len(t)), np.zeros(len(t), dtype=bool)
+    for s in range(0, len(t), _BLOCKED_ROWS):  # both ends interpolated a chunk at a time
         sl = slice(s, s + _BLOCKED_ROWS)
-        nlos[sl] = blocked(pa[sl], pb[sl], bodies, frame=frame[sl])
+        at = t[sl] * fps
+        pa, pb = interp_rows(points, at, a[sl]), interp_rows(points, at, b[sl])
+        d_true[sl] = np.linalg.norm(pa - pb, axis=1)
+        nlos[sl] = blocked(pa, pb, bodies, frame=np.clip(np.rint(at).astype(np.int64), 0, n_frames - 1))
     d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
     for kind, rows in ((noise.same, same), (noise.between, ~same)):
         z = None
