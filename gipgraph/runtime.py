@@ -28,8 +28,9 @@ def configure_memory(mmap_mb: int = 32, trim_mb: int = 256) -> bool:
     """Let glibc keep freed memory for reuse: blocks up to mmap_mb come from its heap (not a
     fresh mapping each), and up to trim_mb of free heap stay mapped. The first touch of fresh
     memory costs ~5 ms per MB on the 2-core VMs this project runs on, and a solve over millions
-    of range rows allocates and frees the same few MB thousands of times (8 people x 120 s, one
-    batch LM: 18.7 -> 11.1 s). False where the C library is not glibc (nothing changes)."""
+    of range rows allocates and frees the same few MB thousands of times (`solve --prior oracle`
+    of `simulate --scene 8 --duration 120 --seed 0`: 101 -> 53 s, the same result). False where
+    the C library is not glibc (nothing changes)."""
     import ctypes
     import ctypes.util
 

@@ -26,6 +26,16 @@ def sensor_array(person: np.ndarray, keyframe: np.ndarray, j: np.ndarray) -> lis
     return ((np.uint64(ord("s")) << np.uint64(56)) | idx).tolist()
 
 
+def points_at(values: gtsam.Values, key_list) -> np.ndarray:
+    """(M, 3) the Point3 of each key in `values` (every value a Point3, as in every graph here),
+    read at once: gtsam keeps the keys sorted."""
+    order = np.array(values.keys(), dtype=np.uint64)
+    points = gtsam.utilities.extractPoint3(values)
+    if len(points) != len(order):
+        raise ValueError("points_at reads Values that hold Point3 only")
+    return points[np.searchsorted(order, np.asarray(key_list, dtype=np.uint64))]
+
+
 def floor() -> int:
     """The shared floor (its height: factors/floor.py)."""
     return gtsam.symbol("f", 0)

@@ -27,10 +27,6 @@ from gipgraph.graph import keys
 from gipgraph.graph.config import PriorCheckConfig
 
 
-def _points(values: gtsam.Values, key_list: list[int]) -> np.ndarray:
-    return np.array([values.atPoint3(k) for k in key_list]).reshape(-1, 3)
-
-
 def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windows: int,
                   check: PriorCheckConfig) -> np.ndarray:
     """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale) where that chi2 exceeds its
@@ -65,9 +61,9 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas,
     out = []
     for p, prior in enumerate(priors):
         f = kf.frames[p]
-        roots = _points(result, [keys.root(p, k) for k in range(n_k)])  # (K, 3)
+        roots = keys.points_at(result, [keys.root(p, k) for k in range(n_k)])  # (K, 3)
         mine = needed[needed[:, 0] == p]
-        sens = _points(result, [keys.sensor(p, int(k), int(j)) for _, k, j in mine])  # (m, 3)
+        sens = keys.points_at(result, [keys.sensor(p, int(k), int(j)) for _, k, j in mine]).reshape(-1, 3)  # (m, 3)
         off = prior.sensor_offsets[f[mine[:, 1]], mine[:, 2]]  # (m, 3)
         sig = prior.offset_sigma[f[mine[:, 1]], mine[:, 2]]  # (m,)
         chi_off = np.sum((sens - roots[mine[:, 1]] - off) ** 2, axis=1) / sig**2

@@ -56,18 +56,9 @@ class RangeFactors:
     def __len__(self) -> int:
         return len(self.d)
 
-    def __add__(self, other: "RangeFactors") -> "RangeFactors":
-        return RangeFactors(*(np.concatenate([getattr(self, f.name), getattr(other, f.name)])
-                              for f in dataclasses.fields(self)))
-
     def outliers(self, values: gtsam.Values) -> int:
         """How many whitened residuals |d - |a - b|| / sigma at `values` lie beyond their threshold."""
-        order = np.array(values.keys(), dtype=np.uint64)  # gtsam keeps them sorted
-        points = gtsam.utilities.extractPoint3(values)
-        if len(points) != len(order):
-            raise ValueError("range factors' values must all be Point3")
-        a = points[np.searchsorted(order, self.key_a)]
-        b = points[np.searchsorted(order, self.key_b)]
+        a, b = keys.points_at(values, self.key_a), keys.points_at(values, self.key_b)
         r = np.abs(self.d - np.linalg.norm(a - b, axis=1)) / self.sigma
         return int(np.count_nonzero(r > self.k))
 
@@ -97,16 +88,17 @@ class ReducedRanges:
         return (self.pa != self.pb) & (self.pb != ANCHOR)
 
     def sensor_points(self) -> np.ndarray:
-        """(M, 3) the distinct (person, keyframe, sensor) variables these rows touch."""
+        """(M, 3) the distinct (person, keyframe, sensor) variables these rows touch, keyframe-major
+        (by keyframe, then person, then sensor)."""
         person = self.pb != ANCHOR
         p = np.concatenate([self.pa, self.pb[person]]).astype(np.int64)
         k = np.concatenate([self.k, self.k[person]]).astype(np.int64)
         j = np.concatenate([self.ja, self.jb[person]]).astype(np.int64)
         if not len(p):
             return np.zeros((0, 3), dtype=np.int64)
-        span = int(k.max()) + 1  # one int per (person, keyframe, sensor), in their lexicographic order
-        key = np.unique((p * span + k) * N_SENSORS + j)
-        return np.stack([key // (span * N_SENSORS), key // N_SENSORS % span, key % N_SENSORS], axis=1)
+        span = int(p.max()) + 1  # one int per (keyframe, person, sensor), in their lexicographic order
+        key = np.unique((k * span + p) * N_SENSORS + j)
+        return np.stack([key // N_SENSORS % span, key // (span * N_SENSORS), key % N_SENSORS], axis=1)
 
 
 @dataclass(frozen=True)
@@ -359,8 +351,8 @@ def _add_range_factors(graph, stage: Stage) -> RangeFactors:
     cache = {}
     for ka, kb, d, sigma, code, k in zip(key_a, key_b, rows.d.tolist(), stage.sigma.tolist(), stage.kernel.tolist(),
                                           stage.k.tolist()):
-        if (sigma, code, k) not in cache:
-            cache[(sigma, code, k)] = fnoise.robust(1, sigma, _KERNEL_NAMES[code], k if np.isfinite(k) else 1.0)
+        if (sigma, code, k) not in cache:  # k is inf where the kernel is none, which reads no k
+            cache[(sigma, code, k)] = fnoise.robust(1, sigma, _KERNEL_NAMES[code], k)
         graph.add(sensor_range(ka, kb, d, cache[(sigma, code, k)]))
     return RangeFactors(np.array(key_a, dtype=np.uint64), np.array(key_b, dtype=np.uint64),
                         np.asarray(rows.d, dtype=np.float64), stage.sigma, stage.k)
@@ -522,7 +514,6 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, between_stride(cfg, len(priors)))
     rows = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
     needed = rows.sensor_points()
-    needed = needed[np.lexsort((needed[:, 2], needed[:, 0], needed[:, 1]))]  # keyframe-major
     offset_sigma, offsets = offset_terms(priors, kf, needed, scales)
     rest = gtsam.NonlinearFactorGraph()
     _add_motion(rest, priors, kf, roots0, cfg, scales=scales)

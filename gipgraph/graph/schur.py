@@ -164,16 +164,11 @@ class SchurLM:
 
     def split(self, values: gtsam.Values) -> tuple[gtsam.Values, np.ndarray]:
         """A problem's values -> (those of the rest: roots, floor, anchors; sensor points (M, 3))."""
-        order = np.array(values.keys(), dtype=np.uint64)
-        points = gtsam.utilities.extractPoint3(values)
-        sensor_keys = np.array(keys.sensor_array(*self.terms.points.T), dtype=np.uint64)
-        is_sensor = np.zeros(len(order), dtype=bool)
-        at = np.searchsorted(order, sensor_keys)
-        is_sensor[at] = True
+        sensor_keys = keys.sensor_array(*self.terms.points.T)
         rest = gtsam.Values()
-        for key, point in zip(order[~is_sensor].tolist(), points[~is_sensor]):
-            rest.insert(key, point)
-        return rest, points[at]
+        for key in sorted(set(values.keys()) - set(sensor_keys)):
+            rest.insert(key, values.atPoint3(key))
+        return rest, keys.points_at(values, sensor_keys)
 
     def join(self, rest: gtsam.Values, sensors: np.ndarray) -> gtsam.Values:
         """`split` undone."""
@@ -191,8 +186,7 @@ class SchurLM:
 
     def roots(self, values: gtsam.Values) -> np.ndarray:
         """(P, K, 3) the roots in `values`."""
-        order = np.array(values.keys(), dtype=np.uint64)
-        return gtsam.utilities.extractPoint3(values)[np.searchsorted(order, self.root_keys)]
+        return keys.points_at(values, self.root_keys)
 
     def error(self, values: gtsam.Values, sensors: np.ndarray) -> float:
         return self.rest.error(values) + self.terms.cost(self.roots(values), sensors, self._ranges(sensors))

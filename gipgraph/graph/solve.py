@@ -40,15 +40,14 @@ class Solution:
             raise TypeError(f"Solution.stats holds scalars only; {arrays[0]!r} is a {type(self.stats[arrays[0]]).__name__}")
 
 
-def _covariances(problem: Problem, result: gtsam.Values) -> list[np.ndarray] | None:
+def _covariances(problem: Problem, final: SchurLM, result: gtsam.Values) -> list[np.ndarray] | None:
     """(K, 3, 3) marginal covariance of each person's keyframe roots at `result`, from the final
-    stage with its sensor points eliminated (graph/schur.py, graph/covariance.py; where that
-    does not have its structure, gtsam.Marginals on the whole graph), or None when singular."""
+    stage `final` with its sensor points eliminated (graph/schur.py, graph/covariance.py; where
+    that does not have its structure, gtsam.Marginals on the whole graph), or None when singular."""
     from gipgraph.graph.covariance import root_covariances
 
-    lm = _schur(problem, problem.final)
     people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
-    fast = root_covariances(*lm.reduced_system(*lm.split(result)), result, people, kcount)
+    fast = root_covariances(*final.reduced_system(*final.split(result)), result, people, kcount)
     if fast is not None:
         return fast
     try:
@@ -178,14 +177,14 @@ def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     t3 = time.perf_counter()
     trans = _trans(priors, problem, result)
     kf = problem.keyframes
-    covs_kf = _covariances(problem, result) if covariance else None
+    final = _schur(problem, problem.final)
+    covs_kf = _covariances(problem, final, result) if covariance else None
     covs = frame_covariances(priors, kf, covs_kf) if covs_kf is not None else [None] * len(priors)
     t4 = time.perf_counter()
-    final = _schur(problem, problem.final)
-    (_, sensors), start_values = final.split(result), final.split(problem.initial)
+    solved, start = final.split(result), final.split(problem.initial)
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
              "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.factor_count,
              "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
-             "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(sensors),
-             "error_initial": final.error(*start_values), "error_final": final.error(*final.split(result))}
+             "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(solved[1]),
+             "error_initial": final.error(*start), "error_final": final.error(*solved)}
     return Solution(trans, covs, offsets, stats)

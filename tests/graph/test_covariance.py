@@ -17,7 +17,7 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
     ranges = resolve_ranges(session, session.ids)
     seen = {}
 
-    def keep(problem, result):
+    def keep(problem, final, result):
         seen["problem"], seen["result"] = problem, result
         return None
 
