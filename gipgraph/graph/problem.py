@@ -501,19 +501,28 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
 
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
-                  keyframe_hz: float | None = None, scales: list | None = None) -> Problem:
+                  keyframe_hz: float | None = None, scales: list | None = None,
+                  rows_of: Problem | None = None) -> Problem:
     """The whole problem, keyframes at keyframe_hz (default cfg's), initial values from `start`:
     per person, the trans (N, 3) in the shared frame on the prior's frames. scales: per person
-    (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None."""
+    (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None. rows_of: a problem
+    of the same priors, ranges and keyframes whose reduced range rows this one takes as they are
+    (moved to their keyframes along the directions of that problem's start) instead of moving
+    and reducing `ranges` again."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
     roots0, sensors0 = _initial_points(priors, start, kf)
-    use = _usable(ranges, cfg)
-    half = 0.5 * (kf.t[1] - kf.t[0]) if len(kf.t) > 1 else 0.0
-    use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
-    rng_used = ranges.select(use)
-    k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, between_stride(cfg, len(priors)))
-    rows = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
-    needed = rows.sensor_points()
+    if rows_of is None:
+        use = _usable(ranges, cfg)
+        half = 0.5 * (kf.t[1] - kf.t[0]) if len(kf.t) > 1 else 0.0
+        use &= (ranges.t >= kf.t[0] - half) & (ranges.t <= kf.t[-1] + half)
+        n_rows = int(use.sum())
+        rng_used = ranges.select(use)
+        k, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, between_stride(cfg, len(priors)))
+        rows = _reduce(rng_used, k, d, cfg.range_reduce, cfg.range_quantile)
+        own, between = rows.select(~rows.between), rows.select(rows.between)
+        needed = rows.sensor_points()
+    else:
+        n_rows, own, between, needed = rows_of.n_rows, rows_of.own, rows_of.between, rows_of.sensor_points
     offset_sigma, offsets = offset_terms(priors, kf, needed, scales)
     rest = gtsam.NonlinearFactorGraph()
     _add_motion(rest, priors, kf, roots0, cfg, scales=scales)
@@ -538,5 +547,5 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         rest.add(floor_anchor(keys.floor(), floor0))
         initial.insert(keys.floor(), floor0)
         _add_floor(floor, priors, kf, cfg)
-    return Problem(kf, initial, int(use.sum()), rest, floor, needed, offsets, offset_sigma,
-                   rows.select(~rows.between), rows.select(rows.between), cfg, np.asarray(anchors, dtype=float))
+    return Problem(kf, initial, n_rows, rest, floor, needed, offsets, offset_sigma, own, between, cfg,
+                   np.asarray(anchors, dtype=float))

@@ -124,7 +124,9 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
                 cfg: SolverConfig) -> LocalSolve:
     """LM from `start`, then up to `cfg.prior_check.rounds` re-solves with each person's prior
     sigmas scaled per window by how far the ranges pulled the solution from them
-    (graph/prior_check.py), each from the last solution."""
+    (graph/prior_check.py), each from the last solution. The re-solves keep the first build's
+    range rows (moving and reducing every row again was a third of an 8 people x 120 s solve
+    that re-solved three times: 6.6 s a build against 0.5 s)."""
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
@@ -140,7 +142,8 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
             break  # nothing to rescale, or the scales the last solve already used: it would repeat itself
         used = scales
         t = time.perf_counter()
-        problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales)
+        problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales,
+                                rows_of=problem)
         build_s += time.perf_counter() - t
         result, more, convex = _robust_solve(problem, cfg)
         iterations += more
