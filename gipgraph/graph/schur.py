@@ -11,11 +11,13 @@ LM eliminates (4 people x 30 s: 41,400 ranges over 3,600 points, ~80 ms an elimi
 Here they are `SensorTerms` arrays instead. Each LM step linearises them in numpy (vectorised),
 eliminates each keyframe's sensor points by a dense Schur complement
     H_red = H_rr - H_rs (H_ss + lambda I)^-1 H_sr,    g_red = g_r - H_rs (H_ss + lambda I)^-1 g_s
-and hands gtsam one HessianFactor per keyframe on its roots, beside the rest of the graph (motion,
-floor, gauge) linearised by gtsam; gtsam solves the roots, the sensor points follow by
-back-substitution. The cost, its linearisation and the damping (lambda I on every variable,
-lambda from 1e-5, x10 / /10, up to 1e5) are gtsam's LM's, so the optimum is the same (the tests
-compare both); a step is taken where it lowers the cost.
+and adds that information on each keyframe's roots to the rest of the graph (motion, floor,
+gauge) as gtsam linearises it (its sparse Jacobian); the roots in keyframe order make that system
+banded (motion priors reach two keyframes), so a banded Cholesky solves them, with the floor and
+anchors as a border of a few variables; the sensor points follow by back-substitution. The cost,
+its linearisation and the damping (lambda I on every variable, lambda from 1e-5, x10 / /10, up to
+1e5) are gtsam's LM's, so the optimum is the same (the tests compare both); a step is taken where
+it lowers the cost.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
 
 from gipgraph.constants import N_SENSORS
 from gipgraph.graph import keys
@@ -128,20 +132,52 @@ class _Step:
         return -(self.x_g + np.einsum("cij,cj->ci", self.x_r, dr))
 
 
-def _cover(people: int) -> list[tuple[tuple[int, ...], set[tuple[int, int]]]]:
-    """Pieces of at most three of a keyframe's P roots that hold every block (a, b), a <= b, of
-    its P x P information exactly once: (the piece's roots, the blocks it holds). Root c with two
-    of the roots before it at a time: sum over c of ceil(c / 2) pieces (64 for 16 people)."""
-    if people == 1:
-        return [((0,), {(0, 0)})]
-    done: set[tuple[int, int]] = set()
-    out = []
-    for c in range(1, people):
-        for i in range(0, c, 2):
-            nodes = tuple(range(i, min(i + 2, c))) + (c,)
-            mine = {(a, b) for x, a in enumerate(nodes) for b in nodes[x:] if (a, b) not in done}
-            done |= mine
-            out.append((nodes, mine))
+def _jacobian(lin: gtsam.GaussianFactorGraph, index: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The whitened Jacobian A (m, 3 n) and right-hand side b (m,) of a linear graph on 3-D
+    variables, among n variables: index[i] is the place of the i-th of the graph's sorted keys
+    (the column order of sparseJacobian_, whose last column is b)."""
+    i, j, v = lin.sparseJacobian_()
+    i, j = i.astype(np.int64) - 1, j.astype(np.int64) - 1
+    n_lin = 3 * len(index)
+    rows = int(i.max()) + 1 if len(i) else 0
+    rhs = j == n_lin
+    col = 3 * index[np.minimum(j, n_lin - 1) // 3] + j % 3
+    a = sp.csr_matrix((v[~rhs], (i[~rhs], col[~rhs])), shape=(rows, 3 * n))
+    return a, np.bincount(i[rhs], v[rhs], rows)
+
+
+def _solve_roots(h: sp.spmatrix, rhs: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """x with h x = rhs, h symmetric positive definite; roots (K, P) the variable index of each
+    keyframe's roots. The roots in keyframe order make h banded (motion priors reach two
+    keyframes, the eliminated sensor points one), so a banded Cholesky solves them; every other
+    variable (the floor, anchors: few, each touching many keyframes) is a border eliminated by
+    its Schur complement."""
+    n = h.shape[0]
+    order = (3 * roots[..., None] + np.arange(3)).ravel()  # keyframe-major, person, axis
+    border = np.setdiff1d(np.arange(n), order)
+    perm = np.concatenate([order, border])
+    where = np.empty(n, dtype=np.int64)
+    where[perm] = np.arange(n)
+    coo = h.tocoo()
+    r, c = where[coo.row], where[coo.col]
+    nr = len(order)
+    inner = (r < nr) & (c < nr) & (r <= c)
+    u = int((c[inner] - r[inner]).max(initial=0))
+    # upper band storage: band[u + i - j, j] = h[i, j] for i <= j (duplicates summed)
+    band = np.bincount((u + r[inner] - c[inner]) * nr + c[inner], coo.data[inner], (u + 1) * nr).reshape(u + 1, nr)
+    factor = scipy.linalg.cholesky_banded(band, lower=False)
+    b = rhs[perm]
+    if not len(border):
+        x = scipy.linalg.cho_solve_banded((factor, False), b[:nr])
+    else:
+        rows = h.tocsr()[border]  # (nb, n)
+        coupling = rows[:, order].toarray().T  # (nr, nb)
+        y = scipy.linalg.cho_solve_banded((factor, False), np.column_stack([b[:nr], coupling]))
+        schur = rows[:, border].toarray() - coupling.T @ y[:, 1:]
+        xb = np.linalg.solve(schur, b[nr:] - coupling.T @ y[:, 0])
+        x = np.concatenate([y[:, 0] - y[:, 1:] @ xb, xb])
+    out = np.empty(n)
+    out[perm] = x
     return out
 
 
@@ -159,8 +195,8 @@ class SchurLM:
         self.point_at = np.searchsorted(terms.points[:, 1], starts)
         self.row_at = np.searchsorted(terms.points[terms.a, 1], starts)
         self._ranges_at = None
-        self.pieces = _cover(self.people)
         self.owner = np.kron(np.repeat(np.eye(self.people), N_SENSORS, axis=0), np.eye(3))  # (3N, 3P) slot -> its root
+        self.fold = np.tile(np.eye(3), (n, 1))  # (3N, 3): sums a row's 3x3 blocks
 
     def split(self, values: gtsam.Values) -> tuple[gtsam.Values, np.ndarray]:
         """A problem's values -> (those of the rest: roots, floor, anchors; sensor points (M, 3))."""
@@ -222,22 +258,24 @@ class SchurLM:
         sa, sb = where[t.a[rows]], where[t.b[rows][pair]]
         jj = (w[:, None, None] * jac[:, :, None] * jac[:, None, :]).reshape(-1, 9)  # (R, 9)
         ge = (w * e)[:, None] * jac  # (R, 3)
-        # the (a, a) and (b, b) blocks summed per slot, the (a, b) blocks per slot pair, then
-        # H_ss = diagonal + off + off^T
-        ends = np.concatenate([sa, sb])
-        diag_blocks = np.bincount((9 * ends[:, None] + np.arange(9)).ravel(), np.concatenate([jj, jj[pair]]).ravel(),
-                                  9 * size * n).reshape(size, n, 3, 3)
+        # the (a, b) blocks summed per slot pair, then off + off^T; a slot's own (a, a) block is
+        # minus the sum of its row's off blocks (each range adds +J^T W J there and -J^T W J off
+        # it), plus its ranges to anchors, its offset prior (an inert slot: I)
         at = (sa[pair] // n) * n3 * n3 + 3 * (sa[pair] % n) * n3 + 3 * (sb % n)  # each (a, b) block's corner
         corner = (np.arange(3)[:, None] * n3 + np.arange(3)).ravel()
         hss = np.bincount((at[:, None] + corner).ravel(), -jj[pair].ravel(), size * n3 * n3).reshape(size, n3, n3)
         hss += hss.transpose(0, 2, 1)
-        inv_s = inv.reshape(size, n)
-        diag_blocks += np.where(inv_s > 0, inv_s, 1.0)[..., None, None] * np.eye(3)  # an inert slot's block is I
         view = hss.reshape(size, n, 3, n, 3)
+        diag_blocks = -(hss @ self.fold).reshape(size, n, 3, 3)  # each row's off blocks summed
+        alone = ~pair
+        diag_blocks += np.bincount((9 * where[t.a[rows]][alone][:, None] + np.arange(9)).ravel(), jj[alone].ravel(),
+                                   9 * size * n).reshape(size, n, 3, 3)
+        inv_s = inv.reshape(size, n)
+        diag_blocks += np.where(inv_s > 0, inv_s, 1.0)[..., None, None] * np.eye(3)
         slots = np.arange(n)
         view[:, slots, :, slots, :] += diag_blocks.transpose(1, 0, 2, 3)
-        grad = np.concatenate([ge, -ge[pair]])
-        gs += np.bincount((3 * ends[:, None] + np.arange(3)).ravel(), grad.ravel(), 3 * size * n).reshape(-1, 3)
+        gs += np.bincount((3 * sa[:, None] + np.arange(3)).ravel(), ge.ravel(), 3 * size * n).reshape(-1, 3)
+        gs -= np.bincount((3 * sb[:, None] + np.arange(3)).ravel(), ge[pair].ravel(), 3 * size * n).reshape(-1, 3)
         inv3 = np.repeat(inv_s, 3, axis=1)  # (C, 3N)
         hsr = -inv3[:, :, None] * self.owner
         hrr = np.zeros((size, 3 * self.people, 3 * self.people))
@@ -254,42 +292,35 @@ class SchurLM:
         hsr_t = ch.hsr.transpose(0, 2, 1)
         return step, ch.hrr - hsr_t @ step.x_r, ch.gr - np.einsum("cij,cj->ci", hsr_t, step.x_g)
 
-    def _root_factors(self, k0: int, h: np.ndarray, g: np.ndarray) -> list[gtsam.HessianFactor]:
-        """Keyframes k0.. : 0.5 dr^T h dr + g^T dr on each one's P roots dr, as HessianFactors
-        of at most three roots (what the Python wrapper builds), `_cover(P)`'s pieces. A piece
-        may be indefinite alone; gtsam eliminates a root with every piece that holds it, and
-        their sum is h's."""
-        out, zero3, zero = [], np.zeros((3, 3)), np.zeros(3)
-        for c in range(len(h)):
-            keys = self.root_keys[:, k0 + c].tolist()
-            block = lambda a, b, mine: h[c, 3 * a:3 * a + 3, 3 * b:3 * b + 3] if (a, b) in mine else zero3  # noqa: E731
-            grad = lambda a, mine: -g[c, 3 * a:3 * a + 3] if (a, a) in mine else zero  # noqa: E731
-            for nodes, mine in self.pieces:
-                args = [keys[a] for a in nodes]
-                for x, a in enumerate(nodes):
-                    args += [block(a, b, mine) for b in nodes[x:]] + [grad(a, mine)]
-                out.append(gtsam.HessianFactor(*args, 0.0))
-        return out
-
     def _step(self, lin: gtsam.GaussianFactorGraph, chunks: list[_Chunk], values: gtsam.Values,
               lam: float) -> tuple[gtsam.VectorValues, np.ndarray]:
-        """The damped LM step: (delta of the rest's variables, delta of the sensor points (M, 3))."""
-        system = gtsam.GaussianFactorGraph()
-        system.push_back(lin)
-        steps = []
+        """The damped LM step: (delta of the rest's variables, delta of the sensor points (M, 3)).
+        The rest's linearisation lin (J^T J) and each keyframe's reduced information on its
+        roots make one sparse system on the rest's variables, damped by lam on each."""
+        names = np.array(values.keys(), dtype=np.uint64)  # sorted, as gtsam keeps them
+        jac, b = _jacobian(lin, np.searchsorted(names, np.array(sorted(lin.keys()), dtype=np.uint64)), len(names))
+        n = 3 * len(names)
+        roots = np.searchsorted(names, self.root_keys).T  # (K, P) keyframe-major
+        cols = (3 * roots[..., None] + np.arange(3)).reshape(self.keyframes, -1)  # (K, 3P)
+        steps, hs, gs = [], [], []
         for ch in chunks:
             step, h, g = self._damped(ch, lam)
             steps.append(step)
-            for f in self._root_factors(ch.k0, h, g):
-                system.push_back(f)
-        damp = np.sqrt(lam) * np.eye(3)
-        for key in values.keys():
-            system.push_back(gtsam.JacobianFactor(key, damp, np.zeros(3), gtsam.noiseModel.Unit.Create(3)))
-        delta = system.optimize()
-        droots = np.stack([delta.at(int(key)) for key in self.root_keys.ravel()]).reshape(self.people, self.keyframes, 3)
+            hs.append(h)
+            gs.append(g)
+        h, g = np.concatenate(hs), np.concatenate(gs)
+        rows = np.broadcast_to(cols[:, :, None], h.shape).ravel()
+        info = (jac.T @ jac).tocsr() + sp.csr_matrix((h.ravel(), (rows, np.broadcast_to(cols[:, None, :], h.shape).ravel())), shape=(n, n))
+        info = info + lam * sp.identity(n, format="csr")
+        rhs = jac.T @ b - np.bincount(cols.ravel(), g.ravel(), n)
+        x = _solve_roots(info, rhs, roots).reshape(-1, 3)
+        delta = gtsam.VectorValues()
+        for key, dx in zip(names.tolist(), x):
+            delta.insert(key, dx)
+        droots = x[roots]  # (K, P, 3)
         dsens = np.zeros((len(self.terms.points), 3))
         for ch, step in zip(chunks, steps):
-            dr = droots[:, ch.k0:ch.k1].transpose(1, 0, 2).reshape(ch.k1 - ch.k0, -1)  # (C, 3P)
+            dr = droots[ch.k0:ch.k1].reshape(ch.k1 - ch.k0, -1)  # (C, 3P)
             dsens[ch.point] = step.sensors(dr).reshape(-1, 3)[ch.slot]
         return delta, dsens
 

@@ -2,7 +2,6 @@
 
 import dataclasses
 
-import gtsam
 import numpy as np
 import pytest
 
@@ -50,31 +49,49 @@ def _with_anchors(gipdb_session, body):
 @pytest.mark.parametrize("anchored", [False, True])
 def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored):
     """The sensor terms' cost is the gtsam graph's error, and the undamped step of the reduced
-    system (sensor points eliminated in numpy) is gtsam's Gauss-Newton step on the whole graph."""
+    system (sensor points eliminated in numpy, the roots solved banded with the floor as a
+    border) is gtsam's Gauss-Newton step on the whole graph, roots and sensor points."""
     session, anchors = _with_anchors(gipdb_session, body) if anchored else (gipdb_session[0], np.zeros((0, 3)))
     problem, _ = _problem(session, body, anchors)
     for stage in (problem.final, problem.stage(thin=3, floor=False)):
         graph, _ = problem.factor_graph(stage)
         lm = graph_solve._schur(problem, stage)
-        assert lm.error(*lm.split(problem.initial)) == pytest.approx(graph.error(problem.initial), rel=1e-12)
+        values, sensors = lm.split(problem.initial)
+        assert lm.error(values, sensors) == pytest.approx(graph.error(problem.initial), rel=1e-12)
         full = graph.linearize(problem.initial).optimize()
-        lin, blocks = lm.reduced_system(*lm.split(problem.initial))
-        system = gtsam.GaussianFactorGraph()
-        system.push_back(lin)
-        for f in lm._root_factors(0, blocks, _gradients(lm, problem)):
-            system.push_back(f)
-        reduced = system.optimize()
+        chunks = [lm._linearise(c, lm.roots(values), sensors) for c in range(len(lm.bounds))]
+        delta, dsens = lm._step(lm.rest.linearize(values), chunks, values, 0.0)
         # the gtsam graph pins each anchor variable with a 0.1 mm prior, the sensor terms take it as fixed
         tol = 1e-5 if anchored else 1e-9
-        for key in problem.root_keys().ravel().tolist():
-            np.testing.assert_allclose(reduced.at(key), full.at(key), atol=tol)
+        for key in problem.root_keys().ravel().tolist() + [keys.floor()] * stage.floor:
+            np.testing.assert_allclose(delta.at(key), full.at(key), atol=tol)
+        sensor_keys = keys.sensor_array(*lm.terms.points.T)
+        np.testing.assert_allclose(dsens, np.stack([full.at(k) for k in sensor_keys]), atol=tol)
 
 
-def _gradients(lm, problem):
-    """The reduced gradient on every keyframe's roots (undamped), as reduced_system's blocks."""
-    values, sensors = lm.split(problem.initial)
-    roots = lm.roots(values)
-    return np.concatenate([lm._damped(lm._linearise(c, roots, sensors), 0.0)[2] for c in range(len(lm.bounds))])
+def test_banded_root_solve_is_a_dense_solve(rng):
+    """_solve_roots on a random positive definite system of roots banded in keyframes (shuffled
+    among the other variables) and two border variables that touch every root."""
+    import scipy.sparse as sp
+
+    from gipgraph.graph.schur import _solve_roots
+
+    k_count, people = 9, 3
+    n = k_count * people + 2
+    roots = rng.permutation(n)[: k_count * people].reshape(k_count, people)
+    dense = np.zeros((3 * n, 3 * n))
+    for k in range(k_count):
+        for far in range(3):  # keyframe k couples with k + 1 and k + 2
+            if k + far < k_count:
+                cols = np.concatenate([3 * roots[k][:, None] + np.arange(3),
+                                       3 * roots[k + far][:, None] + np.arange(3)]).ravel()
+                block = rng.normal(size=(len(cols), len(cols)))
+                dense[np.ix_(cols, cols)] += block @ block.T
+    link = rng.normal(size=(3 * n, 6))
+    dense += 0.1 * link @ link.T + np.eye(3 * n)  # the border's six columns reach everything
+    rhs = rng.normal(size=3 * n)
+    np.testing.assert_allclose(_solve_roots(sp.csr_matrix(dense), rhs, roots), np.linalg.solve(dense, rhs),
+                               rtol=1e-9, atol=1e-10)
 
 
 def test_schur_lm_reaches_gtsams_optimum(gipdb_session, body):
@@ -104,13 +121,3 @@ def test_chunks_split_keyframes_without_changing_the_step(gipdb_session, body, m
     chunked = graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0]
     for key in problem.root_keys().ravel().tolist():
         np.testing.assert_allclose(chunked.atPoint3(key), whole.atPoint3(key), atol=1e-10)
-
-
-@pytest.mark.parametrize("people", [1, 2, 3, 4, 7, 16])
-def test_root_pieces_hold_every_block_once(people):
-    from gipgraph.graph.schur import _cover
-
-    pieces = _cover(people)
-    blocks = [b for nodes, mine in pieces for b in mine]
-    assert sorted(blocks) == [(a, b) for a in range(people) for b in range(a, people)]
-    assert all(len(nodes) <= 3 and all(a in nodes and b in nodes for a, b in mine) for nodes, mine in pieces)
