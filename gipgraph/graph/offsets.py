@@ -63,7 +63,7 @@ def _refine(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k:
     x = x.copy()
     for _ in range(iters):
         diff = own[None] + x[:, None] - other[None]  # (C, M, 3)
-        dist = np.maximum(np.linalg.norm(diff, axis=2), 1e-6)
+        dist = np.maximum(np.sqrt(np.einsum("cmi,cmi->cm", diff, diff)), 1e-6)
         r = dist - d[None]
         w = np.where(np.abs(r) <= k, 1.0, k / np.abs(r))
         jac = diff / dist[..., None]  # dr/dx
@@ -98,10 +98,13 @@ def bin_ranges(priors, ranges: Ranges, anchors: np.ndarray, cfg: OffsetSearchCon
     """Every person's binned ranges to people and anchors, one binning for all; shared by
     `initial_offsets` and `offset_track`."""
     t0 = min(pr.t[0] for pr in priors)
-    r = ranges.select(ranges.between | ranges.to_anchor)
+    r = ranges
     columns = [r.pa, r.ja, r.pb, r.jb, np.floor((r.t - t0) / cfg.bin_s).astype(np.int64)]
-    # Bin times by the median of their bin, so both ends are taken at one instant.
+    # Bin times by the median of their bin, so both ends are taken at one instant. Same-person
+    # rows make bins of their own, dropped after (cheaper than a copy of the other rows).
     ukeys, (d, tmed), _ = bin_runs(columns, [r.d, r.t], 0.5, block=4)
+    keep = ukeys[:, 0] != ukeys[:, 2]  # anchors are at end b: pa is a person, pb a person or ANCHOR
+    ukeys, d, tmed = ukeys[keep], d[keep], tmed[keep]
     pa, ja, pb, jb = ukeys[:, :4].T
     pos_a, pos_b = np.zeros((len(d), 3)), np.zeros((len(d), 3))
     for p, prior in enumerate(priors):

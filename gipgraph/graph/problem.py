@@ -262,18 +262,23 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     With between_stride m > 1, a between-person sensor pair is active at every m-th keyframe
     only, the pairs' phases staggered so that every keyframe keeps 1/m of them; each row goes to
     its pair's nearest active keyframe (no row is dropped)."""
-    at = np.interp(ranges.t, kf.t, np.arange(len(kf.t)))
-    if between_stride > 1:
-        phase = np.where(ranges.between, _pair_phase(ranges.pa, ranges.ja, ranges.pb, ranges.jb) % between_stride, 0)
-        step = np.where(ranges.between, between_stride, 1)
-        at = np.rint((at + phase) / step) * step - phase
-    if to is not None:
-        at = np.full(len(ranges), float(to))
-    k = np.clip(np.rint(at), 0, len(kf.t) - 1).astype(np.int64)
-    d = np.empty(len(ranges))
+    k, d = np.empty(len(ranges), dtype=np.int64), np.empty(len(ranges))
+    # more rows than frames (a batch, not a tracker's keyframe): every sensor point made once
+    flat = [pr.sensors.reshape(-1, 3) for pr in priors] if len(ranges) >= sum(len(pr.t) for pr in priors) else None
     for lo in range(0, len(ranges), _ROW_CHUNK):
         rows = slice(lo, lo + _ROW_CHUNK)
-        d[rows] = _moved_chunk(ranges.part(rows), k[rows], priors, kf, sensors0, anchors)
+        part = ranges.part(rows)
+        if to is not None:
+            k[rows] = to
+        else:
+            at = frame_positions(kf.t, part.t)
+            if between_stride > 1:
+                between = part.between
+                phase = np.where(between, _pair_phase(part.pa, part.ja, part.pb, part.jb) % between_stride, 0)
+                step = np.where(between, between_stride, 1)
+                at = np.rint((at + phase) / step) * step - phase
+            k[rows] = np.clip(np.rint(at), 0, len(kf.t) - 1)
+        d[rows] = _moved_chunk(part, k[rows], priors, kf, sensors0, anchors, flat)
     return k, d
 
 
@@ -284,8 +289,9 @@ _ROW_CHUNK = 1 << 16
 
 
 def _moved_chunk(ranges: Ranges, k: np.ndarray, priors, kf: Keyframes, sensors0: np.ndarray,
-                 anchors: np.ndarray) -> np.ndarray:
-    """`_moved_ranges`' distances for rows at keyframes k."""
+                 anchors: np.ndarray, flat: list[np.ndarray] | None = None) -> np.ndarray:
+    """`_moved_ranges`' distances for rows at keyframes k; flat: each prior's sensors (N * 6, 3),
+    where the caller has them (else read row by row: `PersonPrior.sensors_at`)."""
     # Both ends of every row at once (a then b): an end's point at the row's time (linear
     # between the prior's frames, as prior_points) less its point at the keyframe's frame, read
     # from the rows' frames only (a tracker's prior is its whole stream).
@@ -301,7 +307,8 @@ def _moved_chunk(ranges: Ranges, k: np.ndarray, priors, kf: Keyframes, sensors0:
         lo = np.clip(np.floor(f).astype(np.int64), 0, max(len(prior.t) - 2, 0))
         hi, w = np.minimum(lo + 1, len(prior.t) - 1), (f - lo)[:, None]
         at_key = kf.frames[p][kp]
-        move[mine] = (prior.sensors_at(lo, j) * (1 - w) + prior.sensors_at(hi, j) * w - prior.sensors_at(at_key, j))
+        point = prior.sensors_at if flat is None else (lambda f, col, pts=flat[p]: pts[f * N_SENSORS + col])  # noqa: E731
+        move[mine] = point(lo, j) * (1 - w) + point(hi, j) * w - point(at_key, j)
         ends[mine] = sensors0[p, kp, j]
     anchor = np.flatnonzero(person == ANCHOR)
     ends[anchor] = anchors[sensor[anchor]] if len(anchor) else ends[anchor]

@@ -32,6 +32,13 @@ class Ranges:
         return self.select(np.argsort(self.t, kind="stable"))
 
     def select(self, mask: np.ndarray) -> "Ranges":
+        """The rows of an index or a boolean mask; views, without a copy, where a mask keeps
+        one unbroken run of rows (every row, or a span of time: 5 M rows are 250 MB a copy)."""
+        if isinstance(mask, np.ndarray) and mask.dtype == bool and len(mask) == len(self):
+            count = int(np.count_nonzero(mask))
+            first = int(np.argmax(mask)) if count else 0
+            if mask[first:first + count].all():
+                return self.part(slice(first, first + count))
         return Ranges(*(getattr(self, f)[mask] for f in RANGE_FIELDS))
 
     def part(self, rows: slice) -> "Ranges":
@@ -65,6 +72,9 @@ def resolve_ranges(session, ids: list[str]) -> Ranges:
     swap = oa == ANCHOR
     oa[swap], ob[swap] = ob[swap], ANCHOR
     ja[swap], jb[swap] = jb[swap], ja[swap]
+    # person and sensor indices in int16 (a person or sensor count beyond 32767 is no session):
+    # 8 B a row instead of 32, a third of what an 8-person 2-minute session's rows hold
+    oa, ja, ob, jb = (np.asarray(c, dtype=np.int16) for c in (oa, ja, ob, jb))
     r = Ranges(u.t[keep].astype(np.float64), oa, ja, ob, jb, u.d[keep].astype(np.float64))
     _check_connected(r, ids)
     return r
