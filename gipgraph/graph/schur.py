@@ -22,6 +22,7 @@ it lowers the cost.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import gtsam
@@ -292,11 +293,13 @@ class SchurLM:
         hsr_t = ch.hsr.transpose(0, 2, 1)
         return step, ch.hrr - hsr_t @ step.x_r, ch.gr - np.einsum("cij,cj->ci", hsr_t, step.x_g)
 
-    def _step(self, lin: gtsam.GaussianFactorGraph, chunks: list[_Chunk], values: gtsam.Values,
+    def _step(self, lin: gtsam.GaussianFactorGraph, chunks: Iterable[_Chunk], values: gtsam.Values,
               lam: float) -> tuple[gtsam.VectorValues, np.ndarray]:
         """The damped LM step: (delta of the rest's variables, delta of the sensor points (M, 3)).
         The rest's linearisation lin (J^T J) and each keyframe's reduced information on its
-        roots make one sparse system on the rest's variables, damped by lam on each."""
+        roots make one sparse system on the rest's variables, damped by lam on each. Each
+        chunk's dense blocks are dropped once eliminated (chunks may be a generator: an
+        8-person group's blocks are 100 MB a pass)."""
         names = np.array(values.keys(), dtype=np.uint64)  # sorted, as gtsam keeps them
         jac, b = _jacobian(lin, np.searchsorted(names, np.array(sorted(lin.keys()), dtype=np.uint64)), len(names))
         n = 3 * len(names)
@@ -305,7 +308,7 @@ class SchurLM:
         steps, hs, gs = [], [], []
         for ch in chunks:
             step, h, g = self._damped(ch, lam)
-            steps.append(step)
+            steps.append((ch.k0, ch.k1, ch.point, ch.slot, step))
             hs.append(h)
             gs.append(g)
         h, g = np.concatenate(hs), np.concatenate(gs)
@@ -319,9 +322,9 @@ class SchurLM:
             delta.insert(key, dx)
         droots = x[roots]  # (K, P, 3)
         dsens = np.zeros((len(self.terms.points), 3))
-        for ch, step in zip(chunks, steps):
-            dr = droots[ch.k0:ch.k1].reshape(ch.k1 - ch.k0, -1)  # (C, 3P)
-            dsens[ch.point] = step.sensors(dr).reshape(-1, 3)[ch.slot]
+        for k0, k1, point, slot, step in steps:
+            dr = droots[k0:k1].reshape(k1 - k0, -1)  # (C, 3P)
+            dsens[point] = step.sensors(dr).reshape(-1, 3)[slot]
         return delta, dsens
 
     def optimise(self, values: gtsam.Values, sensors: np.ndarray, max_iterations: int,
@@ -332,9 +335,9 @@ class SchurLM:
         while iterations < max_iterations:
             iterations += 1
             roots = self.roots(values)
-            chunks = [self._linearise(c, roots, sensors) for c in range(len(self.bounds))]
             lin = self.rest.linearize(values)
-            while True:
+            while True:  # a rejected step linearises the chunks again (LM rejects few)
+                chunks = (self._linearise(c, roots, sensors) for c in range(len(self.bounds)))
                 delta, dsens = self._step(lin, chunks, values, lam)
                 new_values, new_sensors = values.retract(delta), sensors + dsens
                 new_error = self.error(new_values, new_sensors)
