@@ -1,5 +1,5 @@
-"""Process-wide settings: torch threads, the C heap's reuse of freed memory, and the progress
-bars every long step shows."""
+"""Process-wide settings: torch and BLAS threads, the C heap's reuse of freed memory, and the
+progress bars every long step shows."""
 
 from __future__ import annotations
 
@@ -18,6 +18,17 @@ def configure_torch(threads: int | None = None) -> None:
 
     env = os.environ.get("GIPGRAPH_THREADS", "")
     torch.set_num_threads(threads or (int(env) if env.isdigit() and int(env) > 0 else max(1, min(4, os.cpu_count() or 1))))
+
+
+def one_blas_thread():
+    """A context in which numpy's and scipy's BLAS and LAPACK run on one thread. The batch LM's
+    linear algebra is many small dense blocks (a batched solve of each keyframe's sensor
+    points, a banded Cholesky of the roots), which OpenBLAS's threads slow down on the 2-core
+    VMs this project runs on: 8 people x 30 s (`simulate --scene 8 --duration 30 --seed 0`,
+    oracle) optimised in 2.1-2.5 s with both cores' threads, 1.2-1.5 s with one."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 # glibc's mallopt parameters

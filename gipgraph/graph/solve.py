@@ -170,7 +170,15 @@ def start_positions(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConf
 
 def solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
                 covariance: bool = True) -> Solution:
-    """Offsets by global search, then LM over all people; trans mapped back to every frame."""
+    """Offsets by global search, then LM over all people; trans mapped back to every frame
+    (BLAS on one thread: `runtime.one_blas_thread`)."""
+    from gipgraph.runtime import one_blas_thread
+
+    with one_blas_thread():
+        return _solve_graph(priors, ranges, anchors, cfg, covariance)
+
+
+def _solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig, covariance: bool) -> Solution:
     t0 = time.perf_counter()
     start, offsets = start_positions(priors, ranges, anchors, cfg)
     t1 = time.perf_counter()
