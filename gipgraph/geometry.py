@@ -68,8 +68,8 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     """Distance from points p to segments [a, b]; all (..., 3), broadcast."""
     ab = b - a
     u = np.einsum("...i,...i->...", p - a, ab) / np.maximum(np.einsum("...i,...i->...", ab, ab), 1e-12)
-    closest = a + np.clip(u, 0.0, 1.0)[..., None] * ab
-    return np.linalg.norm(p - closest, axis=-1)
+    gap = p - (a + np.clip(u, 0.0, 1.0)[..., None] * ab)
+    return np.sqrt(np.einsum("...i,...i->...", gap, gap))
 
 
 def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:

@@ -74,9 +74,15 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray | Bodies, radii
     s0, s1 = pa + trim * direction, pb - trim * direction
     frame = np.arange(len(pa)) if frame is None else frame
     out = np.zeros(len(pa), dtype=bool)
+    middle = 0.5 * (s0 + s1)
+    bound = (0.5 * np.sqrt(np.einsum("ki,ki->k", s1 - s0, s1 - s0)) + _NEAR_M) ** 2  # a segment's reach, squared
     for q in range(capsules.shape[1]):
         centre = capsules[frame, q, 0, 0]  # pelvis end of the first capsule
-        near = np.flatnonzero(~out & (point_segment_distance(centre, s0, s1) < _NEAR_M))  # rows not yet blocked
+        # rows not yet blocked whose path passes near the person: first the rows whose path's
+        # bounding sphere holds the centre (cheap), then the exact distance on those
+        gap = centre - middle
+        maybe = np.flatnonzero(~out & (np.einsum("ki,ki->k", gap, gap) < bound))
+        near = maybe[point_segment_distance(centre[maybe], s0[maybe], s1[maybe]) < _NEAR_M]
         if not len(near):
             continue
         fq = frame[near]
