@@ -209,9 +209,10 @@ class SolverConfig:
     convex_thin: int = 3
     convex_tol: float = 1e-2  # relative error tolerance of that first solve: it only has to reach the robust basin
     max_iterations: int = 30
-    # The batch LM: "schur" eliminates each keyframe's sensor points in numpy and hands gtsam the
-    # roots (graph/schur.py: the same cost, damping and optimum, the ranges and offset priors never
-    # built as gtsam factors); "gtsam" runs gtsam's LM on the whole graph of range factors.
+    # The batch LM: "schur" eliminates each keyframe's sensor points in numpy and solves the roots
+    # banded on gtsam's linearisation of the rest (graph/schur.py: the same cost, damping and
+    # optimum, the ranges and offset priors never built as gtsam factors); "gtsam" runs gtsam's
+    # LM on the whole graph of range factors.
     # 4 people x 30 s (`gipgraph bench`, oracle): see the README's timing table.
     optimiser: str = "schur"
     online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
