@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -180,8 +182,6 @@ def test_persistent_gaussians_are_a_stationary_ar1(rng):
 def test_a_persistent_nlos_excess_keeps_its_mean_and_lasts(scene, body):
     """uwb.between.nlos_tau_s: each pair's NLOS excess stays an exponential of the same mean, but
     consecutive blocked rows of one pair now share it (independent before)."""
-    import dataclasses
-
     base = load_noise("gipdb")
     held = dataclasses.replace(base, uwb=dataclasses.replace(
         base.uwb, between=dataclasses.replace(base.uwb.between, nlos_tau_s=1.0)))
@@ -222,10 +222,8 @@ def test_a_tilted_sensor_at_rest_leaks_gravity_and_an_episode_turns_the_heading(
 
 
 def test_device_clocks_shift_each_persons_frames_and_nothing_else(scene, body):
-    import dataclasses
-
     base = load_noise("gipdb")
-    skewed = dataclasses.replace(base, imu=dataclasses.replace(base.imu, clock_offset_s=0.05, clock_drift_ppm=100.0))
+    skewed = _with_imu(base, clock_offset_s=0.05, clock_drift_ppm=100.0)
     s0, r0 = simulate_session(scene, base, 3, body=body)
     s1, r1 = simulate_session(scene, skewed, 3, body=body)
     np.testing.assert_array_equal(r0.d, r1.d)  # the UWB clock and its ranges are the reference
@@ -240,12 +238,10 @@ def test_device_clocks_shift_each_persons_frames_and_nothing_else(scene, body):
 
 
 def test_a_channel_budget_shares_its_ranges_among_all_pairs(scene, body):
-    import dataclasses
-
     from gipgraph.synth.uwb import pair_rate
 
     base = load_noise("clean")
-    tight = dataclasses.replace(base, uwb=dataclasses.replace(base.uwb, budget_hz=300.0))
+    tight = _with_uwb(base, budget_hz=300.0)
     pairs = len(sensor_pairs(2))  # 15 + 15 + 36 = 66 pairs
     assert pair_rate(tight.uwb, pairs) == pytest.approx(300.0 / 66) and pair_rate(base.uwb, pairs) == 40.0
     session, rows = simulate_session(scene, tight, 3, body=body)
@@ -254,9 +250,13 @@ def test_a_channel_budget_shares_its_ranges_among_all_pairs(scene, body):
 
 
 def _with_uwb(noise, **keys):
-    import dataclasses
-
+    """The noise model with these keys of its UWB table replaced."""
     return dataclasses.replace(noise, uwb=dataclasses.replace(noise.uwb, **keys))
+
+
+def _with_imu(noise, **keys):
+    """The noise model with these keys of its IMU table replaced."""
+    return dataclasses.replace(noise, imu=dataclasses.replace(noise.imu, **keys))
 
 
 def test_radio_biases_bursts_and_late_stamps(scene, body):
@@ -282,17 +282,15 @@ def test_radio_biases_bursts_and_late_stamps(scene, body):
 def test_mounts_and_stamp_jitter_from_the_noise_model(scene, body):
     """imu.mount_*: the sensors sit off their bones (each IMU turned by a constant rotation);
     imu.timestamp_jitter_s: the stamps err but stay increasing, the truth keeps its frame's."""
-    import dataclasses
-
     base = load_noise("clean")
     s0, _ = simulate_session(scene, base, 4, body=body)
-    mounted = dataclasses.replace(base, imu=dataclasses.replace(base.imu, mount_rot_deg=10.0, mount_offset_m=0.02))
+    mounted = _with_imu(base, mount_rot_deg=10.0, mount_offset_m=0.02)
     s1, _ = simulate_session(scene, mounted, 4, body=body)
     dot = np.abs(np.sum(s0.people[0].ori.astype(float) * s1.people[0].ori.astype(float), axis=-1)).clip(max=1.0)
     turn = np.degrees(2 * np.arccos(dot)).mean(axis=0)  # per sensor: a constant turn of ~10 deg
     assert np.all(turn > 1.0) and np.all(turn < 40.0) and np.allclose(s0.people[0].t, s1.people[0].t)
     np.testing.assert_array_equal(s0.people[0].truth.pose, s1.people[0].truth.pose)
-    jittery = dataclasses.replace(base, imu=dataclasses.replace(base.imu, timestamp_jitter_s=0.003))
+    jittery = _with_imu(base, timestamp_jitter_s=0.003)
     s2, _ = simulate_session(scene, jittery, 4, body=body)
     for a, b in zip(s0.people, s2.people):
         step = np.diff(a.t).min()
