@@ -307,7 +307,7 @@ def _moved_chunk(ranges: Ranges, k: np.ndarray, priors, kf: Keyframes, sensors0:
         lo = np.clip(np.floor(f).astype(np.int64), 0, max(len(prior.t) - 2, 0))
         hi, w = np.minimum(lo + 1, len(prior.t) - 1), (f - lo)[:, None]
         at_key = kf.frames[p][kp]
-        point = prior.sensors_at if flat is None else (lambda f, col, pts=flat[p]: pts[f * N_SENSORS + col])  # noqa: E731
+        point = prior.sensors_at if flat is None else (lambda f, col, pts=flat[p]: pts[f * N_SENSORS + col])
         move[mine] = point(lo, j) * (1 - w) + point(hi, j) * w - point(at_key, j)
         ends[mine] = sensors0[p, kp, j]
     anchor = np.flatnonzero(person == ANCHOR)

@@ -150,7 +150,8 @@ def _jacobian(lin: gtsam.GaussianFactorGraph, index: np.ndarray, n: int) -> tupl
 def _solve_roots(h: sp.spmatrix, rhs: np.ndarray, roots: np.ndarray) -> np.ndarray:
     """x with h x = rhs, h symmetric positive definite; roots (K, P) the variable index of each
     keyframe's roots. The roots in keyframe order make h banded (motion priors reach two
-    keyframes, the eliminated sensor points one), so a banded Cholesky solves them; every other
+    keyframes on, the eliminated sensor points couple a keyframe's own roots), so a banded
+    Cholesky solves them; every other
     variable (the floor, anchors: few, each touching many keyframes) is a border eliminated by
     its Schur complement."""
     n = h.shape[0]
@@ -312,8 +313,8 @@ class SchurLM:
             hs.append(h)
             gs.append(g)
         h, g = np.concatenate(hs), np.concatenate(gs)
-        rows = np.broadcast_to(cols[:, :, None], h.shape).ravel()
-        info = (jac.T @ jac).tocsr() + sp.csr_matrix((h.ravel(), (rows, np.broadcast_to(cols[:, None, :], h.shape).ravel())), shape=(n, n))
+        rows, columns = (np.broadcast_to(c, h.shape).ravel() for c in (cols[:, :, None], cols[:, None, :]))
+        info = (jac.T @ jac).tocsr() + sp.csr_matrix((h.ravel(), (rows, columns)), shape=(n, n))
         info = info + lam * sp.identity(n, format="csr")
         rhs = jac.T @ b - np.bincount(cols.ravel(), g.ravel(), n)
         x = _solve_roots(info, rhs, roots).reshape(-1, 3)
