@@ -135,11 +135,18 @@ def _group_order(gid: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Order that makes groups contiguous (ascending gid) and sorts values inside each.
 
     One argsort of gid + (values scaled into [0, 0.5]) where float64 resolves both (8x faster
-    than np.lexsort on 300k rows), else np.lexsort.
+    than np.lexsort on 300k rows; the order of equal values within a group is left open), else
+    np.lexsort; where the values already never decrease
+    (times of rows in time order), a stable sort of gid alone, a radix sort where gid fits 16
+    bits (7x faster again on 64k rows).
     """
+    if np.all(values[1:] >= values[:-1]):
+        return np.argsort(gid.astype(np.uint16) if gid.max() < 2**16 else gid, kind="stable")
     lo, hi = float(values.min()), float(values.max())
     if gid.max() < 2**31 and np.isfinite(lo) and np.isfinite(hi):
-        return np.argsort(gid + 0.5 * (values - lo) / (hi - lo + 1e-12), kind="stable")
+        # unstable: rows tied in the key hold one group's equal values, in any order (numpy's
+        # vectorised quicksort is 5x its stable sort on 64k rows)
+        return np.argsort(gid + 0.5 * (values - lo) / (hi - lo + 1e-12))
     return np.lexsort((values, gid))
 
 

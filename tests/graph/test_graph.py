@@ -20,6 +20,19 @@ def test_bin_medians():
     np.testing.assert_allclose(q, [np.quantile([10.0, 20.0], 0.25), np.quantile([3.0, 1.0, 2.0], 0.25)])
 
 
+@pytest.mark.parametrize("span", [50, 100_000])  # group ids within 16 bits (radix sort), and beyond
+@pytest.mark.parametrize("ordered", [False, True])  # values in any order, and never decreasing (times)
+def test_bin_medians_are_numpys_quantiles(rng, span, ordered):
+    keys = np.stack([rng.integers(0, span, 3000), rng.integers(0, 3, 3000)], axis=1)
+    values = rng.normal(size=3000).round(2)  # ties inside groups
+    values = np.sort(values) if ordered else values
+    k, q, n = bin_medians(keys, values, 0.35)
+    for row, qi, ni in zip(k, q, n):
+        mine = values[(keys == row).all(axis=1)]
+        assert ni == len(mine) and qi == pytest.approx(np.quantile(mine, 0.35), abs=1e-12)
+    assert len(k) == len(np.unique(keys, axis=0))
+
+
 def test_frame_positions_are_np_interp_of_the_frame_index(rng):
     t = np.cumsum(rng.uniform(0.01, 0.03, 500))
     times = np.concatenate([rng.uniform(t[0] - 1, t[-1] + 1, 2000), t[:20]])
