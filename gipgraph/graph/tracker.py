@@ -4,8 +4,9 @@ The batch solver's graph, grown as the data arrive. For the first `warmup_s` sec
 tracker only buffers: then it searches the start offsets (as the batch solver does, on what
 it has), solves that stretch in one batch (Huber start, then the robust kernel) and hands the
 graph to iSAM2. From then on each keyframe is added once the ranges around it have arrived
-(half a keyframe interval after it): its ranges, sensor points, offset and motion priors go in
-one `ISAM2.update`, its roots start at the previous estimate plus the prior's motion. Between
+(half a keyframe interval after it): its ranges, sensor points, offset and motion priors are
+built on that call and go into iSAM2 in one update at the start of the next (no call pays for
+both), its roots start at the previous estimate plus the prior's motion. Between
 keyframes the answer is the latest keyframe's estimate plus the prior's motion since, so every
 call returns a position at once.
 
@@ -125,6 +126,10 @@ class _Smoother:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(cfg.isam2_relinearize_threshold)
         params.relinearizeSkip = cfg.isam2_relinearize_skip
+        # Marginalising leaves the removed factors' slots empty, and iSAM2 walks every slot:
+        # without reusing them an update grew with the session (4 people, 300 s: 1.25 M slots
+        # for 16 k factors; the iSAM2 step 6.1 ms in the first minute, 12.2 in the last).
+        params.findUnusedFactorSlots = bool(cfg.online_lag_s)
         self.lag = cfg.online_lag_s
         self.chunk = 0.5 * cfg.online_lag_s
         self.engine = gtsam.IncrementalFixedLagSmoother(self.lag, params) if self.lag else gtsam.ISAM2(params)
@@ -150,6 +155,17 @@ class _Smoother:
 
     def covariance(self, key: int) -> np.ndarray:
         return self.engine.marginalCovariance(key)
+
+
+@dataclass
+class _Keyframe:
+    """A keyframe built (`GroupTracker._build`) and not yet in iSAM2: its factors, new values
+    and how many range rows they used."""
+
+    k: int
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    used: int
 
 
 class GroupTracker:
@@ -195,6 +211,7 @@ class GroupTracker:
         self.update_ms: list[float] = []
         self.rows_used = 0
         self.offsets = np.zeros((len(self.ids), 3))  # start offsets found at the warm-up
+        self._pending: _Keyframe | None = None  # built, into iSAM2 on the next update (`_advance`)
         self._retry_at = 0.0  # seconds after the start before which the warm-up is not tried again
 
     # -- public -------------------------------------------------------------------------
@@ -222,12 +239,7 @@ class GroupTracker:
                     except UnplacedPersonError:  # somebody has no ranges to anyone yet: keep buffering, retry in 1 s
                         self._retry_at = now - self._t0() + 1.0
             else:
-                now = self._now()
-                while self._time(self.kf_count) + self._half() <= now:
-                    back = self._returns(self.kf_count)
-                    if self._waiting(back, now):
-                        break
-                    self._add_keyframe(back)
+                self._advance(self._now())
         out = self.current()
         self.update_ms.append(1000.0 * (time.perf_counter() - start))
         return out
@@ -247,6 +259,7 @@ class GroupTracker:
         """Smoothed trans (N_p, 3) of every person on every frame so far (NaN before any keyframe)."""
         if self.isam is None:
             return [np.full((s.n, 3), np.nan) for s in self.streams]
+        self._flush()
         self._refresh()
         kf_t = self._time(np.arange(self.kf_count))
         return [to_frames(s.prior(), self.kf_frames[p, :self.kf_count], kf_t, self.roots[p, :self.kf_count])
@@ -257,9 +270,10 @@ class GroupTracker:
         if self.isam is None and all(s.n > 1 for s in self.streams):
             self._initialise(min(s.frames.last("t") for s in self.streams) + self._half())
         elif self.isam is not None:
+            self._flush()
             end = self._now()
             while self._time(self.kf_count) <= end + 1e-9:
-                self._add_keyframe()
+                self._apply(self._build())
         return self.estimate()
 
     def journal(self) -> "TrackerJournal":
@@ -305,6 +319,7 @@ class GroupTracker:
         warm-up, or where keyframes left the graph without theirs: `covariances` False)."""
         if self.isam is None or (self.live_from and not self.covariances):
             return None
+        self._flush()
         out = []
         for p in range(len(self.ids)):
             live = [self.isam.covariance(keys.root(p, k)) for k in range(self.live_from, self.kf_count)]
@@ -443,8 +458,39 @@ class GroupTracker:
             near = np.asarray(sampled)[np.abs(np.asarray(leaving)[:, None] - np.asarray(sampled)[None]).argmin(axis=1)]
             self.kf_cov[:, leaving] = self.kf_cov[:, near]
 
-    def _add_keyframe(self, back: list[float | None] | None = None) -> None:
-        """Keyframe k = kf_count into the graph; `back`: `_returns(k)` where the caller has it."""
+    def _due(self, now: float) -> bool:
+        """Whether the ranges around the next keyframe (kf_count) are all in by `now`."""
+        return self._time(self.kf_count) + self._half() <= now
+
+    def _advance(self, now: float) -> None:
+        """Bring the graph up to `now`. A keyframe is built (its factors, `_build`) on the call
+        where its ranges are in, and goes into iSAM2 (`_apply`) at the start of the next call:
+        fed frame by frame (a keyframe every 12 frames at 60 Hz) no call pays for both, which
+        halves the slowest calls. Where more than one keyframe is due in a call (frames fed in
+        blocks, a return from a gap), all but the last are built and applied at once. The graph
+        and every estimate are the same as building and applying at once; `current()` sees a
+        new keyframe one call later."""
+        self._flush()
+        while self._due(now):
+            back = self._returns(self.kf_count)
+            if self._waiting(back, now):
+                return
+            built = self._build(back)
+            if not self._due(now):
+                self._pending = built
+                return
+            self._apply(built)
+
+    def _flush(self) -> None:
+        """Apply the keyframe that `_advance` built and left for the next call, if any."""
+        if self._pending is not None:
+            self._apply(self._pending)
+            self._pending = None
+
+    def _build(self, back: list[float | None] | None = None) -> "_Keyframe":
+        """Keyframe k = kf_count: its roots predicted (the last estimate plus the prior's motion,
+        or placed again after a gap), sensor points and factors; `back`: `_returns(k)` where the
+        caller has it. `_apply` puts it into iSAM2."""
         k = self.kf_count
         self._grow(k + 1)
         self.kf_count += 1
@@ -465,11 +511,16 @@ class GroupTracker:
                                      (lambda r: active_at(r, k, stride)) if stride > 1 else None)
         graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
                                                self.anchors, self.cfg)
-        now = self._stamp(k)
+        return _Keyframe(k, graph, values, used)
+
+    def _apply(self, built: "_Keyframe") -> None:
+        """A built keyframe into iSAM2 (the keyframes older than the lag leave first), then its
+        roots' estimates into the arrays."""
+        k, now = built.k, self._stamp(built.k)
         if self.isam.lag:
             self._retire(now)
-        self.isam.update(graph, values, {**{key: now for key in values.keys()}, **self._kept(now)})
-        self.rows_used += used
+        self.isam.update(built.graph, built.values, {**{key: now for key in built.values.keys()}, **self._kept(now)})
+        self.rows_used += built.used
         for p in range(len(self.ids)):
             self.roots[p, k] = self.isam.point(keys.root(p, k))
 
