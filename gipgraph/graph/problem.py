@@ -263,8 +263,12 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     only, the pairs' phases staggered so that every keyframe keeps 1/m of them; each row goes to
     its pair's nearest active keyframe (no row is dropped)."""
     k, d = np.empty(len(ranges), dtype=np.int64), np.empty(len(ranges))
-    # more rows than frames (a batch, not a tracker's keyframe): every sensor point made once
-    flat = [pr.sensors.reshape(-1, 3) for pr in priors] if len(ranges) >= sum(len(pr.t) for pr in priors) else None
+    # A batch with more rows than frames makes every sensor point once. A tracker's keyframe
+    # (`to`) never does: its priors are the whole streams so far, and at 8 people the rows of
+    # one keyframe outnumber the first 18 s of frames, where making them all (fresh memory
+    # each time) took 4-35 ms a keyframe against 4 ms row by row.
+    batch = to is None and len(ranges) >= sum(len(pr.t) for pr in priors)
+    flat = [pr.sensors.reshape(-1, 3) for pr in priors] if batch else None
     for lo in range(0, len(ranges), _ROW_CHUNK):
         rows = slice(lo, lo + _ROW_CHUNK)
         part = ranges.part(rows)

@@ -5,8 +5,9 @@ tracker only buffers: then it searches the start offsets (as the batch solver do
 it has), solves that stretch in one batch (Huber start, then the robust kernel) and hands the
 graph to iSAM2. From then on each keyframe is added once the ranges around it have arrived
 (half a keyframe interval after it): its ranges, sensor points, offset and motion priors are
-built on that call and go into iSAM2 in one update at the start of the next (no call pays for
-both), its roots start at the previous estimate plus the prior's motion. Between
+built on that call, go into iSAM2 in one update on the next and its estimate is read on the
+one after (no call pays for more than one of the three), its roots start at the previous
+estimate plus the prior's motion. Between
 keyframes the answer is the latest keyframe's estimate plus the prior's motion since, so every
 call returns a position at once.
 
@@ -211,7 +212,10 @@ class GroupTracker:
         self.update_ms: list[float] = []
         self.rows_used = 0
         self.offsets = np.zeros((len(self.ids), 3))  # start offsets found at the warm-up
-        self._pending: _Keyframe | None = None  # built, into iSAM2 on the next update (`_advance`)
+        # A keyframe's work not yet done (`_advance`): built, into iSAM2 on the next update; or
+        # in it, its estimates read on the next update.
+        self._pending: _Keyframe | None = None
+        self._unread: int | None = None
         self._retry_at = 0.0  # seconds after the start before which the warm-up is not tried again
 
     # -- public -------------------------------------------------------------------------
@@ -463,13 +467,17 @@ class GroupTracker:
         return self._time(self.kf_count) + self._half() <= now
 
     def _advance(self, now: float) -> None:
-        """Bring the graph up to `now`. A keyframe is built (its factors, `_build`) on the call
-        where its ranges are in, and goes into iSAM2 (`_apply`) at the start of the next call:
-        fed frame by frame (a keyframe every 12 frames at 60 Hz) no call pays for both, which
-        halves the slowest calls. Where more than one keyframe is due in a call (frames fed in
-        blocks, a return from a gap), all but the last are built and applied at once. The graph
-        and every estimate are the same as building and applying at once; `current()` sees a
-        new keyframe one call later."""
+        """Bring the graph up to `now`. Fed frame by frame (a keyframe every 12 frames at 60 Hz),
+        each keyframe's work is spread over three calls, one step each: its factors are built
+        (`_build`) on the call where its ranges are in, go into iSAM2 (`_apply`) on the next, and
+        its roots' estimates are read (`_read`, a back-substitution) on the one after, so no call
+        pays for more than one. Where a keyframe is due before the last one is done (frames fed
+        in blocks, a return from a gap) the call catches up: every due keyframe is built, applied
+        and read at once but the newest, which is built and waits. The graph and every estimate
+        are the same as doing it all at once; `current()` sees a new keyframe two calls later
+        (until then it is the last one's estimate plus the prior's motion, as between keyframes)."""
+        if self._step() and not self._due(now):
+            return
         self._flush()
         while self._due(now):
             back = self._returns(self.kf_count)
@@ -480,12 +488,24 @@ class GroupTracker:
                 self._pending = built
                 return
             self._apply(built)
+            self._read()
+
+    def _step(self) -> bool:
+        """One step of the keyframe `_advance` left unfinished (apply it, or read it); whether
+        there was one."""
+        if self._pending is not None:
+            built, self._pending = self._pending, None
+            self._apply(built)
+            return True
+        if self._unread is not None:
+            self._read()
+            return True
+        return False
 
     def _flush(self) -> None:
-        """Apply the keyframe that `_advance` built and left for the next call, if any."""
-        if self._pending is not None:
-            self._apply(self._pending)
-            self._pending = None
+        """Finish the keyframe that `_advance` left unfinished, if any."""
+        while self._step():
+            pass
 
     def _build(self, back: list[float | None] | None = None) -> "_Keyframe":
         """Keyframe k = kf_count: its roots predicted (the last estimate plus the prior's motion,
@@ -514,13 +534,18 @@ class GroupTracker:
         return _Keyframe(k, graph, values, used)
 
     def _apply(self, built: "_Keyframe") -> None:
-        """A built keyframe into iSAM2 (the keyframes older than the lag leave first), then its
-        roots' estimates into the arrays."""
-        k, now = built.k, self._stamp(built.k)
+        """A built keyframe into iSAM2 (the keyframes older than the lag leave first); `_read`
+        then takes its roots' estimates."""
+        now = self._stamp(built.k)
         if self.isam.lag:
             self._retire(now)
         self.isam.update(built.graph, built.values, {**{key: now for key in built.values.keys()}, **self._kept(now)})
         self.rows_used += built.used
+        self._unread = built.k
+
+    def _read(self) -> None:
+        """The estimates of the roots of the keyframe last applied into the arrays."""
+        k, self._unread = self._unread, None
         for p in range(len(self.ids)):
             self.roots[p, k] = self.isam.point(keys.root(p, k))
 

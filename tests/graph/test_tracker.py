@@ -249,17 +249,17 @@ def test_the_tracker_honours_a_between_person_stride(gipdb_session, body):
     assert rel_rmse(half, session) < 1.5 * rel_rmse(full, session) + 0.01
 
 
-def test_a_keyframe_is_built_on_one_call_and_applied_on_the_next(gipdb_session, body, monkeypatch):
-    """Fed frame by frame, no update both builds a keyframe and puts it into iSAM2 (the slowest
-    calls halved); fed in blocks of 30 frames (2.5 keyframes), a call catches up. Both end with
-    the same trajectories."""
+def test_a_keyframes_work_is_spread_over_calls(gipdb_session, body, monkeypatch):
+    """Fed frame by frame, no update does more than one of building a keyframe, putting it into
+    iSAM2 and reading its estimate; fed in blocks of 30 frames (2.5 keyframes), a call catches
+    up. Both end with the same trajectories."""
     from gipgraph.graph.replay import PriorFeed, replay
 
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body)
     ranges = resolve_ranges(session, session.ids)
     work: list[str] = []
-    for name in ("_build", "_apply"):
+    for name in ("_build", "_apply", "_read"):
         real = getattr(GroupTracker, name)
         monkeypatch.setattr(GroupTracker, name, lambda self, *a, _real=real, _name=name: (work.append(_name), _real(self, *a))[1])
     real_update = GroupTracker.update
@@ -282,7 +282,7 @@ def test_a_keyframe_is_built_on_one_call_and_applied_on_the_next(gipdb_session, 
         built = sum(c.count("_build") for c in calls)
         assert built > 20 and built == sum(c.count("_apply") for c in calls) + waiting
         if block == 1:
-            assert all(len(c) <= 1 for c in calls)  # one half of a keyframe per call
+            assert all(len(c) <= 1 for c in calls)  # one step of a keyframe per call
         else:
             assert max(c.count("_build") for c in calls) >= 2  # caught up within the call
     for a, b in zip(runs[1], runs[30]):
