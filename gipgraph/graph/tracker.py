@@ -319,16 +319,15 @@ class GroupTracker:
         return load_tracker(path)
 
     def root_covariances(self) -> list[np.ndarray] | None:
-        """(K, 3, 3) marginal covariance of every keyframe root, per person (None before the
-        warm-up, or where keyframes left the graph without theirs: `covariances` False)."""
+        """(K, 3, 3) marginal covariance of every keyframe root, per person, one keyframe per
+        second and the last their own, the others the nearest one's (`_covariances`); None
+        before the warm-up, or where keyframes left the graph without theirs (`covariances` False)."""
         if self.isam is None or (self.live_from and not self.covariances):
             return None
         self._flush()
-        out = []
-        for p in range(len(self.ids)):
-            live = [self.isam.covariance(keys.root(p, k)) for k in range(self.live_from, self.kf_count)]
-            out.append(np.concatenate([self.kf_cov[p, :self.live_from], np.reshape(live, (-1, 3, 3))]))
-        return out
+        if self.kf_count > self.live_from:  # those still in the graph, as `_retire` keeps them
+            self._covariances(list(range(self.live_from, self.kf_count)))
+        return [self.kf_cov[p, :self.kf_count].copy() for p in range(len(self.ids))]
 
     def solution(self, priors: list[PersonPrior], trans: list[np.ndarray], covariance: bool = True):
         """graph.solve.Solution of `trans` (from `finish`) on the priors' frames: covariances of the
@@ -440,9 +439,8 @@ class GroupTracker:
 
     def _retire(self, now: float) -> None:
         """Keep the last estimate (and covariance) of the keyframes that the next update, whose
-        newest stamp is `now`, marginalises: those stamped more than the lag before it. A
-        marginal covariance deep in the window costs milliseconds (18 ms for 8 people), so one
-        keyframe per second gets its own and the others between take the nearest one's."""
+        newest stamp is `now`, marginalises: those stamped more than the lag before it
+        (covariances: `_covariances`)."""
         leaving = []
         while self.live_from < self.kf_count and self._stamp(self.live_from) < now - self.isam.lag:
             leaving.append(self.live_from)
@@ -454,13 +452,19 @@ class GroupTracker:
             for p in range(len(self.ids)):
                 self.roots[p, k] = values.atPoint3(keys.root(p, k))
         if self.covariances:
-            every = max(1, int(round(self.cfg.keyframe_hz)))
-            sampled = [k for k in leaving if k % every == 0] or leaving[:1]
-            for k in sampled:
-                for p in range(len(self.ids)):
-                    self.kf_cov[p, k] = self.isam.covariance(keys.root(p, k))
-            near = np.asarray(sampled)[np.abs(np.asarray(leaving)[:, None] - np.asarray(sampled)[None]).argmin(axis=1)]
-            self.kf_cov[:, leaving] = self.kf_cov[:, near]
+            self._covariances(leaving)
+
+    def _covariances(self, ks: list[int]) -> None:
+        """The root covariances of keyframes ks (in the graph, ascending) into kf_cov. A marginal
+        covariance deep in the window costs milliseconds (16-18 ms for 8 people), so one keyframe
+        per second and the last get their own and the others between take the nearest one's."""
+        every = max(1, int(round(self.cfg.keyframe_hz)))
+        sampled = sorted({k for k in ks if k % every == 0} | {ks[-1]})
+        for k in sampled:
+            for p in range(len(self.ids)):
+                self.kf_cov[p, k] = self.isam.covariance(keys.root(p, k))
+        near = np.asarray(sampled)[np.abs(np.asarray(ks)[:, None] - np.asarray(sampled)[None]).argmin(axis=1)]
+        self.kf_cov[:, ks] = self.kf_cov[:, near]
 
     def _due(self, now: float) -> bool:
         """Whether the ranges around the next keyframe (kf_count) are all in by `now`."""
