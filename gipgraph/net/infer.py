@@ -130,11 +130,14 @@ NETWORK_VEL_BIAS = 1.0  # m/s per rad
 
 
 def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
-             sigma_scale: dict[str, float] | None = None) -> PersonPrior:
+             sigma_scale: dict[str, float] | None = None, starts: np.ndarray | None = None) -> PersonPrior:
     """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
     sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`; the
-    displacements state NETWORK_DRIFT_FRACTION and NETWORK_VEL_BIAS's persistent error."""
+    displacements state NETWORK_DRIFT_FRACTION and NETWORK_VEL_BIAS's persistent error.
+    starts: the rows where a sequence begins, for several people's frames stacked in one call
+    (each sequence's trans starts at 0, and `cut` splits them); default one sequence."""
     n = len(t)
+    starts = np.zeros(1, dtype=np.int64) if starts is None else np.asarray(starts, dtype=np.int64)
     scale = sigma_scale or {"off": 1.0, "vel": 1.0}
     root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
     local = np.concatenate([root[:, None], _local_rotations(out.rot)], axis=1)  # (N, 24, 3, 3)
@@ -144,8 +147,9 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     off_sigma = scale["off"] * np.sqrt(np.exp(out.off_logvar).reshape(n, 6, 3).mean(axis=2))
     vel = np.einsum("nij,nj->ni", root, out.vel)
     dt = np.diff(t, prepend=t[0])
+    dt[starts] = 0.0
     trans = np.cumsum(vel * dt[:, None], axis=0)
-    trans -= trans[0]
+    trans -= np.repeat(trans[starts], np.diff(np.append(starts, n)), axis=0)
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out.vel_logvar).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
     misread = np.radians(geodesic_deg(bone_to_imu(local, ori), np.eye(3)).mean(axis=1))  # (N,) rad

@@ -153,21 +153,34 @@ class LivePriors:
             p.dark = not on
         blank = np.zeros((hop, N_IN), dtype=np.float32)
         out = self.stream.step(np.stack([blank if f is None else f[0] for f in feats]))  # (P, hop, .)
-        emitted = []
-        for k, (p, f) in enumerate(zip(self.people, feats)):
-            if f is None:
-                emitted.append([])
-                continue
-            x, ori = f
-            hi = p.emitted + hop
-            raw = out.map(lambda v, k=k: v[k])
-            if p.last is not None:  # the frame before the new ones: the base of the integration
+        # Everybody's new frames (after the frame before them: the base of the integration) in one
+        # prior, then cut per person: the body model and rotation conversions once per hop, not
+        # once per person (8 people x 30 s: the two 2.7 -> 1.4 s).
+        stepped = [k for k, f in enumerate(feats) if f is not None]
+        oris, raws = [], []
+        for k in stepped:
+            p, ori, raw = self.people[k], feats[k][1], out.map(lambda v, k=k: v[k])
+            if p.last is not None:
                 ori = np.concatenate([p.last[0][None], ori])
                 raw = NetOutput.combine(lambda last, v: np.concatenate([last[None], v]), p.last[1], raw)
-            t = np.asarray(p.t[hi - len(ori):hi])
-            prior = to_prior(p.pid, t, ori, raw, self.body, self.ck.get("sigma_scale"))
+            oris.append(ori)
+            raws.append(raw)
+        bounds = np.cumsum([0] + [len(o) for o in oris])
+        times = [np.asarray(self.people[k].t[self.people[k].emitted + hop - len(o):self.people[k].emitted + hop])
+                 for k, o in zip(stepped, oris)]
+        together = None
+        if stepped:
+            ori_all = np.concatenate(oris)
+            raw_all = NetOutput.combine(lambda *v: np.concatenate(v), *raws)
+            together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
+                                starts=bounds[:-1])
             if self.imu_bones:
-                prior = imu_bone_prior(prior, ori, self.body)
+                together = imu_bone_prior(together, ori_all, self.body)
+        emitted = [[] for _ in self.people]
+        for n, k in enumerate(stepped):
+            p, ori, t = self.people[k], oris[n], times[n]
+            hi = p.emitted + hop
+            prior = together.cut(int(bounds[n]), int(bounds[n + 1]))
             first = len(t) - hop  # index of the first new frame: 1, or 0 at the very start
             rot = ori[:, PELVIS]
             p.imu.fit(rot[first:], prior.sensor_offsets[first:, PELVIS])
@@ -179,8 +192,8 @@ class LivePriors:
                 frames.append(f)
             p.trans = frames[-1].trans
             p.emitted = hi
-            p.last = (ori[-1], raw.map(lambda v: v[-1]))
-            emitted.append(frames)
+            p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
+            emitted[k] = frames
         return emitted
 
 
