@@ -123,3 +123,32 @@ def test_clock_rate_averages_jitter_and_skips_gaps():
     assert clock_rate(t, 0.0) == pytest.approx(60.0, rel=0.005)
     assert clock_rate(np.delete(np.arange(121) / 60.0, 50), 0.0) == pytest.approx(60.0, rel=1e-9)
     assert clock_rate(np.arange(50) / 104.0, 0.0) == pytest.approx(104.0)
+
+
+def test_priors_of_people_stacked_in_one_call_are_each_ones_own(body):
+    """LivePriors makes everybody's frames of a hop into one prior (to_prior with `starts`) and
+    cuts it: each person's part equals to_prior of that person alone, trans from 0 included."""
+    from gipgraph.net.infer import to_prior
+    from gipgraph.net.output import NetOutput
+    from gipgraph.rotations import aa_to_matrix
+
+    rng = np.random.default_rng(3)
+
+    def person(n):
+        t = 4.0 + np.arange(n) / 60.0
+        ori = aa_to_matrix(rng.normal(0, 0.5, (n * 6, 3))).reshape(n, 6, 3, 3)
+        eye6 = np.tile([1.0, 0, 0, 0, 1, 0], 23)
+        out = NetOutput(off=rng.normal(0, 0.3, (n, 18)), off_logvar=rng.normal(-5, 1, (n, 18)),
+                        rot=eye6 + rng.normal(0, 0.1, (n, 138)), vel=rng.normal(0, 1, (n, 3)),
+                        vel_logvar=rng.normal(-3, 1, (n, 3)), contact=rng.normal(0, 1, (n, 2)))
+        return t, ori, out
+
+    people = [person(n) for n in (11, 10, 11)]
+    alone = [to_prior("p", t, ori, out, body) for t, ori, out in people]
+    starts = np.array([0, 11, 21])
+    stacked = to_prior("p", np.concatenate([p[0] for p in people]), np.concatenate([p[1] for p in people]),
+                       NetOutput.combine(lambda *v: np.concatenate(v), *[p[2] for p in people]), body, starts=starts)
+    for a, lo, hi in zip(alone, starts, [11, 21, 32]):
+        cut = stacked.cut(lo, hi)
+        for name, v in a.frame_arrays().items():
+            np.testing.assert_allclose(getattr(cut, name), v, atol=1e-12, err_msg=name)
