@@ -487,17 +487,24 @@ def offset_terms(priors, kf: Keyframes, needed: np.ndarray, scales: list | None 
     return sigma, offset
 
 
-def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.ndarray, sensors0: np.ndarray,
-                     anchors: np.ndarray, cfg: SolverConfig) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, int]:
-    """What keyframe k (the newest of kf) adds to a growing graph: its ranges (`ranges` are the rows
-    nearest it), the offset priors of the sensor points they touch, and the motion priors into it.
-    Returns (factors, new values: root and sensor points of keyframe k, range rows used).
-    roots0 (P, >k+1, 3) and sensors0 (P, >k+1, 6, 3) hold the current estimates of the keyframes up to k."""
-    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+def keyframe_rows(priors, ranges: Ranges, kf: Keyframes, k: int, sensors0: np.ndarray, anchors: np.ndarray,
+                  cfg: SolverConfig) -> tuple[ReducedRanges, int]:
+    """The range rows keyframe k (the newest of kf) takes (`ranges`: the rows nearest it, and
+    any held for it by a stride or late), moved to it and reduced: (rows, range rows used).
+    sensors0 (P, >k+1, 6, 3) holds the current estimates of the keyframes' sensor points up to k."""
     use = _usable(ranges, cfg)
     rng_used = ranges.select(use)
-    kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, to=k)  # rows held for k (a stride) or late too
-    rows = _reduce(rng_used, kk, d, cfg.range_reduce, cfg.range_quantile)
+    kk, d = _moved_ranges(rng_used, priors, kf, sensors0, anchors, to=k)
+    return _reduce(rng_used, kk, d, cfg.range_reduce, cfg.range_quantile), int(use.sum())
+
+
+def keyframe_factors(priors, rows: ReducedRanges, kf: Keyframes, k: int, roots0: np.ndarray, sensors0: np.ndarray,
+                     cfg: SolverConfig) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """What keyframe k (the newest of kf) adds to a growing graph: its range rows (`keyframe_rows`),
+    the offset priors of the sensor points they touch, and the motion priors into it. Returns
+    (factors, new values: root and sensor points of keyframe k). roots0 (P, >k+1, 3) and sensors0
+    (P, >k+1, 6, 3) hold the current estimates of the keyframes up to k."""
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     _add_ranges(graph, rows, cfg)
     needed = rows.sensor_points()
     sigmas, offsets = offset_terms(priors, kf, needed)
@@ -508,7 +515,7 @@ def keyframe_factors(priors, ranges: Ranges, kf: Keyframes, k: int, roots0: np.n
         values.insert(keys.root(p, k), roots0[p, k])
     for p, kk_, j in needed.tolist():
         values.insert(keys.sensor(p, kk_, j), sensors0[p, kk_, j])
-    return graph, values, int(use.sum())
+    return graph, values
 
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,

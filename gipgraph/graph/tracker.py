@@ -4,10 +4,11 @@ The batch solver's graph, grown as the data arrive. For the first `warmup_s` sec
 tracker only buffers: then it searches the start offsets (as the batch solver does, on what
 it has), solves that stretch in one batch (Huber start, then the robust kernel) and hands the
 graph to iSAM2. From then on each keyframe is added once the ranges around it have arrived
-(half a keyframe interval after it): its ranges, sensor points, offset and motion priors are
-built on that call, go into iSAM2 in one update on the next and its estimate is read on the
-one after (no call pays for more than one of the three), its roots start at the previous
-estimate plus the prior's motion. Between
+(half a keyframe interval after it): on that call its rows are moved and reduced, on the
+next its ranges, sensor points, offset and motion priors are made into factors, then they go
+into iSAM2 in one update, then its estimate is read (no call pays for more than one of the
+four steps, `GroupTracker._advance`); its roots start at the previous estimate plus the
+prior's motion. Between
 keyframes the answer is the latest keyframe's estimate plus the prior's motion since, so every
 call returns a position at once.
 
@@ -38,7 +39,7 @@ from gipgraph.graph import keys
 from gipgraph.buffers import Growing
 from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.offsets import UnplacedPersonError
-from gipgraph.graph.problem import Keyframes, active_at, keyframe_factors, to_frames
+from gipgraph.graph.problem import Keyframes, ReducedRanges, active_at, keyframe_factors, keyframe_rows, to_frames
 from gipgraph.graph.ranges import RANGE_FIELDS, Ranges
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
@@ -160,13 +161,14 @@ class _Smoother:
 
 @dataclass
 class _Keyframe:
-    """A keyframe built (`GroupTracker._build`) and not yet in iSAM2: its factors, new values
-    and how many range rows they used."""
+    """A keyframe on its way into iSAM2: its range rows moved and reduced (`GroupTracker._build`),
+    how many rows they came from, then its factors and new values (`_make`)."""
 
     k: int
-    graph: gtsam.NonlinearFactorGraph
-    values: gtsam.Values
+    rows: ReducedRanges
     used: int
+    graph: gtsam.NonlinearFactorGraph | None = None
+    values: gtsam.Values | None = None
 
 
 class GroupTracker:
@@ -212,8 +214,8 @@ class GroupTracker:
         self.update_ms: list[float] = []
         self.rows_used = 0
         self.offsets = np.zeros((len(self.ids), 3))  # start offsets found at the warm-up
-        # A keyframe's work not yet done (`_advance`): built, into iSAM2 on the next update; or
-        # in it, its estimates read on the next update.
+        # A keyframe's work not yet done (`_advance`): built (its factors made on the next update)
+        # or made (into iSAM2 on the next); or in iSAM2, its estimates read on the next update.
         self._pending: _Keyframe | None = None
         self._unread: int | None = None
         self._retry_at = 0.0  # seconds after the start before which the warm-up is not tried again
@@ -472,14 +474,15 @@ class GroupTracker:
 
     def _advance(self, now: float) -> None:
         """Bring the graph up to `now`. Fed frame by frame (a keyframe every 12 frames at 60 Hz),
-        each keyframe's work is spread over three calls, one step each: its factors are built
-        (`_build`) on the call where its ranges are in, go into iSAM2 (`_apply`) on the next, and
-        its roots' estimates are read (`_read`, a back-substitution) on the one after, so no call
-        pays for more than one. Where a keyframe is due before the last one is done (frames fed
-        in blocks, a return from a gap) the call catches up: every due keyframe is built, applied
-        and read at once but the newest, which is built and waits. The graph and every estimate
-        are the same as doing it all at once; `current()` sees a new keyframe two calls later
-        (until then it is the last one's estimate plus the prior's motion, as between keyframes)."""
+        each keyframe's work is spread over four calls, one step each: on the call where its
+        ranges are in, its roots are predicted and its rows moved and reduced (`_build`); on the
+        next its factors are made (`_make`), then they go into iSAM2 (`_apply`), then its roots'
+        estimates are read (`_read`, a back-substitution), so no call pays for more than one step.
+        Where a keyframe is due before the last one is done (frames fed in blocks, a return from a
+        gap) the call catches up: every due keyframe is done at once but the newest, which is
+        built and waits. The graph and every estimate are the same as doing it all at once;
+        `current()` sees a new keyframe three calls later (until then it is the last one's
+        estimate plus the prior's motion, as between keyframes)."""
         if self._step() and not self._due(now):
             return
         self._flush()
@@ -491,15 +494,19 @@ class GroupTracker:
             if not self._due(now):
                 self._pending = built
                 return
+            self._make(built)
             self._apply(built)
             self._read()
 
     def _step(self) -> bool:
-        """One step of the keyframe `_advance` left unfinished (apply it, or read it); whether
-        there was one."""
+        """One step of the keyframe `_advance` left unfinished (make its factors, apply them, or
+        read its estimate); whether there was one."""
         if self._pending is not None:
-            built, self._pending = self._pending, None
-            self._apply(built)
+            if self._pending.graph is None:
+                self._make(self._pending)
+            else:
+                built, self._pending = self._pending, None
+                self._apply(built)
             return True
         if self._unread is not None:
             self._read()
@@ -513,8 +520,8 @@ class GroupTracker:
 
     def _build(self, back: list[float | None] | None = None) -> "_Keyframe":
         """Keyframe k = kf_count: its roots predicted (the last estimate plus the prior's motion,
-        or placed again after a gap), sensor points and factors; `back`: `_returns(k)` where the
-        caller has it. `_apply` puts it into iSAM2."""
+        or placed again after a gap), its sensor points, its range rows moved and reduced; `back`:
+        `_returns(k)` where the caller has it. `_make` and `_apply` then put it into iSAM2."""
         k = self.kf_count
         self._grow(k + 1)
         self.kf_count += 1
@@ -533,9 +540,14 @@ class GroupTracker:
         stride = between_stride(self.cfg, len(self.ids))
         rows = self.rows.take_before(self._time(k) + self._half(),
                                      (lambda r: active_at(r, k, stride)) if stride > 1 else None)
-        graph, values, used = keyframe_factors(priors, rows, self._keyframes(), k, self.roots, self.sensors,
-                                               self.anchors, self.cfg)
-        return _Keyframe(k, graph, values, used)
+        reduced, used = keyframe_rows(priors, rows, self._keyframes(), k, self.sensors, self.anchors, self.cfg)
+        return _Keyframe(k, reduced, used)
+
+    def _make(self, built: "_Keyframe") -> None:
+        """The factors and new values of a built keyframe, from its rows."""
+        priors = [s.prior() for s in self.streams]
+        built.graph, built.values = keyframe_factors(priors, built.rows, self._keyframes(), built.k, self.roots,
+                                                     self.sensors, self.cfg)
 
     def _apply(self, built: "_Keyframe") -> None:
         """A built keyframe into iSAM2 (the keyframes older than the lag leave first); `_read`

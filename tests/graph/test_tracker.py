@@ -250,8 +250,8 @@ def test_the_tracker_honours_a_between_person_stride(gipdb_session, body):
 
 
 def test_a_keyframes_work_is_spread_over_calls(gipdb_session, body, monkeypatch):
-    """Fed frame by frame, no update does more than one of building a keyframe, putting it into
-    iSAM2 and reading its estimate; fed in blocks of 30 frames (2.5 keyframes), a call catches
+    """Fed frame by frame, no update does more than one step of a keyframe (its rows, its
+    factors, iSAM2, its estimate); fed in blocks of 30 frames (2.5 keyframes), a call catches
     up. Both end with the same trajectories."""
     from gipgraph.graph.replay import PriorFeed, replay
 
@@ -259,7 +259,7 @@ def test_a_keyframes_work_is_spread_over_calls(gipdb_session, body, monkeypatch)
     priors = make_priors(session, "oracle", 0, body)
     ranges = resolve_ranges(session, session.ids)
     work: list[str] = []
-    for name in ("_build", "_apply", "_read"):
+    for name in ("_build", "_make", "_apply", "_read"):
         real = getattr(GroupTracker, name)
         monkeypatch.setattr(GroupTracker, name, lambda self, *a, _real=real, _name=name: (work.append(_name), _real(self, *a))[1])
     real_update = GroupTracker.update
