@@ -279,7 +279,7 @@ class GroupTracker:
             self._flush()
             end = self._now()
             while self._time(self.kf_count) <= end + 1e-9:
-                self._apply(self._build())
+                self._complete(self._build())
         return self.estimate()
 
     def journal(self) -> "TrackerJournal":
@@ -494,9 +494,13 @@ class GroupTracker:
             if not self._due(now):
                 self._pending = built
                 return
-            self._make(built)
-            self._apply(built)
-            self._read()
+            self._complete(built)
+
+    def _complete(self, built: "_Keyframe") -> None:
+        """All of a built keyframe's remaining steps at once."""
+        self._make(built)
+        self._apply(built)
+        self._read()
 
     def _step(self) -> bool:
         """One step of the keyframe `_advance` left unfinished (make its factors, apply them, or

@@ -287,3 +287,23 @@ def test_a_keyframes_work_is_spread_over_calls(gipdb_session, body, monkeypatch)
             assert max(c.count("_build") for c in calls) >= 2  # caught up within the call
     for a, b in zip(runs[1], runs[30]):
         np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_finish_adds_the_keyframe_still_waiting_for_its_ranges(gipdb_session, body):
+    """Frames that stop 0.05 s after a keyframe (its ranges would run 0.1 s past it): `finish`
+    builds and solves that keyframe too, and every frame gets an estimate."""
+    from gipgraph.graph.replay import PriorFeed, replay
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
+    cfg = load_solver_config()
+    t0 = max(p.t[0] for p in priors)
+    stop = t0 + 8.0 + 0.05  # keyframe 40 at 8.0 s is not due until 8.1 s
+    cut = [p.cut(0, int(np.searchsorted(p.t, stop, side="right"))) for p in priors]
+    tracker = GroupTracker(session.ids, cfg)
+    replay(cut[0].t, PriorFeed(cut), ranges.select(ranges.t <= stop), tracker)
+    waiting = tracker.kf_count
+    est = tracker.finish()
+    assert tracker.kf_count == waiting + 1 == int(round(8.0 * cfg.keyframe_hz)) + 1
+    assert all(len(e) == len(c.t) and np.isfinite(e).all() for e, c in zip(est, cut))
