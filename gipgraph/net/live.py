@@ -155,7 +155,7 @@ class LivePriors:
         out = self.stream.step(np.stack([blank if f is None else f[0] for f in feats]))  # (P, hop, .)
         # Everybody's new frames (after the frame before them: the base of the integration) in one
         # prior, then cut per person: the body model and rotation conversions once per hop, not
-        # once per person (8 people x 30 s: the two 2.7 -> 1.4 s).
+        # once per person (8 people x 30 s: to_prior and the IMU bones 2.7 -> 1.4 s).
         stepped = [k for k, f in enumerate(feats) if f is not None]
         oris, raws = [], []
         for k in stepped:
