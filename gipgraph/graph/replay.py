@@ -75,7 +75,7 @@ def track_session(priors: list[PersonPrior], ranges: Ranges, anchors: np.ndarray
     from gipgraph.graph.tracker import GroupTracker
 
     t_start = time.perf_counter()
-    tracker = GroupTracker([p.id for p in priors], cfg, anchors, covariances=covariance)
+    tracker = GroupTracker([p.id for p in priors], cfg, anchors, covariances=covariance, journal=False)  # never saved
     online = replay(priors[0].t, PriorFeed(priors), ranges, tracker, progress)
     online_s = time.perf_counter() - t_start
     sol = tracker.solution(priors, tracker.finish(), covariance)

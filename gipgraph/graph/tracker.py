@@ -184,12 +184,15 @@ class GroupTracker:
     """
 
     def __init__(self, ids: Sequence[str], cfg: SolverConfig, anchors: np.ndarray | None = None,
-                 covariances: bool = True) -> None:
+                 covariances: bool = True, journal: bool = True) -> None:
         self.ids = list(ids)
         self.covariances = covariances
         self._given_cfg = cfg
         # What `save` writes: per update, how many frames each person got (the frames themselves
-        # are the streams' arrays) and the range rows given.
+        # are the streams' arrays) and the range rows given. Without `journal` (a recording
+        # replayed, whose rows are on disk already) neither is kept: 32 B a range row, 100 MB
+        # for 4 people x 300 s, and `save` refuses.
+        self.keeps_journal = journal
         self._updates = Growing({"frames": np.int64, "ranges": np.int64})
         self._ranges_given = Growing({"t": np.float64, "pa": np.int32, "ja": np.int32, "pb": np.int32,
                                       "jb": np.int32, "d": np.float64})
@@ -232,9 +235,10 @@ class GroupTracker:
             for f in new:
                 stream.append(f)
         given = ranges if ranges is not None else _concat([])
-        self._updates.append(frames=[len(new) for new in frames], ranges=len(given))
-        if len(given):
-            self._ranges_given.extend(**{name: getattr(given, name) for name in RANGE_FIELDS})
+        if self.keeps_journal:
+            self._updates.append(frames=[len(new) for new in frames], ranges=len(given))
+            if len(given):
+                self._ranges_given.extend(**{name: getattr(given, name) for name in RANGE_FIELDS})
         self.rows.add(given)
         if all(s.n for s in self.streams):
             if self.isam is None:
@@ -285,6 +289,8 @@ class GroupTracker:
     def journal(self) -> "TrackerJournal":
         """Everything this tracker was given, as arrays: `GroupTracker.replay` of it rebuilds a
         tracker in the same state (gipgraph/io/tracker_file.py writes it)."""
+        if not self.keeps_journal:
+            raise RuntimeError("this GroupTracker keeps no journal (journal=False): it cannot be saved")
         none = not len(self._updates)
         counts = np.zeros((0, len(self.ids)), np.int64) if none else self._updates.view("frames")
         per_update = np.zeros(0, np.int64) if none else self._updates.view("ranges")

@@ -307,3 +307,25 @@ def test_finish_adds_the_keyframe_still_waiting_for_its_ranges(gipdb_session, bo
     est = tracker.finish()
     assert tracker.kf_count == waiting + 1 == int(round(8.0 * cfg.keyframe_hz)) + 1
     assert all(len(e) == len(c.t) and np.isfinite(e).all() for e, c in zip(est, cut))
+
+
+def test_a_tracker_without_a_journal_answers_the_same_and_refuses_to_save(tmp_path, gipdb_session, body):
+    """journal=False (what `solve --method isam2` replays with: the recording is on disk) keeps no
+    copy of the rows, answers as a journalled tracker does, and `save` says why it cannot."""
+    from gipgraph.graph.replay import PriorFeed, replay
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
+    runs = {}
+    for journal in (True, False):
+        tracker = GroupTracker(session.ids, load_solver_config(), journal=journal)
+        replay(priors[0].t, PriorFeed(priors), ranges, tracker)
+        runs[journal] = (tracker, tracker.finish())
+    bare = runs[False][0]
+    assert len(bare._ranges_given) == 0 and len(runs[True][0]._ranges_given) > 0
+    for a, b in zip(runs[True][1], runs[False][1]):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(RuntimeError, match="keeps no journal"):
+        bare.save(tmp_path / "t.h5")
+    assert not (tmp_path / "t.h5").exists()
