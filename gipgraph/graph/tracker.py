@@ -471,7 +471,7 @@ class GroupTracker:
         for k in sampled:
             for p in range(len(self.ids)):
                 self.kf_cov[p, k] = self.isam.covariance(keys.root(p, k))
-        near = np.asarray(sampled)[np.abs(np.asarray(ks)[:, None] - np.asarray(sampled)[None]).argmin(axis=1)]
+        near = np.asarray(sampled)[nearest_index(np.asarray(sampled, dtype=np.float64), ks)]
         self.kf_cov[:, ks] = self.kf_cov[:, near]
 
     def _due(self, now: float) -> bool:
