@@ -58,12 +58,21 @@ class PriorCheckConfig:
     # seeds 30001-30005, rel_rmse at 1 / 1.5: network 5.33 / 5.31, overconfident oracle 8.04 /
     # 8.12, oracle 4.18 / 4.18, pairs of training clips 8.55 / 8.55 cm)
     min_scale: float = 1.5
+    # Divide a window's displacement chi2 by the priors' redundancy (their degrees of freedom
+    # less what the solution takes from them, from the roots' covariance) rather than by 3 a
+    # prior: what a variance component estimate needs to reach its answer in one round.
+    redundancy: bool = True
+    # Another round only while the scales still move: it stops once 95 % of the rescaled
+    # keyframes' scales changed by less than this fraction (development scenes, 2 people x 30 s
+    # with an overconfident oracle, seeds 30001-30014: mean rel_rmse 11.77 cm re-solving 3 times,
+    # 11.81 at 0.25 with 2.1 re-solves on average, 12.46 with 1; the old check, 3 re-solves: 12.93)
+    settle: float = 0.25
 
     def __post_init__(self) -> None:
         if (self.rounds < 0 or self.window_s <= 0 or self.max_scale < 1 or not 0 < self.significance < 1
-                or not 1 <= self.min_scale <= self.max_scale):
-            raise ValueError("prior_check needs rounds >= 0, window_s > 0, max_scale >= 1, significance in (0, 1) "
-                             "and min_scale in [1, max_scale]")
+                or not 1 <= self.min_scale <= self.max_scale or self.settle < 0):
+            raise ValueError("prior_check needs rounds >= 0, window_s > 0, max_scale >= 1, significance in (0, 1), "
+                             "min_scale in [1, max_scale] and settle >= 0")
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,9 @@ guarantees, and it is used instead:
    each keyframe's sensor points are eliminated by a dense Schur complement of their own;
 2. what is left on the roots is block banded in keyframes (displacement and second-difference
    priors); keyframes grouped by the band's width make it block tridiagonal, whose inverse's
-   diagonal blocks come from one forward pass of Schur complements and one backward covariance
-   recursion (as in a Rauch-Tung-Striebel smoother);
+   diagonal blocks (and those between consecutive keyframes: `root_moments`) come from one
+   forward pass of Schur complements and one backward covariance recursion (as in a
+   Rauch-Tung-Striebel smoother);
 3. the border comes back as a low-rank correction (Woodbury).
 Exact: the same numbers as gtsam.Marginals to rounding (tests/graph/test_covariance.py).
 `root_covariances` returns None when H is singular or a factor breaks that structure, and the
@@ -65,6 +66,14 @@ def root_covariances(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, 
     (Jacobian factors: a graph linearised at `values`, whose dimensions it reads) and dense
     information blocks (K, 3P, 3P) on each keyframe's roots (the sensor points eliminated
     already: graph/schur.py) or None; or None (see the module's docstring)."""
+    both = root_moments(gfg, blocks, values, n_people, n_keyframes)
+    return None if both is None else both[0]
+
+
+def root_moments(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, values: gtsam.Values,
+                 n_people: int, n_keyframes: int) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+    """As `root_covariances`, with each person's cross-covariance of consecutive keyframe roots:
+    per person ((K, 3, 3) Cov(r_k), (K - 1, 3, 3) Cov(r_k, r_k+1)), or None."""
     cols, n = _columns(gfg, values)
     roots = np.full((n_keyframes, n_people), -1, dtype=np.int64)
     sensors: list[list[int]] = [[] for _ in range(n_keyframes)]
@@ -100,7 +109,7 @@ def root_covariances(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, 
 
 
 def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border: np.ndarray,
-           width: int) -> list[np.ndarray]:
+           width: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     k_count, people = roots.shape
     m = 3 * people
     root_cols = (roots[..., None] + np.arange(3)).reshape(k_count, m)  # keyframe-major, person, axis
@@ -138,11 +147,17 @@ def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border
         inv.append(np.linalg.inv(schur[i]))
     cov = [None] * len(groups)
     cov[-1] = inv[-1]
+    cross = [None] * (len(groups) - 1)  # Cov(group i, group i + 1)
     for i in range(len(groups) - 2, -1, -1):
         gain = inv[i] @ upper[i]
-        cov[i] = inv[i] + gain @ cov[i + 1] @ gain.T
+        cross[i] = -gain @ cov[i + 1]
+        cov[i] = inv[i] - cross[i] @ gain.T  # inv + gain cov[i + 1] gain^T
     blocks = np.concatenate([np.stack([cov[i][a * m:(a + 1) * m, a * m:(a + 1) * m] for a in range(len(g))])
                              for i, g in enumerate(groups)])  # (K, m, m)
+    # Cov(r_k, r_k+1): inside a group from its own block, across two from their cross block
+    nxt = [cov[i][a * m:(a + 1) * m, (a + 1) * m:(a + 2) * m] if a + 1 < len(g) else cross[i][a * m:, :m]
+           for i, g in enumerate(groups) for a in range(len(g)) if g[a] + 1 < k_count]
+    following = np.stack(nxt) if nxt else np.zeros((0, m, m))  # (K - 1, m, m)
     # 3. the border back in: Sigma = A^-1 + Y M Y^T, Y = A^-1 B, M = (C - B^T Y)^-1
     if nb:
         z = [bnd[g].reshape(-1, nb) for g in groups]
@@ -156,5 +171,8 @@ def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border
         b_all = bnd.reshape(k_count * m, nb)
         correction = np.linalg.inv(c - b_all.T @ y_all.reshape(k_count * m, nb))
         blocks = blocks + np.einsum("kia,ab,kjb->kij", y_all, correction, y_all)
+        following = following + np.einsum("kia,ab,kjb->kij", y_all[:-1], correction, y_all[1:])
     per_person = blocks.reshape(k_count, people, 3, people, 3)
-    return [np.ascontiguousarray(per_person[:, p, :, p, :]) for p in range(people)]
+    pairs = following.reshape(k_count - 1, people, 3, people, 3)
+    return ([np.ascontiguousarray(per_person[:, p, :, p, :]) for p in range(people)],
+            [np.ascontiguousarray(pairs[:, p, :, p, :]) for p in range(people)])

@@ -3,18 +3,24 @@
 A prior that is wrong where its sigmas say it is right (a network far from its training data,
 an inertial velocity that drifts faster than it claims) makes the graph trust it over the
 ranges, which then look like outliers. After a solve, the prior factors' whitened residuals
-tell how far off each person's prior was in each window of `window_s`: with chi2 the mean
-squared whitened residual per degree of freedom of that person's offset priors (or
-displacement priors) in the window, the window's sigmas are scaled by
+tell how far off each person's prior was in each window of `window_s`: with chi2 the sum of
+squared whitened residuals (against the prior's own sigmas) of that person's offset priors (or
+displacement priors) in the window, divided by their redundancy, the window's sigmas are scaled by
 
     scale = clip(sqrt(chi2), 1, max_scale)    where chi2 fails a chi-square test at `significance`
                                               and sqrt(chi2) >= min_scale
 
 (variance component estimation, one component per person, window and prior kind), and the
-problem is solved again with the scaled sigmas, up to `rounds` times (fewer once a round asks
-for the scales the last solve already used: graph/solve.local_solve). Honest sigmas give chi2
-near or below 1 (residuals at the solution are smaller than the errors) and pass the test, so a
-right prior keeps its weight and costs no re-solve; only a prior the ranges contradict loses it.
+problem is solved again with the scaled sigmas, up to `rounds` times (fewer once the scales
+settle: graph/solve.local_solve). A prior's redundancy is the part of its degrees of freedom that
+the solution does not take from it: a residual at the solution is smaller than the prior's error
+by what the solution followed the prior. For a displacement prior with sigma s (as the solve
+weighted it) it is 3 - tr Cov(r_k+1 - r_k) / s^2, from the roots' covariance under the stage
+that gave the residuals (graph/covariance.root_moments); without it (`redundancy` off, or a
+singular system) and for the offset priors, whose sensor points many ranges hold, it is taken as
+3. Dividing by 3 where the solution took much of a prior underestimates the scale, and the
+rounds then creep towards theirs. Honest sigmas give chi2 near 1 and pass the test, so a right
+prior keeps its weight and costs no re-solve; only a prior the ranges contradict loses it.
 Scales never go below 1: the check only ever trusts a prior less than it says.
 """
 
@@ -37,20 +43,35 @@ def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windo
 
     num = np.bincount(window, weights=chi2, minlength=n_windows)
     den = np.bincount(window, weights=dof, minlength=n_windows)
-    ratio = np.where(den > 0, num / np.maximum(den, 1e-12), 1.0)
-    limit = np.where(den > 0, 2.0 * gammaincinv(np.maximum(den, 1.0) / 2.0, check.significance) / np.maximum(den, 1.0),
+    testable = den >= 1.0  # less than one degree of freedom in a window: the ranges cannot tell
+    ratio = np.where(testable, num / np.maximum(den, 1.0), 1.0)
+    limit = np.where(testable, 2.0 * gammaincinv(np.maximum(den, 1.0) / 2.0, check.significance) / np.maximum(den, 1.0),
                      np.inf)
     scale = np.sqrt(ratio)
     return np.where((ratio > limit) & (scale >= check.min_scale), np.clip(scale, 1.0, check.max_scale), 1.0)
 
 
-def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas,
-                 check: PriorCheckConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+def displacement_redundancy(cov: np.ndarray, following: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """(K-1,) redundancy of each displacement prior r_k+1 - r_k with (isotropic) sigma (K-1,) as
+    the solve weighted it: 3 - tr(Cov(r_k+1 - r_k)) / sigma^2, from the roots' covariance
+    cov (K, 3, 3) and following (K-1, 3, 3) = Cov(r_k, r_k+1). 3 where the ranges fix both roots,
+    0 where the prior alone sets the step."""
+    trace = np.trace(cov[1:], axis1=1, axis2=2) + np.trace(cov[:-1], axis1=1, axis2=2) \
+        - 2.0 * np.trace(following, axis1=1, axis2=2)
+    return np.clip(3.0 - trace / sigma**2, 0.0, 3.0)
+
+
+def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, check: PriorCheckConfig,
+                 moments=None, used=None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per person: (offset scale (K,), displacement scale (K,)) at each keyframe, from the
     residuals of that person's prior factors at `result`.
 
     motion_sigmas(prior, frames) -> (displacements (K-1, 3), sigmas (K-1,)): the displacement
-    priors exactly as the problem holds them (problem.motion_terms).
+    priors exactly as the problem holds them (problem.motion_terms). moments: per person the
+    roots' (Cov(r_k) (K, 3, 3), Cov(r_k, r_k+1) (K-1, 3, 3)) at `result` under the stage that
+    gave it, or None; with them a window's displacement chi2 is measured against the priors'
+    redundancy (`displacement_redundancy`) instead of 3 per prior. used: the scales the problem
+    was built with (None: all 1).
     """
     kf = problem.keyframes
     n_k = len(kf.t)
@@ -70,7 +91,10 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas,
         off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, check)
         disp, dsig = motion_sigmas(prior, f)
         chi_disp = np.sum((np.diff(roots, axis=0) - disp) ** 2, axis=1) / dsig**2
-        disp_scale = _window_scale(chi_disp, np.full(len(disp), 3.0), window[1:], n_w, check)
+        dof = np.full(len(disp), 3.0)
+        if moments is not None:
+            dof = displacement_redundancy(*moments[p], dsig * (1.0 if used is None else used[p][1][1:]))
+        disp_scale = _window_scale(chi_disp, dof, window[1:], n_w, check)
         out.append((off_scale[window], disp_scale[window]))
     return out
 

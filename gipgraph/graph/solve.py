@@ -94,19 +94,36 @@ def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
     return [to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
-def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values]:
+def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values, Stage]:
     """LM on the problem from its initial values: (solution, iterations, the convex stage's
-    solution: every range pulls there, none is rejected; the solution itself without that stage)."""
-    first, result = 0, None
-    if cfg.convex_start and cfg.between.kernel != "huber":
-        # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
-        # the drift. A Huber solve first pulls every range in (on every convex_thin-th
-        # between-person factor); the robust one then starts where the ranges agree, on all of them.
-        convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=HUBER_K),
-                                     relative_error_tol=cfg.convex_tol)
-        result, first = optimise(problem, problem.stage(convex, cfg.convex_thin, floor=False), problem.initial, convex)
-    final, second = optimise(problem, problem.final, problem.initial if result is None else result, cfg)
-    return final, first + second, final if result is None else result
+    solution: every range pulls there, none is rejected, and that stage; the solution itself and
+    the final stage without a convex one)."""
+    if not (cfg.convex_start and cfg.between.kernel != "huber"):
+        final, iterations = optimise(problem, problem.final, problem.initial, cfg)
+        return final, iterations, final, problem.final
+    # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
+    # the drift. A Huber solve first pulls every range in (on every convex_thin-th
+    # between-person factor); the robust one then starts where the ranges agree, on all of them.
+    convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=HUBER_K),
+                                 relative_error_tol=cfg.convex_tol)
+    stage = problem.stage(convex, cfg.convex_thin, floor=False)
+    result, first = optimise(problem, stage, problem.initial, convex)
+    final, second = optimise(problem, problem.final, result, cfg)
+    return final, first + second, result, stage
+
+
+def _moments(problem: Problem, stage: Stage, values: gtsam.Values, cfg: SolverConfig):
+    """Per person (Cov(r_k) (K, 3, 3), Cov(r_k, r_k+1) (K-1, 3, 3)) of the keyframe roots under
+    `stage` linearised at `values` (graph/covariance.root_moments), or None where singular."""
+    from gipgraph.graph.covariance import root_moments
+
+    people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
+    if cfg.optimiser == "schur":
+        lm = _schur(problem, stage)
+        moments = root_moments(*lm.reduced_system(*lm.split(values)), values, people, kcount)
+    else:
+        moments = root_moments(problem.factor_graph(stage)[0].linearize(values), None, values, people, kcount)
+    return None if moments is None else list(zip(*moments))
 
 
 @dataclass
@@ -130,30 +147,35 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
-    result, iterations, convex = _robust_solve(problem, cfg)
+    result, iterations, convex, stage = _robust_solve(problem, cfg)
     check = cfg.prior_check
     terms = lambda prior, frames: motion_terms(prior, frames, cfg)  # noqa: E731
     used = None
     for _ in range(check.rounds):
         # Residuals where the ranges all pull (the convex stage): at the robust solution a wrong
         # prior has already rejected the ranges that contradict it, and looks right.
-        scales = prior_scales(priors, problem, convex, terms, check)
-        if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales) or _same_scales(scales, used):
-            break  # nothing to rescale, or the scales the last solve already used: it would repeat itself
+        moments = _moments(problem, stage, convex, cfg) if check.redundancy else None
+        scales = prior_scales(priors, problem, convex, terms, check, moments, used)
+        if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales) or _settled(scales, used, check.settle):
+            break  # nothing to rescale, or about the scales the last solve used: it would barely move
         used = scales
         t = time.perf_counter()
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales,
                                 rows_of=problem)
         build_s += time.perf_counter() - t
-        result, more, convex = _robust_solve(problem, cfg)
+        result, more, convex, stage = _robust_solve(problem, cfg)
         iterations += more
     return LocalSolve(problem, result, iterations, build_s)
 
 
-def _same_scales(scales, used, rtol: float = 0.1) -> bool:
-    """Whether the prior check asks for the scales (within rtol) that the last solve used."""
-    return used is not None and all(np.allclose(a, b, rtol=rtol) for new, old in zip(scales, used)
-                                    for a, b in zip(new, old))
+def _settled(scales, used, tol: float) -> bool:
+    """Whether the prior check asks for about the scales the last solve used: at 95 % of the
+    keyframes that either rescales, the scale moved by a factor within 1 + tol."""
+    if used is None:
+        return False
+    new, old = (np.concatenate([np.concatenate(pair) for pair in s]) for s in (scales, used))
+    moved = (new > 1.0) | (old > 1.0)
+    return not moved.any() or float(np.quantile(np.abs(np.log(new[moved] / old[moved])), 0.95)) <= np.log1p(tol)
 
 
 def start_positions(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig) -> tuple[list[np.ndarray], np.ndarray]:

@@ -6,7 +6,7 @@ import numpy as np
 from gipgraph.graph import keys
 from gipgraph.graph import solve as graph_solve
 from gipgraph.graph.config import load_solver_config
-from gipgraph.graph.covariance import root_covariances
+from gipgraph.graph.covariance import root_covariances, root_moments
 from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.priors import PriorNoise, oracle_priors
 
@@ -35,6 +35,13 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
         ref = np.stack([marginals.marginalCovariance(keys.root(p, i)) for i in range(k)])
         for got in (whole[p], reduced[p]):
             np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
+    # consecutive keyframes' cross-covariance, inside a group of the band's width and across two
+    _, following = root_moments(*lm.reduced_system(*lm.split(result)), result, len(priors), k)
+    for p in range(len(priors)):
+        for i in range(k - 1):
+            joint = gtsam.KeyVector([keys.root(p, i), keys.root(p, i + 1)])
+            ref = marginals.jointMarginalCovariance(joint).at(keys.root(p, i), keys.root(p, i + 1))
+            np.testing.assert_allclose(following[p][i], ref, rtol=1e-7, atol=1e-10 * np.abs(ref).max())
     # a factor across keyframes between sensor points breaks the structure: None, and the caller falls back
     graph = problem.graph.clone()
     graph.add(gtsam.BetweenFactorPoint3(keys.sensor(0, 0, 0), keys.sensor(0, 2, 0), np.zeros(3),

@@ -101,7 +101,7 @@ def test_schur_lm_reaches_gtsams_optimum(gipdb_session, body):
     for optimiser in ("schur", "gtsam"):
         c = dataclasses.replace(cfg, optimiser=optimiser)
         got[optimiser] = graph_solve._robust_solve(problem, c)
-    (a, ia, ca), (b, ib, cb) = got["schur"], got["gtsam"]
+    (a, ia, ca, _), (b, ib, cb, _) = got["schur"], got["gtsam"]
     assert ia == ib
     for key in list(problem.root_keys().ravel().tolist()) + [keys.floor(), keys.sensor(0, 3, 2)]:
         np.testing.assert_allclose(a.atPoint3(key), b.atPoint3(key), atol=1e-9)
