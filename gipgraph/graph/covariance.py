@@ -108,39 +108,63 @@ def root_moments(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, valu
         return None
 
 
+def _band_blocks(h: sp.csr_matrix, root_cols: np.ndarray, width: int,
+                 border: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
+    """H's root blocks in one pass over its entries: per group of `width` keyframes its diagonal
+    block and its coupling to the next group (lists, the last group's possibly smaller), and each
+    keyframe's root-border block (K, m, nb). root_cols (K, m): each keyframe's root columns."""
+    k_count, m = root_cols.shape
+    n_groups, wm, nb = -(-k_count // width), width * m, len(border)
+    keyframe, place, at = (np.full(h.shape[0], -1, dtype=np.int64) for _ in range(3))
+    keyframe[root_cols.ravel()] = np.repeat(np.arange(k_count), m)
+    place[root_cols.ravel()] = np.arange(k_count * m) % wm  # its place in its group's block
+    at[border] = np.arange(nb)
+    coo = h.tocoo()
+    r, c, v = coo.row, coo.col, coo.data
+    kr, kc = keyframe[r], keyframe[c]
+    roots = (kr >= 0) & (kc >= 0)
+    group = kr // width
+    flat = (place[r] * wm + place[c])
+
+    def gather(mask, count):
+        return np.bincount(group[mask] * wm * wm + flat[mask], v[mask], count * wm * wm).reshape(count, wm, wm)
+
+    diag = gather(roots & (kc // width == group), n_groups)
+    upper = gather(roots & (kc // width == group + 1), n_groups - 1)
+    to_border = (kr >= 0) & (at[c] >= 0)
+    bnd = np.bincount((kr[to_border] * m + place[r][to_border] % m) * nb + at[c][to_border], v[to_border],
+                      k_count * m * nb).reshape(k_count, m, nb)
+    last = (k_count - (n_groups - 1) * width) * m  # the last group's size
+    return ([diag[i] for i in range(n_groups - 1)] + [diag[-1][:last, :last]],
+            [upper[i] for i in range(n_groups - 2)] + ([upper[-1][:, :last]] if n_groups > 1 else []), bnd)
+
+
 def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border: np.ndarray,
            width: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
     k_count, people = roots.shape
     m = 3 * people
     root_cols = (roots[..., None] + np.arange(3)).reshape(k_count, m)  # keyframe-major, person, axis
     nb = len(border)
-    # 1. sensors eliminated per keyframe: diagonal root blocks D, root-border blocks B, border C
-    d = np.empty((k_count, m, m))
-    bnd = np.zeros((k_count, m, nb))
+    groups = [np.arange(lo, min(lo + width, k_count)) for lo in range(0, k_count, width)]
+    diag, upper, bnd = _band_blocks(h, root_cols, width, border)
     h_bb = h[border][:, border].toarray() if nb else np.zeros((0, 0))
     c = h_bb.copy()
-    for k in range(k_count):
-        r, s = root_cols[k], np.array(sensors[k], dtype=np.int64)
-        outer = np.concatenate([r, border])
-        rows = h[outer]
-        h_oo = rows[:, outer].toarray()
-        if len(s):
-            h_os = rows[:, s].toarray()
-            h_oo = h_oo - h_os @ np.linalg.solve(h[s][:, s].toarray(), h_os.T)
-        d[k], bnd[k] = h_oo[:m, :m], h_oo[:m, m:]
-        if nb:
-            c += h_oo[m:, m:] - h_bb
+    if any(len(s) for s in sensors):
+        # 1. sensors eliminated per keyframe: their Schur complements replace the diagonal root
+        # blocks D, the root-border blocks B and add to the border C
+        for k in range(k_count):
+            r, s = root_cols[k], np.array(sensors[k], dtype=np.int64)
+            outer = np.concatenate([r, border])
+            rows = h[outer]
+            h_oo = rows[:, outer].toarray()
+            if len(s):
+                h_os = rows[:, s].toarray()
+                h_oo = h_oo - h_os @ np.linalg.solve(h[s][:, s].toarray(), h_os.T)
+            a = (k % width) * m
+            diag[k // width][a:a + m, a:a + m], bnd[k] = h_oo[:m, :m], h_oo[:m, m:]
+            if nb:
+                c += h_oo[m:, m:] - h_bb
     # 2. groups of `width` keyframes: block tridiagonal, diagonal blocks of its inverse
-    groups = [np.arange(lo, min(lo + width, k_count)) for lo in range(0, k_count, width)]
-    cols_of = [root_cols[g].ravel() for g in groups]
-    diag, upper = [], []  # diagonal blocks, and the coupling of each group to the next
-    for i, g in enumerate(groups):
-        block = h[cols_of[i]][:, cols_of[i]].toarray()
-        for a, k in enumerate(g):  # the Schur-complemented diagonal keyframe blocks replace H's
-            block[a * m:(a + 1) * m, a * m:(a + 1) * m] = d[k]
-        diag.append(block)
-        if i + 1 < len(groups):
-            upper.append(h[cols_of[i]][:, cols_of[i + 1]].toarray())
     schur, inv = [diag[0]], [np.linalg.inv(diag[0])]
     for i in range(1, len(groups)):
         schur.append(diag[i] - upper[i - 1].T @ inv[i - 1] @ upper[i - 1])
