@@ -52,7 +52,8 @@ class PriorCheckConfig:
     # 4 oracle people x 30 s re-solved in most scenes without it (graph 1.3 -> 2.4 s) for chance
     # excursions of a few percent above 1.
     significance: float = 0.99
-    # ... and only where the scale it asks for reaches min_scale: with many ranges a prior that
+    # ... and only where the scale it asks for reaches min_scale (a window the last solve rescaled
+    # takes its estimate whatever the test says): with many ranges a prior that
     # is a little optimistic fails the test and re-solves for nothing (4 oracle people x 30 s,
     # seed 20001: graph 5.0 -> 2.5 s, rel_rmse 4.32 -> 4.33 cm; development scenes, 2 people,
     # seeds 30001-30005, rel_rmse at 1 / 1.5: network 5.33 / 5.31, overconfident oracle 8.04 /
@@ -63,9 +64,11 @@ class PriorCheckConfig:
     # prior: what a variance component estimate needs to reach its answer in one round.
     redundancy: bool = True
     # Another round only while the scales still move: it stops once 95 % of the rescaled
-    # keyframes' scales changed by less than this fraction (development scenes, 2 people x 30 s
-    # with an overconfident oracle, seeds 30001-30014: mean rel_rmse 11.77 cm re-solving 3 times,
-    # 11.81 at 0.25 with 2.1 re-solves on average, 12.46 with 1; the old check, 3 re-solves: 12.93)
+    # keyframes' scales changed by less than this fraction. Development scenes, 2 people x 30 s
+    # with an overconfident oracle, seeds 30001-30014, mean rel_rmse: 12.93 cm with the check
+    # before redundancy, settle and the rescaled windows' own estimates (3 re-solves a scene);
+    # 11.99 with all three (1.6 re-solves); without those estimates 11.81 (2.1), without
+    # redundancy 13.05 (2.2). The bench's 8 x 120 s oracle: 4.76 cm in 24 s before, 4.72 in 15 s.
     settle: float = 0.25
 
     def __post_init__(self) -> None:

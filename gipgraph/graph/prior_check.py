@@ -12,7 +12,10 @@ displacement priors) in the window, divided by their redundancy, the window's si
 
 (variance component estimation, one component per person, window and prior kind), and the
 problem is solved again with the scaled sigmas, up to `rounds` times (fewer once the scales
-settle: graph/solve.local_solve). A prior's redundancy is the part of its degrees of freedom that
+settle: graph/solve.local_solve). A window that the last solve rescaled takes its new estimate
+whether or not it passes the test: the test and min_scale decide whether a prior is worth a
+re-solve, not where a re-solve's estimate may land (a window at 1.6 whose estimate falls to
+1.4 goes to 1.4, not back to 1, and the rounds settle). A prior's redundancy is the part of its degrees of freedom that
 the solution does not take from it: a residual at the solution is smaller than the prior's error
 by what the solution followed the prior. For a displacement prior with sigma s (as the solve
 weighted it) it is 3 - tr Cov(r_k+1 - r_k) / s^2, from the roots' covariance under the stage
@@ -34,7 +37,7 @@ from gipgraph.graph.config import PriorCheckConfig
 
 
 def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windows: int,
-                  check: PriorCheckConfig) -> np.ndarray:
+                  check: PriorCheckConfig, rescaled: np.ndarray | None = None) -> np.ndarray:
     """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale) where that chi2 exceeds its
     `significance` quantile for the window's degrees of freedom (a prior as good as it says
     passes this test in all but 1 - significance of its windows) and the scale reaches
@@ -48,7 +51,10 @@ def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windo
     limit = np.where(testable, 2.0 * gammaincinv(np.maximum(den, 1.0) / 2.0, check.significance) / np.maximum(den, 1.0),
                      np.inf)
     scale = np.sqrt(ratio)
-    return np.where((ratio > limit) & (scale >= check.min_scale), np.clip(scale, 1.0, check.max_scale), 1.0)
+    test = (ratio > limit) & (scale >= check.min_scale)
+    if rescaled is not None:  # a window the last solve rescaled takes its estimate, test or not
+        test |= rescaled & testable
+    return np.where(test, np.clip(scale, 1.0, check.max_scale), 1.0)
 
 
 def displacement_redundancy(cov: np.ndarray, following: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -88,13 +94,16 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, check: Pr
         off = prior.sensor_offsets[f[mine[:, 1]], mine[:, 2]]  # (m, 3)
         sig = prior.offset_sigma[f[mine[:, 1]], mine[:, 2]]  # (m,)
         chi_off = np.sum((sens - roots[mine[:, 1]] - off) ** 2, axis=1) / sig**2
-        off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, check)
+        before = (None, None)  # the windows that the last solve rescaled, per prior kind
+        if used is not None:
+            before = tuple(np.bincount(window, weights=u - 1.0, minlength=n_w) > 0 for u in used[p])
+        off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, check, before[0])
         disp, dsig = motion_sigmas(prior, f)
         chi_disp = np.sum((np.diff(roots, axis=0) - disp) ** 2, axis=1) / dsig**2
         dof = np.full(len(disp), 3.0)
         if moments is not None:
             dof = displacement_redundancy(*moments[p], dsig * (1.0 if used is None else used[p][1][1:]))
-        disp_scale = _window_scale(chi_disp, dof, window[1:], n_w, check)
+        disp_scale = _window_scale(chi_disp, dof, window[1:], n_w, check, before[1])
         out.append((off_scale[window], disp_scale[window]))
     return out
 

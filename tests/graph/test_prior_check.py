@@ -63,6 +63,9 @@ def test_small_excesses_keep_their_weight_and_settled_scales_stop_the_rounds():
     strict = _window_scale(chi2, dof, window, 3, PriorCheckConfig(min_scale=1.0))
     np.testing.assert_allclose(strict, [1.0, 1.2, 2.0])
     np.testing.assert_allclose(_window_scale(chi2, dof, window, 3, PriorCheckConfig(min_scale=1.5)), [1.0, 1.0, 2.0])
+    # a window the last solve rescaled takes its estimate, below min_scale or passing the test
+    again = _window_scale(chi2, dof, window, 3, PriorCheckConfig(min_scale=1.5), np.array([False, True, True]))
+    np.testing.assert_allclose(again, [1.0, 1.2, 2.0])
     # under one degree of freedom of redundancy in a window, the ranges cannot tell: weight kept
     np.testing.assert_allclose(_window_scale(chi2, np.full(300, 0.005), window, 3, PriorCheckConfig()), [1.0, 1.0, 1.0])
     scales = [(np.ones(40), np.concatenate([np.full(20, 3.0), np.ones(20)]))]
