@@ -35,13 +35,16 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
         ref = np.stack([marginals.marginalCovariance(keys.root(p, i)) for i in range(k)])
         for got in (whole[p], reduced[p]):
             np.testing.assert_allclose(got, ref, rtol=1e-8, atol=1e-12 * np.abs(ref).max())
-    # consecutive keyframes' cross-covariance, inside a group of the band's width and across two
-    _, following = root_moments(*lm.reduced_system(*lm.split(result)), result, len(priors), k)
+    # consecutive keyframes' cross-covariance, inside a group of the band's width and across two,
+    # with the sensor points eliminated first and from the whole graph
+    reduced_next = root_moments(*lm.reduced_system(*lm.split(result)), result, len(priors), k)[1]
+    whole_next = root_moments(problem.graph.linearize(result), None, result, len(priors), k)[1]
     for p in range(len(priors)):
         for i in range(k - 1):
             joint = gtsam.KeyVector([keys.root(p, i), keys.root(p, i + 1)])
             ref = marginals.jointMarginalCovariance(joint).at(keys.root(p, i), keys.root(p, i + 1))
-            np.testing.assert_allclose(following[p][i], ref, rtol=1e-7, atol=1e-10 * np.abs(ref).max())
+            for got in (reduced_next[p][i], whole_next[p][i]):
+                np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-10 * np.abs(ref).max())
     # a factor across keyframes between sensor points breaks the structure: None, and the caller falls back
     graph = problem.graph.clone()
     graph.add(gtsam.BetweenFactorPoint3(keys.sensor(0, 0, 0), keys.sensor(0, 2, 0), np.zeros(3),
