@@ -133,6 +133,17 @@ class _Step:
         return -(self.x_g + np.einsum("cij,cj->ci", self.x_r, dr))
 
 
+def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a^-1 b for each of a batch of symmetric positive definite a (C, n, n) and b (C, n, r): LAPACK's
+    Cholesky solve block by block (dposv: 1.5x numpy's batched LU on an 8-person keyframe's 144 x
+    144 blocks here), LU for a block that is not positive definite."""
+    out = np.empty_like(b)
+    for i in range(len(a)):
+        _, x, info = scipy.linalg.lapack.dposv(a[i], b[i], lower=1)
+        out[i] = x if info == 0 else np.linalg.solve(a[i], b[i])
+    return out
+
+
 def _jacobian(lin: gtsam.GaussianFactorGraph, index: np.ndarray, n: int) -> tuple[sp.csr_matrix, np.ndarray]:
     """The whitened Jacobian A (m, 3 n) and right-hand side b (m,) of a linear graph on 3-D
     variables, among n variables: index[i] is the place of the i-th of the graph's sorted keys
@@ -289,7 +300,7 @@ class SchurLM:
         """The chunk's sensor slots eliminated at damping lam: (their solution, reduced
         information (C, 3P, 3P) and gradient (C, 3P) on the roots)."""
         a = ch.hss + lam * np.eye(ch.hss.shape[1])
-        x = np.linalg.solve(a, np.concatenate([ch.hsr, ch.gs[..., None]], axis=2))
+        x = _spd_solve(a, np.concatenate([ch.hsr, ch.gs[..., None]], axis=2))
         step = _Step(x[..., :-1], x[..., -1])
         hsr_t = ch.hsr.transpose(0, 2, 1)
         return step, ch.hrr - hsr_t @ step.x_r, ch.gr - np.einsum("cij,cj->ci", hsr_t, step.x_g)

@@ -121,3 +121,14 @@ def test_chunks_split_keyframes_without_changing_the_step(gipdb_session, body, m
     chunked = graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0]
     for key in problem.root_keys().ravel().tolist():
         np.testing.assert_allclose(chunked.atPoint3(key), whole.atPoint3(key), atol=1e-10)
+
+
+def test_the_blocks_cholesky_solve_equals_lu_and_takes_lu_where_a_block_is_not_positive_definite():
+    from gipgraph.graph.schur import _spd_solve
+
+    rng = np.random.default_rng(0)
+    m = rng.normal(size=(4, 6, 6))
+    a = m @ m.transpose(0, 2, 1) + 0.1 * np.eye(6)
+    a[2] = np.diag([1.0, -2.0, 3.0, 1.0, 1.0, 1.0])  # symmetric, not positive definite
+    b = rng.normal(size=(4, 6, 3))
+    np.testing.assert_allclose(_spd_solve(a, b), np.linalg.solve(a, b), rtol=1e-10, atol=1e-12)
