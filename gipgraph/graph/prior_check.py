@@ -15,9 +15,11 @@ problem is solved again with the scaled sigmas, up to `rounds` times (fewer once
 settle: graph/solve.local_solve). A window that the last solve rescaled takes its new estimate
 whether or not it passes the test: the test and min_scale decide whether a prior is worth a
 re-solve, not where a re-solve's estimate may land (a window at 1.6 whose estimate falls to
-1.4 goes to 1.4, not back to 1, and the rounds settle). A prior's redundancy is the part of its degrees of freedom that
-the solution does not take from it: a residual at the solution is smaller than the prior's error
-by what the solution followed the prior. For a displacement prior with sigma s (as the solve
+1.4 goes to 1.4, not back to 1, and the rounds settle).
+
+A prior's redundancy is the part of its degrees of freedom that the solution does not take
+from it: a residual at the solution is smaller than the prior's error by what the solution
+followed the prior. For a displacement prior with sigma s (as the solve
 weighted it) it is 3 - tr Cov(r_k+1 - r_k) / s^2, from the roots' covariance under the stage
 that gave the residuals (graph/covariance.root_moments); without it (`redundancy` off, or a
 singular system) and for the offset priors, whose sensor points many ranges hold, it is taken as
@@ -41,7 +43,7 @@ def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windo
     """Per window: clip(sqrt(sum chi2 / sum dof), 1, max_scale) where that chi2 exceeds its
     `significance` quantile for the window's degrees of freedom (a prior as good as it says
     passes this test in all but 1 - significance of its windows) and the scale reaches
-    min_scale, else 1."""
+    min_scale, or where `rescaled` (n_windows,) says the last solve rescaled it; else 1."""
     from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k / 2, q); scipy.stats takes 3 s to import
 
     num = np.bincount(window, weights=chi2, minlength=n_windows)

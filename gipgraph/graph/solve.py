@@ -141,7 +141,8 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
                 cfg: SolverConfig) -> LocalSolve:
     """LM from `start`, then up to `cfg.prior_check.rounds` re-solves with each person's prior
     sigmas scaled per window by how far the ranges pulled the solution from them
-    (graph/prior_check.py), each from the last solution. The re-solves keep the first build's
+    (graph/prior_check.py), each from the last solution, until the scales settle
+    (`prior_check.settle`). The re-solves keep the first build's
     range rows (moving and reducing every row again was a third of an 8 people x 120 s solve
     that re-solved three times: 6.6 s a build against 0.5 s)."""
     t = time.perf_counter()
