@@ -157,17 +157,17 @@ class LivePriors:
         # prior, then cut per person: the body model and rotation conversions once per hop, not
         # once per person (8 people x 30 s: to_prior and the IMU bones 2.7 -> 1.4 s).
         stepped = [k for k, f in enumerate(feats) if f is not None]
-        oris, raws = [], []
+        oris, raws, times = [], [], []
         for k in stepped:
             p, ori, raw = self.people[k], feats[k][1], out.map(lambda v, k=k: v[k])
             if p.last is not None:
                 ori = np.concatenate([p.last[0][None], ori])
                 raw = NetOutput.combine(lambda last, v: np.concatenate([last[None], v]), p.last[1], raw)
+            hi = p.emitted + hop
             oris.append(ori)
             raws.append(raw)
+            times.append(np.asarray(p.t[hi - len(ori):hi]))
         bounds = np.cumsum([0] + [len(o) for o in oris])
-        times = [np.asarray(self.people[k].t[self.people[k].emitted + hop - len(o):self.people[k].emitted + hop])
-                 for k, o in zip(stepped, oris)]
         together = None
         if stepped:
             ori_all = np.concatenate(oris)
