@@ -44,12 +44,10 @@ def _covariances(problem: Problem, final: SchurLM, result: gtsam.Values) -> list
     """(K, 3, 3) marginal covariance of each person's keyframe roots at `result`, from the final
     stage `final` with its sensor points eliminated (graph/schur.py, graph/covariance.py; where
     that does not have its structure, gtsam.Marginals on the whole graph), or None when singular."""
-    from gipgraph.graph.covariance import root_covariances
-
     people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
-    fast = root_covariances(*final.reduced_system(*final.split(result)), result, people, kcount)
+    fast = _reduced_moments(problem, final, result)
     if fast is not None:
-        return fast
+        return fast[0]
     try:
         marginals = gtsam.Marginals(problem.graph, result)
     except RuntimeError:
@@ -112,16 +110,25 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, in
     return final, first + second, result, stage
 
 
+def _reduced_moments(problem: Problem, lm: SchurLM, values: gtsam.Values):
+    """graph/covariance.root_moments of the keyframe roots under lm's stage at `values`, its
+    sensor points eliminated first (`SchurLM.reduced_system`): (covariances, consecutive
+    cross-covariances) per person, or None."""
+    from gipgraph.graph.covariance import root_moments
+
+    people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
+    return root_moments(*lm.reduced_system(*lm.split(values)), values, people, kcount)
+
+
 def _moments(problem: Problem, stage: Stage, values: gtsam.Values, cfg: SolverConfig):
     """Per person (Cov(r_k) (K, 3, 3), Cov(r_k, r_k+1) (K-1, 3, 3)) of the keyframe roots under
     `stage` linearised at `values` (graph/covariance.root_moments), or None where singular."""
     from gipgraph.graph.covariance import root_moments
 
-    people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
     if cfg.optimiser == "schur":
-        lm = _schur(problem, stage)
-        moments = root_moments(*lm.reduced_system(*lm.split(values)), values, people, kcount)
+        moments = _reduced_moments(problem, _schur(problem, stage), values)
     else:
+        people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
         moments = root_moments(problem.factor_graph(stage)[0].linearize(values), None, values, people, kcount)
     return None if moments is None else list(zip(*moments))
 
