@@ -64,12 +64,22 @@ def interp_rows(points: np.ndarray, frame: np.ndarray, columns: np.ndarray) -> n
     return points[i0, columns] * (1 - w) + points[i1, columns] * w
 
 
+def point_segment_distance2(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distance from points p to segments [a, b]; all (..., 3), broadcast. Written out
+    per axis: where many points share a segment (p (n, m, 3), a and b (n, 1, 3)) the segment's
+    terms stay (n, 1) and no (n, m, 3) temporaries are made (half of einsum's time)."""
+    ab = [b[..., i] - a[..., i] for i in range(3)]
+    w = [p[..., i] - a[..., i] for i in range(3)]
+    ab2 = np.maximum(ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2], 1e-12)
+    wab = w[0] * ab[0] + w[1] * ab[1] + w[2] * ab[2]
+    u = np.clip(wab / ab2, 0.0, 1.0)
+    gap = [w[i] - u * ab[i] for i in range(3)]
+    return gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]
+
+
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from points p to segments [a, b]; all (..., 3), broadcast."""
-    ab = b - a
-    u = np.einsum("...i,...i->...", p - a, ab) / np.maximum(np.einsum("...i,...i->...", ab, ab), 1e-12)
-    gap = p - (a + np.clip(u, 0.0, 1.0)[..., None] * ab)
-    return np.sqrt(np.einsum("...i,...i->...", gap, gap))
+    return np.sqrt(point_segment_distance2(p, a, b))
 
 
 def segment_segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ from itertools import combinations
 
 import numpy as np
 
-from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance, segment_segment_distance
+from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance2, segment_segment_distance
 from gipgraph.synth.noise import RangeNoise, UwbNoise
 
 # Rows tested against the bodies at a time: small enough that the capsule test's temporaries
@@ -40,21 +40,30 @@ def sensor_pairs(n_people: int, n_sensors: int = 6) -> np.ndarray:
     return np.array(within + between, dtype=np.int32).reshape(-1, 2)
 
 
+# The capsules' quick test runs in float32; its bound is widened by this much, so that it never
+# drops a capsule that the exact float64 test would find: the squared reach grows by >= 3e-4 m^2
+# (the smallest capsule's reach is ~0.15 m), float32 rounding of a squared distance in a room
+# 10 m from the origin is ~1e-6 m^2 (and ~4e-5 m^2 a kilometre out).
+_QUICK_MARGIN_M = 1e-3
+
+
 @dataclass(frozen=True)
 class Bodies:
     """Everybody's capsules, per frame: end points (F, P, C, 2, 3), radii (C,), and for the
-    quick test, each capsule's midpoint (F, P, C, 3) and reach (F, P, C): half its length
-    plus its radius, so that no point of it lies farther than that from its midpoint."""
+    quick test, in float32, each capsule's midpoint (F, P, C, 3) and squared reach (F, P, C):
+    half its length plus its radius (and _QUICK_MARGIN_M), so that no point of it lies farther
+    than that from its midpoint."""
 
     capsules: np.ndarray
     radii: np.ndarray
     mid: np.ndarray
-    reach: np.ndarray
+    reach2: np.ndarray
 
     @classmethod
     def of(cls, capsules: np.ndarray, radii: np.ndarray) -> "Bodies":
         axis = capsules[..., 1, :] - capsules[..., 0, :]
-        return cls(capsules, radii, capsules.mean(axis=-2), 0.5 * np.sqrt(np.einsum("...i,...i->...", axis, axis)) + radii)
+        reach = 0.5 * np.sqrt(np.einsum("...i,...i->...", axis, axis)) + radii + _QUICK_MARGIN_M
+        return cls(capsules, radii, capsules.mean(axis=-2).astype(np.float32), (reach**2).astype(np.float32))
 
 
 def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray | Bodies, radii: np.ndarray | None = None,
@@ -63,35 +72,39 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray | Bodies, radii
 
     capsules: (K, P, C, 2, 3) capsule end points of P people at the events' times with radii
     (C,), or the Bodies of F frames and `frame` (K,), row k at frame[k] (no per-row copy of
-    every body). People far from the path are skipped, then capsules whose midpoint is beyond
-    their reach of it, before the exact segment-capsule test.
+    every body). A person counts where the pelvis end of their first capsule lies within
+    _NEAR_M of the path. Each path is tested first against its nearest such person (most often
+    a radio's own wearer), then against the others while it is not yet blocked; of a person,
+    only the capsules whose midpoint is within their reach of the path get the exact
+    segment-capsule test.
     """
     bodies = capsules if isinstance(capsules, Bodies) else Bodies.of(capsules, radii)
-    capsules, radii, mid, reach = bodies.capsules, bodies.radii, bodies.mid, bodies.reach
+    capsules, radii = bodies.capsules, bodies.radii
     direction = pb - pa
     length = np.linalg.norm(direction, axis=1, keepdims=True)
     trim = np.minimum(TRIM_M, 0.45 * length) / np.maximum(length, 1e-9)
     s0, s1 = pa + trim * direction, pb - trim * direction
     frame = np.arange(len(pa)) if frame is None else frame
     out = np.zeros(len(pa), dtype=bool)
-    middle = 0.5 * (s0 + s1)
-    bound = (0.5 * np.sqrt(np.einsum("ki,ki->k", s1 - s0, s1 - s0)) + _NEAR_M) ** 2  # a segment's reach, squared
-    for q in range(capsules.shape[1]):
-        centre = capsules[frame, q, 0, 0]  # pelvis end of the first capsule
-        # rows not yet blocked whose path passes near the person: first the rows whose path's
-        # bounding sphere holds the centre (cheap), then the exact distance on those
-        gap = centre - middle
-        maybe = np.flatnonzero(~out & (np.einsum("ki,ki->k", gap, gap) < bound))
-        near = maybe[point_segment_distance(centre[maybe], s0[maybe], s1[maybe]) < _NEAR_M]
-        if not len(near):
-            continue
-        fq = frame[near]
-        row, cap = np.nonzero(point_segment_distance(mid[fq, q], s0[near, None], s1[near, None]) < reach[fq, q])
-        if not len(row):
-            continue
-        caps = capsules[fq[row], q, cap]  # (m, 2, 3)
-        d = segment_segment_distance(s0[near[row]], s1[near[row]], caps[:, 0], caps[:, 1])
-        out[near[row[d < radii[cap]]]] = True
+
+    quick0, quick1 = s0.astype(np.float32)[:, None], s1.astype(np.float32)[:, None]
+
+    def test(row: np.ndarray, person: np.ndarray) -> None:
+        f = frame[row]
+        close = point_segment_distance2(bodies.mid[f, person], quick0[row], quick1[row]) < bodies.reach2[f, person]
+        i, cap = np.nonzero(close)
+        caps = capsules[f[i], person[i], cap]  # (m, 2, 3)
+        d = segment_segment_distance(s0[row[i]], s1[row[i]], caps[:, 0], caps[:, 1])
+        out[row[i[d < radii[cap]]]] = True
+
+    gap2 = point_segment_distance2(capsules[frame, :, 0, 0], s0[:, None], s1[:, None])  # (K, P)
+    near = gap2 < _NEAR_M**2
+    rows = np.arange(len(pa))
+    nearest = np.argmin(np.where(near, gap2, np.inf), axis=1)
+    first = near[rows, nearest]
+    test(rows[first], nearest[first])
+    near[rows, nearest] = False
+    test(*np.nonzero(near & ~out[:, None]))
     return out
 
 

@@ -82,9 +82,11 @@ def test_a_body_in_between_blocks_the_path():
     assert through[0] and not beside[0]
 
 
-def test_the_capsules_quick_test_keeps_the_exact_answer(rng):
-    """`blocked` skips capsules whose midpoint is beyond their reach of the path: on random
-    paths through random bodies it answers as the exact test of every capsule near the path."""
+@pytest.mark.parametrize("origin", [0.0, 500.0])
+def test_the_capsules_quick_test_keeps_the_exact_answer(rng, origin):
+    """`blocked` skips capsules whose midpoint is beyond their reach of the path (in float32):
+    on random paths through random bodies, near the origin or 500 m out, it answers as the
+    exact test of every capsule near the path."""
     from gipgraph.geometry import point_segment_distance, segment_segment_distance
     from gipgraph.synth.uwb import TRIM_M, _NEAR_M
 
@@ -94,6 +96,7 @@ def test_the_capsules_quick_test_keeps_the_exact_answer(rng):
     caps[:, :, 0, 0] = pelvis[:, :, 0, 0]  # the first capsule starts at the pelvis, as the body's do
     radii = rng.uniform(0.05, 0.3, c)
     pa, pb = rng.uniform(-3.0, 3.0, (n, 3)), rng.uniform(-3.0, 3.0, (n, 3))
+    caps, pa, pb = caps + origin, pa + origin, pb + origin
     length = np.linalg.norm(pb - pa, axis=1, keepdims=True)
     trim = np.minimum(TRIM_M, 0.45 * length) / length
     s0, s1 = pa + trim * (pb - pa), pb - trim * (pb - pa)
