@@ -129,11 +129,16 @@ def estimate_offsets(session, sensors: list[np.ndarray], cfg: ClockConfig) -> di
     """Each person's ClockFit (by id) from where their IMUs put their sensors (per person (N, 6, 3)
     on their frames, `pose_fit.imu_bone_sensors`) and their same-person ranges; people whose lag
     is not clear, or under cfg.min_offset_s all along, get ClockFit() (nothing applied)."""
-    out = {}
-    for person, where, own in zip(session.people, sensors, session.own_ranges()):
+    from gipgraph.runtime import thread_map
+
+    def fit_of(args) -> ClockFit:
+        person, where, own = args
         fit = estimate_offset(person.t, where, own, cfg)
-        out[person.id] = fit if fit.largest(person.t) >= cfg.min_offset_s else ClockFit()
-    return out
+        return fit if fit.largest(person.t) >= cfg.min_offset_s else ClockFit()
+
+    # people side by side (`runtime.thread_map`)
+    fits = thread_map(fit_of, zip(session.people, sensors, session.own_ranges()))
+    return {person.id: fit for person, fit in zip(session.people, fits)}
 
 
 def synchronised(session, fits: dict[str, ClockFit]):

@@ -8,16 +8,40 @@ import os
 _progress = {"enabled": True}
 
 
+def workers() -> int:
+    """Threads a job may use: $GIPGRAPH_THREADS, else the machine's cores, at most 4 (set
+    GIPGRAPH_THREADS=1 to run jobs side by side)."""
+    env = os.environ.get("GIPGRAPH_THREADS", "")
+    return int(env) if env.isdigit() and int(env) > 0 else max(1, min(4, os.cpu_count() or 1))
+
+
 def configure_torch(threads: int | None = None) -> None:
-    """Set torch's intra-op threads (default: $GIPGRAPH_THREADS, else the machine's cores, at
-    most 4; set GIPGRAPH_THREADS=1 to run jobs side by side).
+    """Set torch's intra-op threads (default: `workers()`).
 
     Small per-frame tensor work gains nothing from more threads and loses to their overhead.
     """
     import torch
 
-    env = os.environ.get("GIPGRAPH_THREADS", "")
-    torch.set_num_threads(threads or (int(env) if env.isdigit() and int(env) > 0 else max(1, min(4, os.cpu_count() or 1))))
+    torch.set_num_threads(threads or workers())
+
+
+_pools: dict[int, object] = {}
+
+
+def thread_map(fn, items) -> list:
+    """[fn(x) for x in items], run on `workers()` threads, in order. For independent chunks of
+    numpy and LAPACK work, which let go of Python's lock inside their loops; on one worker, a
+    plain loop."""
+    items = list(items)
+    n = min(workers(), len(items))
+    if n <= 1:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = _pools.get(n)
+    if pool is None:
+        pool = _pools[n] = ThreadPoolExecutor(n, thread_name_prefix="gipgraph")
+    return list(pool.map(fn, items))
 
 
 def one_blas_thread():

@@ -34,6 +34,7 @@ from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.ranges import ANCHOR, Ranges, bin_runs, frame_positions
 from gipgraph.graph.schur import KERNEL_CODES, SensorTerms
 from gipgraph.inertial import second_difference_weights
+from gipgraph.runtime import thread_map
 
 
 @dataclass
@@ -269,7 +270,8 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
     # each time) took 4-35 ms a keyframe against 4 ms row by row.
     batch = to is None and len(ranges) >= sum(len(pr.t) for pr in priors)
     flat = [pr.sensors.reshape(-1, 3) for pr in priors] if batch else None
-    for lo in range(0, len(ranges), _ROW_CHUNK):
+
+    def move(lo: int) -> None:
         rows = slice(lo, lo + _ROW_CHUNK)
         part = ranges.part(rows)
         if to is not None:
@@ -283,6 +285,8 @@ def _moved_ranges(ranges: Ranges, priors, kf: Keyframes, sensors0: np.ndarray, a
                 at = np.rint((at + phase) / step) * step - phase
             k[rows] = np.clip(np.rint(at), 0, len(kf.t) - 1)
         d[rows] = _moved_chunk(part, k[rows], priors, kf, sensors0, anchors, flat)
+
+    thread_map(move, range(0, len(ranges), _ROW_CHUNK))  # chunks side by side, each its own rows
     return k, d
 
 

@@ -22,7 +22,6 @@ it lowers the cost.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import gtsam
@@ -32,6 +31,7 @@ import scipy.sparse as sp
 
 from gipgraph.constants import N_SENSORS
 from gipgraph.graph import keys
+from gipgraph.runtime import thread_map
 
 KERNEL_CODES = {"none": 0, "huber": 1, "cauchy": 2, "geman_mcclure": 3, "tukey": 4}
 
@@ -41,6 +41,7 @@ _ABSOLUTE_TOL = 1e-5  # gtsam's absoluteErrorTol
 # arrays come from memory the C heap has used before (runtime.configure_memory): the first touch
 # of fresh memory costs ~5 ms per MB on these VMs. It also bounds the memory of large groups.
 _CHUNK_FLOATS = 1_000_000
+_RANGE_ROWS = 1 << 16  # ranges measured at a time (a few MB of temporaries)
 
 
 def robust_loss(e: np.ndarray, kernel: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -96,12 +97,21 @@ class SensorTerms:
 
     def ranges(self, sensors: np.ndarray):
         """At sensor points (M, 3), per range: (cost rho, weight w, (whitened Jacobian de/ds_a
-        (R, 3), whitened residual e))."""
-        diff = sensors[self.a] - np.where((self.b >= 0)[:, None], sensors[np.maximum(self.b, 0)], self.anchor)
-        dist = np.sqrt(np.einsum("ri,ri->r", diff, diff))
-        e = (dist - self.d) / self.sigma
-        rho, w = robust_loss(e, self.kernel, self.k)
-        jac = diff / (np.maximum(dist, 1e-12) * self.sigma)[:, None]
+        (R, 3), whitened residual e)); _RANGE_ROWS rows at a time, side by side on
+        `runtime.workers()` threads."""
+        n = len(self.a)
+        rho, w, e, jac = np.empty(n), np.empty(n), np.empty(n), np.empty((n, 3))
+
+        def part(lo: int) -> None:
+            r = slice(lo, lo + _RANGE_ROWS)
+            a, b = self.a[r], self.b[r]
+            diff = sensors[a] - np.where((b >= 0)[:, None], sensors[np.maximum(b, 0)], self.anchor[r])
+            dist = np.sqrt(np.einsum("ri,ri->r", diff, diff))
+            e[r] = (dist - self.d[r]) / self.sigma[r]
+            rho[r], w[r] = robust_loss(e[r], self.kernel[r], self.k[r])
+            jac[r] = diff / (np.maximum(dist, 1e-12) * self.sigma[r])[:, None]
+
+        thread_map(part, range(0, n, _RANGE_ROWS))
         return rho, w, (jac, e)
 
 
@@ -229,9 +239,8 @@ class SchurLM:
     def reduced_system(self, values: gtsam.Values, sensors: np.ndarray) -> tuple[gtsam.GaussianFactorGraph, np.ndarray]:
         """The undamped linear system at (values, sensors) with the sensor points eliminated:
         (the rest linearised, information (K, 3P, 3P) of the sensor terms on each keyframe's roots)."""
-        roots = self.roots(values)
-        blocks = [self._damped(self._linearise(c, roots, sensors), 0.0)[1] for c in range(len(self.bounds))]
-        return self.rest.linearize(values), np.concatenate(blocks)
+        blocks = self._eliminate(self.roots(values), sensors, 0.0)
+        return self.rest.linearize(values), np.concatenate([h for _, _, h, _ in blocks])
 
     def roots(self, values: gtsam.Values) -> np.ndarray:
         """(P, K, 3) the roots in `values`."""
@@ -296,34 +305,43 @@ class SchurLM:
         hrr[:, d, d] = inv3 @ self.owner
         return _Chunk(k0, k1, hss, hsr, hrr, gs.reshape(size, n3), gr, pts, slot)
 
+    def _eliminate(self, roots: np.ndarray, sensors: np.ndarray, lam: float) -> list[tuple]:
+        """Every chunk linearised at (roots, sensors) and its sensor slots eliminated at damping
+        lam (`_damped`), chunks side by side on `runtime.workers()` threads. Per chunk: ((k0,
+        k1, point, slot) as in _Chunk, its step, reduced information and gradient on its
+        roots); its dense blocks are dropped once eliminated (an 8-person group's are 100 MB)."""
+        self._ranges(sensors)  # once, before the threads read it
+
+        def eliminated(c: int):
+            ch = self._linearise(c, roots, sensors)
+            return (ch.k0, ch.k1, ch.point, ch.slot), *self._damped(ch, lam)
+
+        return thread_map(eliminated, range(len(self.bounds)))
+
     def _damped(self, ch: _Chunk, lam: float) -> tuple[_Step, np.ndarray, np.ndarray]:
         """The chunk's sensor slots eliminated at damping lam: (their solution, reduced
-        information (C, 3P, 3P) and gradient (C, 3P) on the roots)."""
-        a = ch.hss + lam * np.eye(ch.hss.shape[1])
-        x = _spd_solve(a, np.concatenate([ch.hsr, ch.gs[..., None]], axis=2))
+        information (C, 3P, 3P) and gradient (C, 3P) on the roots). It uses the chunk up: lam
+        is added to its hss in place."""
+        diag = np.arange(ch.hss.shape[1])
+        ch.hss[:, diag, diag] += lam
+        x = _spd_solve(ch.hss, np.concatenate([ch.hsr, ch.gs[..., None]], axis=2))
         step = _Step(x[..., :-1], x[..., -1])
         hsr_t = ch.hsr.transpose(0, 2, 1)
         return step, ch.hrr - hsr_t @ step.x_r, ch.gr - np.einsum("cij,cj->ci", hsr_t, step.x_g)
 
-    def _step(self, lin: gtsam.GaussianFactorGraph, chunks: Iterable[_Chunk], values: gtsam.Values,
+    def _step(self, lin: gtsam.GaussianFactorGraph, values: gtsam.Values, sensors: np.ndarray,
               lam: float) -> tuple[gtsam.VectorValues, np.ndarray]:
-        """The damped LM step: (delta of the rest's variables, delta of the sensor points (M, 3)).
-        The rest's linearisation lin (J^T J) and each keyframe's reduced information on its
-        roots make one sparse system on the rest's variables, damped by lam on each. Each
-        chunk's dense blocks are dropped once eliminated (chunks may be a generator: an
-        8-person group's blocks are 100 MB a pass)."""
+        """The damped LM step at (values, sensors): (delta of the rest's variables, delta of
+        the sensor points (M, 3)). The rest's linearisation lin (J^T J) and each keyframe's
+        reduced information on its roots (`_eliminate`) make one sparse system on the rest's
+        variables, damped by lam on each."""
         names = np.array(values.keys(), dtype=np.uint64)  # sorted, as gtsam keeps them
         jac, b = _jacobian(lin, np.searchsorted(names, np.array(sorted(lin.keys()), dtype=np.uint64)), len(names))
         n = 3 * len(names)
         roots = np.searchsorted(names, self.root_keys).T  # (K, P) keyframe-major
         cols = (3 * roots[..., None] + np.arange(3)).reshape(self.keyframes, -1)  # (K, 3P)
-        steps, hs, gs = [], [], []
-        for ch in chunks:
-            step, h, g = self._damped(ch, lam)
-            steps.append((ch.k0, ch.k1, ch.point, ch.slot, step))
-            hs.append(h)
-            gs.append(g)
-        h, g = np.concatenate(hs), np.concatenate(gs)
+        eliminated = self._eliminate(self.roots(values), sensors, lam)
+        h, g = (np.concatenate([part[i] for part in eliminated]) for i in (2, 3))
         rows, columns = (np.broadcast_to(c, h.shape).ravel() for c in (cols[:, :, None], cols[:, None, :]))
         info = (jac.T @ jac).tocsr() + sp.csr_matrix((h.ravel(), (rows, columns)), shape=(n, n))
         info = info + lam * sp.identity(n, format="csr")
@@ -334,7 +352,7 @@ class SchurLM:
             delta.insert(key, dx)
         droots = x[roots]  # (K, P, 3)
         dsens = np.zeros((len(self.terms.points), 3))
-        for k0, k1, point, slot, step in steps:
+        for (k0, k1, point, slot), step, _, _ in eliminated:
             dr = droots[k0:k1].reshape(k1 - k0, -1)  # (C, 3P)
             dsens[point] = step.sensors(dr).reshape(-1, 3)[slot]
         return delta, dsens
@@ -346,11 +364,9 @@ class SchurLM:
         iterations = 0
         while iterations < max_iterations:
             iterations += 1
-            roots = self.roots(values)
             lin = self.rest.linearize(values)
             while True:  # a rejected step linearises the chunks again (LM rejects few)
-                chunks = (self._linearise(c, roots, sensors) for c in range(len(self.bounds)))
-                delta, dsens = self._step(lin, chunks, values, lam)
+                delta, dsens = self._step(lin, values, sensors, lam)
                 new_values, new_sensors = values.retract(delta), sensors + dsens
                 new_error = self.error(new_values, new_sensors)
                 if new_error < error:

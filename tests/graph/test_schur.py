@@ -59,8 +59,7 @@ def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored
         values, sensors = lm.split(problem.initial)
         assert lm.error(values, sensors) == pytest.approx(graph.error(problem.initial), rel=1e-12)
         full = graph.linearize(problem.initial).optimize()
-        chunks = [lm._linearise(c, lm.roots(values), sensors) for c in range(len(lm.bounds))]
-        delta, dsens = lm._step(lm.rest.linearize(values), chunks, values, 0.0)
+        delta, dsens = lm._step(lm.rest.linearize(values), values, sensors, 0.0)
         # the gtsam graph pins each anchor variable with a 0.1 mm prior, the sensor terms take it as fixed
         tol = 1e-5 if anchored else 1e-9
         for key in problem.root_keys().ravel().tolist() + [keys.floor()] * stage.floor:
@@ -132,3 +131,22 @@ def test_the_blocks_cholesky_solve_equals_lu_and_takes_lu_where_a_block_is_not_p
     a[2] = np.diag([1.0, -2.0, 3.0, 1.0, 1.0, 1.0])  # symmetric, not positive definite
     b = rng.normal(size=(4, 6, 3))
     np.testing.assert_allclose(_spd_solve(a, b), np.linalg.solve(a, b), rtol=1e-10, atol=1e-12)
+
+
+def test_threads_change_nothing(gipdb_session, body, monkeypatch):
+    """The chunks and range rows worked side by side (`runtime.thread_map`) give the LM that one
+    thread gives, to the last bit, and thread_map keeps the items' order."""
+    import gipgraph.graph.schur as schur
+    from gipgraph.runtime import thread_map
+
+    problem, cfg = _problem(gipdb_session[0], body)
+    monkeypatch.setattr(schur, "_CHUNK_FLOATS", 9 * 12 * 12 * 7)  # several chunks (2 people: N = 12)
+    monkeypatch.setattr(schur, "_RANGE_ROWS", 500)
+    solved = {}
+    for threads in ("1", "2"):
+        monkeypatch.setenv("GIPGRAPH_THREADS", threads)
+        assert thread_map(lambda x: x * x, range(7)) == [x * x for x in range(7)]
+        result, iterations = graph_solve.optimise(problem, problem.final, problem.initial, cfg)
+        solved[threads] = np.stack([result.atPoint3(k) for k in problem.root_keys().ravel().tolist()]), iterations
+    np.testing.assert_array_equal(solved["1"][0], solved["2"][0])
+    assert solved["1"][1] == solved["2"][1]
