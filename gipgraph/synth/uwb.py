@@ -8,6 +8,7 @@ from itertools import combinations
 import numpy as np
 
 from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance2, segment_segment_distance
+from gipgraph.runtime import thread_map
 from gipgraph.synth.noise import RangeNoise, UwbNoise
 
 # Rows tested against the bodies at a time: small enough that the capsule test's temporaries
@@ -222,12 +223,15 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
     bodies = Bodies.of(joints[:, :, ends], radii)  # capsules (T, P, C, 2, 3)
     d_true, nlos = np.empty(len(t)), np.zeros(len(t), dtype=bool)
-    for s in range(0, len(t), _BLOCKED_ROWS):  # both ends interpolated a chunk at a time
-        sl = slice(s, s + _BLOCKED_ROWS)
+
+    def measure(lo: int) -> None:  # both ends interpolated a chunk at a time
+        sl = slice(lo, lo + _BLOCKED_ROWS)
         at = t[sl] * fps
         pa, pb = interp_rows(points, at, a[sl]), interp_rows(points, at, b[sl])
         d_true[sl] = np.linalg.norm(pa - pb, axis=1)
         nlos[sl] = blocked(pa, pb, bodies, frame=np.clip(np.rint(at).astype(np.int64), 0, n_frames - 1))
+
+    thread_map(measure, range(0, len(t), _BLOCKED_ROWS))  # chunks side by side, each its own rows
     d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
     for kind, rows in ((noise.same, same), (noise.between, ~same)):
         z = None
