@@ -26,6 +26,7 @@ def configure_torch(threads: int | None = None) -> None:
 
 
 _pools: dict[int, object] = {}
+os.register_at_fork(after_in_child=_pools.clear)  # a forked child has none of the pools' threads
 
 
 def thread_map(fn, items) -> list:
@@ -56,7 +57,7 @@ def one_blas_thread():
 
 
 # glibc's mallopt parameters
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD, _M_ARENA_MAX = -1, -3, -8
 
 
 def configure_memory(mmap_mb: int = 32, trim_mb: int = 256) -> bool:
@@ -64,8 +65,9 @@ def configure_memory(mmap_mb: int = 32, trim_mb: int = 256) -> bool:
     fresh mapping each), and up to trim_mb of free heap stay mapped. The first touch of fresh
     memory costs ~5 ms per MB on the 2-core VMs this project runs on, and a solve over millions
     of range rows allocates and frees the same few MB thousands of times (`solve --prior oracle`
-    of `simulate --scene 8 --duration 120 --seed 0`: 101 -> 53 s, the same result). False where
-    the C library is not glibc (nothing changes)."""
+    of `simulate --scene 8 --duration 120 --seed 0`: 101 -> 53 s, the same result). One heap
+    for all threads (`thread_map`'s workers each kept a heap of their own: 4 people x 30 s
+    peaked 31 MB higher). False where the C library is not glibc (nothing changes)."""
     import ctypes
     import ctypes.util
 
@@ -74,7 +76,8 @@ def configure_memory(mmap_mb: int = 32, trim_mb: int = 256) -> bool:
         mallopt = libc.mallopt
     except (OSError, AttributeError):
         return False
-    return bool(mallopt(_M_MMAP_THRESHOLD, mmap_mb << 20) and mallopt(_M_TRIM_THRESHOLD, trim_mb << 20))
+    return bool(mallopt(_M_MMAP_THRESHOLD, mmap_mb << 20) and mallopt(_M_TRIM_THRESHOLD, trim_mb << 20)
+                and mallopt(_M_ARENA_MAX, 1))
 
 
 def set_progress(enabled: bool) -> None:

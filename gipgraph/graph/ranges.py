@@ -9,6 +9,7 @@ import numpy as np
 from gipgraph.constants import ANCHOR
 from gipgraph.geometry import interp_rows
 from gipgraph.errors import SessionError
+from gipgraph.runtime import thread_map
 
 
 RANGE_FIELDS = ("t", "pa", "ja", "pb", "jb", "d")  # Ranges' columns, in order
@@ -192,13 +193,14 @@ def bin_runs(columns: list[np.ndarray], values: list[np.ndarray], q: float,
     cuts = [0, n]
     if n > _BIN_ROWS and np.all(b[1:] >= b[:-1]):
         cuts = np.unique(np.concatenate([[0], np.searchsorted(b, b[np.arange(_BIN_ROWS, n, _BIN_ROWS)]), [n]])).tolist()
-    keys, out, counts = [], [[] for _ in values], []
-    for lo, hi in zip(cuts[:-1], cuts[1:]):
+
+    def run(span: tuple[int, int]):
+        lo, hi = span
         rows = np.stack([c[lo:hi] for c in columns], axis=1)
         gid = _group_ids(rows) if hi > lo else None  # the keys' grouping, once for every value
-        for i, v in enumerate(values):
-            k, med, cnt = _group_quantiles(rows, gid, v[lo:hi], q)
-            out[i].append(med)
-        keys.append(k)
-        counts.append(cnt)
-    return np.concatenate(keys), [np.concatenate(o) for o in out], np.concatenate(counts)
+        parts = [_group_quantiles(rows, gid, v[lo:hi], q) for v in values]
+        return parts[0][0], [med for _, med, _ in parts], parts[0][2]
+
+    runs = thread_map(run, zip(cuts[:-1], cuts[1:]))  # runs side by side
+    return (np.concatenate([k for k, _, _ in runs]), [np.concatenate([r[1][i] for r in runs]) for i in range(len(values))],
+            np.concatenate([c for _, _, c in runs]))

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 
 from gipgraph.constants import N_SENSORS
 from gipgraph.graph import keys
-from gipgraph.runtime import thread_map
+from gipgraph.runtime import thread_map, workers
 
 KERNEL_CODES = {"none": 0, "huber": 1, "cauchy": 2, "geman_mcclure": 3, "tukey": 4}
 
@@ -41,7 +41,7 @@ _ABSOLUTE_TOL = 1e-5  # gtsam's absoluteErrorTol
 # arrays come from memory the C heap has used before (runtime.configure_memory): the first touch
 # of fresh memory costs ~5 ms per MB on these VMs. It also bounds the memory of large groups.
 _CHUNK_FLOATS = 1_000_000
-_RANGE_ROWS = 1 << 16  # ranges measured at a time (a few MB of temporaries)
+_RANGE_ROWS = 1 << 14  # ranges measured at a time (a few MB of temporaries)
 
 
 def robust_loss(e: np.ndarray, kernel: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -212,7 +212,8 @@ class SchurLM:
         self.rest, self.terms, self.root_keys = rest, terms, root_keys.astype(np.uint64)
         self.people, self.keyframes = root_keys.shape
         n = self.people * N_SENSORS
-        per = max(1, _CHUNK_FLOATS // (9 * n * n))
+        # at most _CHUNK_FLOATS a chunk, and at least as many chunks as threads to work them
+        per = max(1, min(_CHUNK_FLOATS // (9 * n * n), -(-self.keyframes // workers())))
         starts = list(range(0, self.keyframes, per)) + [self.keyframes]
         self.bounds = list(zip(starts[:-1], starts[1:]))
         self.point_at = np.searchsorted(terms.points[:, 1], starts)
@@ -285,7 +286,8 @@ class SchurLM:
         # it), plus its ranges to anchors, its offset prior (an inert slot: I)
         at = (sa[pair] // n) * n3 * n3 + 3 * (sa[pair] % n) * n3 + 3 * (sb % n)  # each (a, b) block's corner
         corner = (np.arange(3)[:, None] * n3 + np.arange(3)).ravel()
-        hss = np.bincount((at[:, None] + corner).ravel(), -jj[pair].ravel(), size * n3 * n3).reshape(size, n3, n3)
+        hss = np.bincount((at[:, None] + corner).ravel(), -jj[pair].ravel(), size * n3 * n3)
+        hss = hss.astype(np.float64, copy=False).reshape(size, n3, n3)  # (without ranges bincount gives ints)
         hss += hss.transpose(0, 2, 1)
         view = hss.reshape(size, n, 3, n, 3)
         diag_blocks = -(hss @ self.fold).reshape(size, n, 3, 3)  # each row's off blocks summed

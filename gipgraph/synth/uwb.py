@@ -11,9 +11,10 @@ from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance
 from gipgraph.runtime import thread_map
 from gipgraph.synth.noise import RangeNoise, UwbNoise
 
-# Rows tested against the bodies at a time: small enough that the capsule test's temporaries
-# (rows x capsules x 3) reuse a few MB; the first touch of fresh memory costs ~5 ms per MB on
-# these VMs (16 people x 10 s: 200,000 rows a chunk 38 s, 16,384 30 s; with the capsules' reach 18 s).
+# Rows tested against the bodies at a time: small enough that the tests' temporaries (rows x
+# people, near pairs x capsules) reuse a few MB; the first touch of fresh memory costs ~5 ms per
+# MB on these VMs (16 people x 10 s: 200,000 rows a chunk 38 s, 16,384 30 s; with the capsules'
+# reach 18 s).
 _BLOCKED_ROWS = 1 << 14
 _NEAR_M = 1.2  # a body whose pelvis is farther than this from a path is taken not to block it
 TRIM_M = 0.06  # the first and last 6 cm of a path: the sensors sit on (or just inside) the capsules
