@@ -1,9 +1,10 @@
-"""Process-wide settings: torch and BLAS threads, the C heap's reuse of freed memory, and the
-progress bars every long step shows."""
+"""Process-wide settings: torch and BLAS threads, the worker threads of `thread_map`, the C
+heap's reuse of freed memory, and the progress bars every long step shows."""
 
 from __future__ import annotations
 
 import os
+import threading
 
 _progress = {"enabled": True}
 
@@ -27,22 +28,28 @@ def configure_torch(threads: int | None = None) -> None:
 
 _pools: dict[int, object] = {}
 os.register_at_fork(after_in_child=_pools.clear)  # a forked child has none of the pools' threads
+_in_worker = threading.local()
 
 
 def thread_map(fn, items) -> list:
     """[fn(x) for x in items], run on `workers()` threads, in order. For independent chunks of
-    numpy and LAPACK work, which let go of Python's lock inside their loops; on one worker, a
-    plain loop."""
+    numpy work, which lets go of Python's lock inside its loops (chunks of a few MB: small
+    ones lose more to the threads than they gain). A plain loop on one worker, for one item,
+    and inside a worker (a nested call would wait on the threads it occupies)."""
     items = list(items)
     n = min(workers(), len(items))
-    if n <= 1:
+    if n <= 1 or getattr(_in_worker, "yes", False):
         return [fn(x) for x in items]
     from concurrent.futures import ThreadPoolExecutor
+
+    def run(x):
+        _in_worker.yes = True
+        return fn(x)
 
     pool = _pools.get(n)
     if pool is None:
         pool = _pools[n] = ThreadPoolExecutor(n, thread_name_prefix="gipgraph")
-    return list(pool.map(fn, items))
+    return list(pool.map(run, items))
 
 
 def one_blas_thread():

@@ -40,8 +40,8 @@ _ABSOLUTE_TOL = 1e-5  # gtsam's absoluteErrorTol
 # Keyframes per chunk: about this many floats in its (3N, 3N) blocks, 8 MB, so that each chunk's
 # arrays come from memory the C heap has used before (runtime.configure_memory): the first touch
 # of fresh memory costs ~5 ms per MB on these VMs. It also bounds the memory of large groups.
-_CHUNK_FLOATS = 1_000_000
-_RANGE_ROWS = 1 << 14  # ranges measured at a time (a few MB of temporaries)
+_CHUNK_FLOATS, _MIN_CHUNK_FLOATS = 1_000_000, 250_000
+_RANGE_ROWS = 1 << 15  # ranges measured at a time (a few MB of temporaries)
 
 
 def robust_loss(e: np.ndarray, kernel: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -212,8 +212,10 @@ class SchurLM:
         self.rest, self.terms, self.root_keys = rest, terms, root_keys.astype(np.uint64)
         self.people, self.keyframes = root_keys.shape
         n = self.people * N_SENSORS
-        # at most _CHUNK_FLOATS a chunk, and at least as many chunks as threads to work them
-        per = max(1, min(_CHUNK_FLOATS // (9 * n * n), -(-self.keyframes // workers())))
+        # at most _CHUNK_FLOATS a chunk, and as many chunks as threads to work them where each
+        # still has _MIN_CHUNK_FLOATS (smaller ones lose more to the threads than they gain)
+        block = 9 * n * n
+        per = max(1, min(_CHUNK_FLOATS // block, max(-(-self.keyframes // workers()), _MIN_CHUNK_FLOATS // block)))
         starts = list(range(0, self.keyframes, per)) + [self.keyframes]
         self.bounds = list(zip(starts[:-1], starts[1:]))
         self.point_at = np.searchsorted(terms.points[:, 1], starts)

@@ -141,11 +141,14 @@ def test_threads_change_nothing(gipdb_session, body, monkeypatch):
 
     problem, cfg = _problem(gipdb_session[0], body)
     monkeypatch.setattr(schur, "_CHUNK_FLOATS", 9 * 12 * 12 * 7)  # several chunks (2 people: N = 12)
+    monkeypatch.setattr(schur, "_MIN_CHUNK_FLOATS", 0)
     monkeypatch.setattr(schur, "_RANGE_ROWS", 500)
     solved = {}
     for threads in ("1", "2"):
         monkeypatch.setenv("GIPGRAPH_THREADS", threads)
         assert thread_map(lambda x: x * x, range(7)) == [x * x for x in range(7)]
+        nested = thread_map(lambda x: thread_map(lambda y: x * y, range(3)), range(4))  # no deadlock
+        assert nested == [[x * y for y in range(3)] for x in range(4)]
         result, iterations = graph_solve.optimise(problem, problem.final, problem.initial, cfg)
         solved[threads] = np.stack([result.atPoint3(k) for k in problem.root_keys().ravel().tolist()]), iterations
     np.testing.assert_array_equal(solved["1"][0], solved["2"][0])
