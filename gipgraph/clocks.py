@@ -23,6 +23,7 @@ import numpy as np
 
 from gipgraph.graph.config import ClockConfig
 from gipgraph.graph.ranges import frame_positions
+from gipgraph.runtime import thread_map
 
 
 @dataclass(frozen=True)
@@ -129,8 +130,6 @@ def estimate_offsets(session, sensors: list[np.ndarray], cfg: ClockConfig) -> di
     """Each person's ClockFit (by id) from where their IMUs put their sensors (per person (N, 6, 3)
     on their frames, `pose_fit.imu_bone_sensors`) and their same-person ranges; people whose lag
     is not clear, or under cfg.min_offset_s all along, get ClockFit() (nothing applied)."""
-    from gipgraph.runtime import thread_map
-
     def fit_of(args) -> ClockFit:
         person, where, own = args
         fit = estimate_offset(person.t, where, own, cfg)

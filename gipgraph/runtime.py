@@ -42,14 +42,14 @@ def thread_map(fn, items) -> list:
         return [fn(x) for x in items]
     from concurrent.futures import ThreadPoolExecutor
 
-    def run(x):
-        _in_worker.yes = True
-        return fn(x)
-
     pool = _pools.get(n)
     if pool is None:
-        pool = _pools[n] = ThreadPoolExecutor(n, thread_name_prefix="gipgraph")
-    return list(pool.map(run, items))
+        pool = _pools[n] = ThreadPoolExecutor(n, thread_name_prefix="gipgraph", initializer=_mark_worker)
+    return list(pool.map(fn, items))
+
+
+def _mark_worker() -> None:
+    _in_worker.yes = True
 
 
 def one_blas_thread():

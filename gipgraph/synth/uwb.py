@@ -88,7 +88,6 @@ def blocked(pa: np.ndarray, pb: np.ndarray, capsules: np.ndarray | Bodies, radii
     s0, s1 = pa + trim * direction, pb - trim * direction
     frame = np.arange(len(pa)) if frame is None else frame
     out = np.zeros(len(pa), dtype=bool)
-
     quick0, quick1 = s0.astype(np.float32)[:, None], s1.astype(np.float32)[:, None]
 
     def test(row: np.ndarray, person: np.ndarray) -> None:
