@@ -31,6 +31,7 @@ import scipy.sparse as sp
 
 from gipgraph.constants import N_SENSORS
 from gipgraph.graph import keys
+from gipgraph.lapack import spd_solve
 from gipgraph.runtime import thread_map, workers
 
 KERNEL_CODES = {"none": 0, "huber": 1, "cauchy": 2, "geman_mcclure": 3, "tukey": 4}
@@ -146,11 +147,12 @@ class _Step:
 def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a^-1 b for each of a batch of symmetric positive definite a (C, n, n) and b (C, n, r): LAPACK's
     Cholesky solve block by block (dposv: 1.5x numpy's batched LU on an 8-person keyframe's 144 x
-    144 blocks here), LU for a block that is not positive definite."""
+    144 blocks here; `lapack.spd_solve`, which lets chunks on other threads run meanwhile), LU
+    for a block that is not positive definite."""
     out = np.empty_like(b)
     for i in range(len(a)):
-        _, x, info = scipy.linalg.lapack.dposv(a[i], b[i], lower=1)
-        out[i] = x if info == 0 else np.linalg.solve(a[i], b[i])
+        x, definite = spd_solve(a[i], b[i])
+        out[i] = x if definite else np.linalg.solve(a[i], b[i])
     return out
 
 
