@@ -8,9 +8,12 @@ call, two threads solve two blocks at once. Same routine, same inputs: the same 
 scipy's wrapper. Where that pointer cannot be had (its signature changed, another scipy), the
 wrapper is used.
 
-Measured (one OpenBLAS thread, 40 blocks of 288 x 288 with 49 right-hand sides, a 16-person
-keyframe's): 29.7 ms with scipy's wrapper on one thread and 37.5 ms on two; 29.2 ms through
-the pointer on one thread and 17.4 ms on two.
+Measured (`OPENBLAS_NUM_THREADS=1 python scripts/lapack_threads.py`: the fastest of 7, ms with
+every block on one thread / each half on its own thread), scipy's wrapper against this: an
+8-person keyframe's 144 x 144 blocks (25 right-hand sides, 100 blocks) 14.1 / 15.2 against
+15.0 / 8.7; a 16-person keyframe's 288 x 288 (49, 40 blocks) 27.9 / 30.4 against 28.7 / 16.0;
+4 people's 72 x 72 (13, 300 blocks) 9.4 / 14.3 against 10.9 / 9.8. A block costs the same on
+one thread (the copies are the wrapper's too); two threads now gain where they lost.
 """
 
 from __future__ import annotations
@@ -48,18 +51,33 @@ def _dposv():
     return ctypes.CFUNCTYPE(None, ctypes.c_char_p, ip, ip, ctypes.c_void_p, ip, ctypes.c_void_p, ip, ip)(pointer)
 
 
-def spd_solve(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
-    """(a^-1 b, whether a is positive definite) for one symmetric a (n, n) and b (n, r), float64,
-    by Cholesky (its lower triangle); (garbage, False) where a is not positive definite."""
+def spd_solve(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a^-1 b, whether each a is positive definite) for a batch of symmetric a (C, n, n) and b (C,
+    n, r), float64, by Cholesky block by block (each a's lower triangle); a block that is not
+    positive definite gets garbage and False."""
+    count, n = a.shape[0], a.shape[1]
+    r = b.shape[2]
     dposv = _dposv()
     if dposv is None:
         import scipy.linalg
 
-        _, x, info = scipy.linalg.lapack.dposv(a, b, lower=1)
-        return x, info == 0
-    af = np.array(a, dtype=np.float64, order="F")  # dposv overwrites both with its factor and answer
-    bf = np.array(b, dtype=np.float64, order="F")
-    n, r, info = ctypes.c_int(af.shape[0]), ctypes.c_int(bf.shape[1]), ctypes.c_int(0)
-    dposv(b"L", ctypes.byref(n), ctypes.byref(r), af.ctypes.data, ctypes.byref(n), bf.ctypes.data,
-          ctypes.byref(n), ctypes.byref(info))
-    return bf, info.value == 0
+        out, definite = np.empty((count, n, r)), np.zeros(count, dtype=bool)
+        for i in range(count):
+            _, out[i], info = scipy.linalg.lapack.dposv(a[i], b[i], lower=1)
+            definite[i] = info == 0
+        return out, definite
+    # dposv overwrites its a with the factor and its b with the answer, both column-major (one
+    # scratch block, reused; b goes in transposed). A block's lower triangle is read as scipy's
+    # wrapper reads it: a "symmetric" block built by sums in another order need not be so to the
+    # last bit, and the upper triangle would change the answer's last digits.
+    factor = np.empty((n, n), order="F")
+    answer = np.ascontiguousarray(np.swapaxes(b, 1, 2), dtype=np.float64)  # (C, r, n)
+    size, rhs, info = ctypes.c_int(n), ctypes.c_int(r), ctypes.c_int(0)
+    pn, pr, pi = ctypes.byref(size), ctypes.byref(rhs), ctypes.byref(info)
+    f0, b0, b_step = factor.ctypes.data, answer.ctypes.data, answer.strides[0]
+    definite = np.zeros(count, dtype=bool)
+    for i in range(count):
+        np.copyto(factor, a[i])
+        dposv(b"L", pn, pr, f0, pn, b0 + i * b_step, pn, pi)
+        definite[i] = info.value == 0
+    return np.ascontiguousarray(np.swapaxes(answer, 1, 2)), definite

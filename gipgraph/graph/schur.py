@@ -149,10 +149,9 @@ def _spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Cholesky solve block by block (dposv: 1.5x numpy's batched LU on an 8-person keyframe's 144 x
     144 blocks here; `lapack.spd_solve`, which lets chunks on other threads run meanwhile), LU
     for a block that is not positive definite."""
-    out = np.empty_like(b)
-    for i in range(len(a)):
-        x, definite = spd_solve(a[i], b[i])
-        out[i] = x if definite else np.linalg.solve(a[i], b[i])
+    out, definite = spd_solve(a, b)
+    for i in np.flatnonzero(~definite):
+        out[i] = np.linalg.solve(a[i], b[i])
     return out
 
 
