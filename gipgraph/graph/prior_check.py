@@ -36,6 +36,7 @@ import numpy as np
 
 from gipgraph.graph import keys
 from gipgraph.graph.config import PriorCheckConfig
+from gipgraph.graph.schur import Estimate
 
 
 def _window_scale(chi2: np.ndarray, dof: np.ndarray, window: np.ndarray, n_windows: int,
@@ -69,7 +70,7 @@ def displacement_redundancy(cov: np.ndarray, following: np.ndarray, sigma: np.nd
     return np.clip(3.0 - trace / sigma**2, 0.0, 3.0)
 
 
-def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, check: PriorCheckConfig,
+def prior_scales(priors, problem, result: "gtsam.Values | Estimate", motion_sigmas, check: PriorCheckConfig,
                  moments=None, used=None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per person: (offset scale (K,), displacement scale (K,)) at each keyframe, from the
     residuals of that person's prior factors at `result`.
@@ -87,12 +88,17 @@ def prior_scales(priors, problem, result: gtsam.Values, motion_sigmas, check: Pr
     window = (np.arange(n_k) * dt / check.window_s).astype(np.int64)
     n_w = int(window.max()) + 1
     needed = problem.sensor_points  # (M, 3) person, keyframe, sensor
+    if isinstance(result, Estimate):  # the Schur LM's: its sensors are `needed`, in that order
+        rest, all_sensors = result.rest, result.sensors
+    else:
+        rest, all_sensors = result, keys.points_at(result, keys.sensor_array(*needed.T)).reshape(-1, 3)  # (M, 3)
+    all_roots = keys.points_at(rest, problem.root_keys().ravel()).reshape(len(priors), n_k, 3)
     out = []
     for p, prior in enumerate(priors):
         f = kf.frames[p]
-        roots = keys.points_at(result, [keys.root(p, k) for k in range(n_k)])  # (K, 3)
-        mine = needed[needed[:, 0] == p]
-        sens = keys.points_at(result, [keys.sensor(p, int(k), int(j)) for _, k, j in mine]).reshape(-1, 3)  # (m, 3)
+        roots = all_roots[p]  # (K, 3)
+        is_mine = needed[:, 0] == p
+        mine, sens = needed[is_mine], all_sensors[is_mine]  # (m, 3) each
         off = prior.sensor_offsets[f[mine[:, 1]], mine[:, 2]]  # (m, 3)
         sig = prior.offset_sigma[f[mine[:, 1]], mine[:, 2]]  # (m,)
         chi_off = np.sum((sens - roots[mine[:, 1]] - off) ** 2, axis=1) / sig**2

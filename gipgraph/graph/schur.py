@@ -116,6 +116,26 @@ class SensorTerms:
         return rho, w, (jac, e)
 
 
+@dataclass(frozen=True)
+class Estimate:
+    """A batch problem's values as the Schur LM holds them: the rest's (roots, floor, anchors) as
+    gtsam Values and the sensor points (M, 3) at `points` (person, keyframe, sensor;
+    SensorTerms.points). Every stage of a problem, and its re-solves, share those points, so an
+    estimate passes from one stage to the next without a gtsam Values of every sensor point (at
+    8 people x 120 s, 29k inserts a stage)."""
+
+    rest: gtsam.Values
+    sensors: np.ndarray
+    points: np.ndarray
+
+    def values(self) -> gtsam.Values:
+        """All of it as one gtsam Values (the online tracker's start, gtsam's own tools)."""
+        values = gtsam.Values(self.rest)
+        for key, point in zip(keys.sensor_array(*self.points.T), self.sensors):
+            values.insert(key, point)
+        return values
+
+
 @dataclass
 class _Chunk:
     """Keyframes [k0, k1) of the undamped linear system at one state: per keyframe its sensor
@@ -225,20 +245,19 @@ class SchurLM:
         self.owner = np.kron(np.repeat(np.eye(self.people), N_SENSORS, axis=0), np.eye(3))  # (3N, 3P) slot -> its root
         self.fold = np.tile(np.eye(3), (n, 1))  # (3N, 3): sums a row's 3x3 blocks
 
-    def split(self, values: gtsam.Values) -> tuple[gtsam.Values, np.ndarray]:
+    def split(self, values: "gtsam.Values | Estimate") -> tuple[gtsam.Values, np.ndarray]:
         """A problem's values -> (those of the rest: roots, floor, anchors; sensor points (M, 3))."""
+        if isinstance(values, Estimate):
+            return values.rest, values.sensors
         sensor_keys = keys.sensor_array(*self.terms.points.T)
         rest = gtsam.Values()
         for key in sorted(set(values.keys()) - set(sensor_keys)):
             rest.insert(key, values.atPoint3(key))
         return rest, keys.points_at(values, sensor_keys)
 
-    def join(self, rest: gtsam.Values, sensors: np.ndarray) -> gtsam.Values:
-        """`split` undone."""
-        values = gtsam.Values(rest)
-        for key, point in zip(keys.sensor_array(*self.terms.points.T), sensors):
-            values.insert(key, point)
-        return values
+    def join(self, rest: gtsam.Values, sensors: np.ndarray) -> Estimate:
+        """`split` undone (as an Estimate: `Estimate.values` makes the gtsam Values)."""
+        return Estimate(rest, sensors, self.terms.points)
 
     def reduced_system(self, values: gtsam.Values, sensors: np.ndarray) -> tuple[gtsam.GaussianFactorGraph, np.ndarray]:
         """The undamped linear system at (values, sensors) with the sensor points eliminated:

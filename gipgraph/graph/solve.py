@@ -16,7 +16,7 @@ from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
 from gipgraph.graph.prior_check import prior_scales
 from gipgraph.graph.problem import Problem, Stage, build_problem, motion_terms, to_frames
-from gipgraph.graph.schur import SchurLM
+from gipgraph.graph.schur import Estimate, SchurLM
 from gipgraph.graph.ranges import Ranges
 
 
@@ -40,7 +40,7 @@ class Solution:
             raise TypeError(f"Solution.stats holds scalars only; {arrays[0]!r} is a {type(self.stats[arrays[0]]).__name__}")
 
 
-def _covariances(problem: Problem, final: SchurLM, result: gtsam.Values) -> list[np.ndarray] | None:
+def _covariances(problem: Problem, final: SchurLM, result: "gtsam.Values | Estimate") -> list[np.ndarray] | None:
     """(K, 3, 3) marginal covariance of each person's keyframe roots at `result`, from the final
     stage `final` with its sensor points eliminated (graph/schur.py, graph/covariance.py; where
     that does not have its structure, gtsam.Marginals on the whole graph), or None when singular."""
@@ -49,7 +49,7 @@ def _covariances(problem: Problem, final: SchurLM, result: gtsam.Values) -> list
     if fast is not None:
         return fast[0]
     try:
-        marginals = gtsam.Marginals(problem.graph, result)
+        marginals = gtsam.Marginals(problem.graph, full_values(result))
     except RuntimeError:
         return None
     return [np.stack([marginals.marginalCovariance(keys.root(p, k)) for k in range(kcount)]) for p in range(people)]
@@ -72,8 +72,15 @@ def _schur(problem: Problem, stage: Stage) -> SchurLM:
     return SchurLM(rest, problem.sensor_terms(stage), problem.root_keys())
 
 
-def optimise(problem: Problem, stage: Stage, initial: gtsam.Values, cfg: SolverConfig) -> tuple[gtsam.Values, int]:
-    """LM on one stage of the problem from `initial`: (solution, iterations), by cfg.optimiser."""
+def full_values(values: "gtsam.Values | Estimate") -> gtsam.Values:
+    """A solution as one gtsam Values (the Schur LM's `Estimate` joined)."""
+    return values.values() if isinstance(values, Estimate) else values
+
+
+def optimise(problem: Problem, stage: Stage, initial: "gtsam.Values | Estimate",
+             cfg: SolverConfig) -> tuple["gtsam.Values | Estimate", int]:
+    """LM on one stage of the problem from `initial`: (solution, iterations), by cfg.optimiser
+    (the Schur LM's solution an `Estimate`; `full_values` makes it a gtsam Values)."""
     if cfg.optimiser == "schur":
         lm = _schur(problem, stage)
         values, sensors, iterations = lm.optimise(*lm.split(initial), cfg.max_iterations, cfg.relative_error_tol)
@@ -81,18 +88,19 @@ def optimise(problem: Problem, stage: Stage, initial: gtsam.Values, cfg: SolverC
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(cfg.max_iterations)
     params.setRelativeErrorTol(cfg.relative_error_tol)
-    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.factor_graph(stage)[0], initial, params)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(problem.factor_graph(stage)[0], full_values(initial), params)
     return optimizer.optimize(), optimizer.iterations()
 
 
-def _trans(priors, problem: Problem, result: gtsam.Values) -> list[np.ndarray]:
+def _trans(priors, problem: Problem, result: "gtsam.Values | Estimate") -> list[np.ndarray]:
     """Solved roots at keyframes -> trans (N, 3) on every prior frame."""
     kf = problem.keyframes
-    roots = [np.stack([result.atPoint3(keys.root(p, k)) for k in range(len(kf.t))]) for p in range(len(priors))]
+    rest = result.rest if isinstance(result, Estimate) else result
+    roots = keys.points_at(rest, problem.root_keys().ravel()).reshape(len(priors), len(kf.t), 3)
     return [to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
-def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple[gtsam.Values, int, gtsam.Values, Stage]:
+def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple["gtsam.Values | Estimate", int, "gtsam.Values | Estimate", Stage]:
     """LM on the problem from its initial values: (solution, iterations, the convex stage's
     solution: every range pulls there, none is rejected, and that stage; the solution itself and
     the final stage without a convex one)."""
@@ -117,7 +125,8 @@ def _reduced_moments(problem: Problem, lm: SchurLM, values: gtsam.Values):
     from gipgraph.graph.covariance import root_moments
 
     people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
-    return root_moments(*lm.reduced_system(*lm.split(values)), values, people, kcount)
+    rest, sensors = lm.split(values)
+    return root_moments(*lm.reduced_system(rest, sensors), rest, people, kcount)
 
 
 def _moments(problem: Problem, stage: Stage, values: gtsam.Values, cfg: SolverConfig):
@@ -129,6 +138,7 @@ def _moments(problem: Problem, stage: Stage, values: gtsam.Values, cfg: SolverCo
         moments = _reduced_moments(problem, _schur(problem, stage), values)
     else:
         people, kcount = len(problem.keyframes.frames), len(problem.keyframes.t)
+        values = full_values(values)
         moments = root_moments(problem.factor_graph(stage)[0].linearize(values), None, values, people, kcount)
     return None if moments is None else list(zip(*moments))
 
@@ -139,7 +149,7 @@ class LocalSolve:
     every round and the seconds spent building graphs."""
 
     problem: Problem
-    result: gtsam.Values
+    result: "gtsam.Values | Estimate"  # `full_values` makes it a gtsam Values
     iterations: int
     build_s: float
 

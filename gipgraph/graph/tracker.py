@@ -407,7 +407,7 @@ class GroupTracker:
 
     def _initialise(self, now: float) -> None:
         """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over."""
-        from gipgraph.graph.solve import local_solve, start_positions
+        from gipgraph.graph.solve import full_values, local_solve, start_positions
 
         priors = [s.prior() for s in self.streams]
         count = int(np.floor((now - self._half() - self._t0()) * self.cfg.keyframe_hz)) + 1
@@ -420,7 +420,7 @@ class GroupTracker:
         batch = [pr.cut(0, e) for pr, e in zip(priors, ends)]
         start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
         local = local_solve(batch, ranges, start, self.anchors, self.cfg)
-        problem, result = local.problem, local.result
+        problem, result = local.problem, full_values(local.result)
         kf = problem.keyframes
         self._grow(len(kf.t))
         self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too

@@ -25,7 +25,7 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
     cfg = load_solver_config()
     assert cfg.floor_sigma > 0  # the floor is the border variable the method must handle
     graph_solve.solve_graph(priors, ranges, np.zeros((0, 3)), cfg)
-    problem, result = seen["problem"], seen["result"]
+    problem, result = seen["problem"], graph_solve.full_values(seen["result"])
     k = len(problem.keyframes.t)
     marginals = gtsam.Marginals(problem.graph, result)
     whole = root_covariances(problem.graph.linearize(result), None, result, len(priors), k)

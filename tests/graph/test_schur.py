@@ -102,6 +102,7 @@ def test_schur_lm_reaches_gtsams_optimum(gipdb_session, body):
         got[optimiser] = graph_solve._robust_solve(problem, c)
     (a, ia, ca, _), (b, ib, cb, _) = got["schur"], got["gtsam"]
     assert ia == ib
+    a, ca = graph_solve.full_values(a), graph_solve.full_values(ca)
     for key in list(problem.root_keys().ravel().tolist()) + [keys.floor(), keys.sensor(0, 3, 2)]:
         np.testing.assert_allclose(a.atPoint3(key), b.atPoint3(key), atol=1e-9)
         np.testing.assert_allclose(ca.atPoint3(key), cb.atPoint3(key), atol=1e-9)
@@ -113,11 +114,11 @@ def test_chunks_split_keyframes_without_changing_the_step(gipdb_session, body, m
     import gipgraph.graph.schur as schur
 
     problem, cfg = _problem(gipdb_session[0], body)
-    whole = graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0]
+    whole = graph_solve.full_values(graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0])
     monkeypatch.setattr(schur, "_CHUNK_FLOATS", 9 * 12 * 12 * 7)  # 7 keyframes a chunk (2 people: N = 12)
     lm = graph_solve._schur(problem, problem.final)
     assert len(lm.bounds) > 3
-    chunked = graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0]
+    chunked = graph_solve.full_values(graph_solve.optimise(problem, problem.final, problem.initial, cfg)[0])
     for key in problem.root_keys().ravel().tolist():
         np.testing.assert_allclose(chunked.atPoint3(key), whole.atPoint3(key), atol=1e-10)
 
@@ -150,6 +151,6 @@ def test_threads_change_nothing(gipdb_session, body, monkeypatch):
         nested = thread_map(lambda x: thread_map(lambda y: x * y, range(3)), range(4))  # no deadlock
         assert nested == [[x * y for y in range(3)] for x in range(4)]
         result, iterations = graph_solve.optimise(problem, problem.final, problem.initial, cfg)
-        solved[threads] = np.stack([result.atPoint3(k) for k in problem.root_keys().ravel().tolist()]), iterations
+        solved[threads] = keys.points_at(result.rest, problem.root_keys().ravel()), iterations
     np.testing.assert_array_equal(solved["1"][0], solved["2"][0])
     assert solved["1"][1] == solved["2"][1]
