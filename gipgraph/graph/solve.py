@@ -118,7 +118,7 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple["gtsam.Values | 
     return final, first + second, result, stage
 
 
-def _reduced_moments(problem: Problem, lm: SchurLM, values: gtsam.Values):
+def _reduced_moments(problem: Problem, lm: SchurLM, values: "gtsam.Values | Estimate"):
     """graph/covariance.root_moments of the keyframe roots under lm's stage at `values`, its
     sensor points eliminated first (`SchurLM.reduced_system`): (covariances, consecutive
     cross-covariances) per person, or None."""
@@ -129,7 +129,7 @@ def _reduced_moments(problem: Problem, lm: SchurLM, values: gtsam.Values):
     return root_moments(*lm.reduced_system(rest, sensors), rest, people, kcount)
 
 
-def _moments(problem: Problem, stage: Stage, values: gtsam.Values, cfg: SolverConfig):
+def _moments(problem: Problem, stage: Stage, values: "gtsam.Values | Estimate", cfg: SolverConfig):
     """Per person (Cov(r_k) (K, 3, 3), Cov(r_k, r_k+1) (K-1, 3, 3)) of the keyframe roots under
     `stage` linearised at `values` (graph/covariance.root_moments), or None where singular."""
     from gipgraph.graph.covariance import root_moments
