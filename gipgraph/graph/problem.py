@@ -32,7 +32,7 @@ from gipgraph.factors.smoothness import second_difference
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.ranges import ANCHOR, Ranges, bin_runs, frame_positions
-from gipgraph.graph.schur import KERNEL_CODES, SensorTerms
+from gipgraph.graph.schur import KERNEL_CODES, Estimate, SensorTerms
 from gipgraph.inertial import second_difference_weights
 from gipgraph.runtime import thread_map
 
@@ -128,7 +128,7 @@ class Problem:
     (A, 3): the fixed anchors' positions."""
 
     keyframes: Keyframes
-    initial: gtsam.Values
+    start: Estimate  # the initial values: roots, floor and anchors as gtsam Values, sensor points as an array
     n_rows: int  # range rows used
     rest: gtsam.NonlinearFactorGraph
     floor: gtsam.NonlinearFactorGraph
@@ -148,6 +148,11 @@ class Problem:
             rows = rows.select((_pair_phase(rows.pa, rows.ja, rows.pb, rows.jb) + rows.k) % thin == 0)
         rows = concat_rows(self.own, rows)
         return Stage(rows, *row_noise(rows, cfg or self.cfg), floor)
+
+    @functools.cached_property
+    def initial(self) -> gtsam.Values:
+        """The initial values as one gtsam Values (gtsam's LM, the tracker's start, tests)."""
+        return self.start.values()
 
     @functools.cached_property
     def final(self) -> Stage:
@@ -548,12 +553,10 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     offset_sigma, offsets = offset_terms(priors, kf, needed, scales)
     rest = gtsam.NonlinearFactorGraph()
     _add_motion(rest, priors, kf, roots0, cfg, scales=scales)
-    initial = gtsam.Values()
+    initial = gtsam.Values()  # the rest's: roots, anchors, floor (the sensor points stay an array)
     for p in range(len(priors)):
         for kk in range(len(kf.t)):
             initial.insert(keys.root(p, kk), roots0[p, kk])
-    for p, kk, j in needed.tolist():
-        initial.insert(keys.sensor(p, kk, j), sensors0[p, kk, j])
     if len(anchors):
         for a, pos in enumerate(anchors):
             rest.add(anchor_prior(keys.anchor(a), pos))
@@ -569,5 +572,6 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         rest.add(floor_anchor(keys.floor(), floor0))
         initial.insert(keys.floor(), floor0)
         _add_floor(floor, priors, kf, cfg)
-    return Problem(kf, initial, n_rows, rest, floor, needed, offsets, offset_sigma, own, between, cfg,
+    start = Estimate(initial, sensors0[needed[:, 0], needed[:, 1], needed[:, 2]], needed)
+    return Problem(kf, start, n_rows, rest, floor, needed, offsets, offset_sigma, own, between, cfg,
                    np.asarray(anchors, dtype=float))

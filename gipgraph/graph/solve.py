@@ -105,7 +105,7 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple["gtsam.Values | 
     solution: every range pulls there, none is rejected, and that stage; the solution itself and
     the final stage without a convex one)."""
     if not (cfg.convex_start and cfg.between.kernel != "huber"):
-        final, iterations = optimise(problem, problem.final, problem.initial, cfg)
+        final, iterations = optimise(problem, problem.final, problem.start, cfg)
         return final, iterations, final, problem.final
     # A redescending kernel ignores ranges that a drifting prior puts far off, and then follows
     # the drift. A Huber solve first pulls every range in (on every convex_thin-th
@@ -113,7 +113,7 @@ def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple["gtsam.Values | 
     convex = dataclasses.replace(cfg, between=dataclasses.replace(cfg.between, kernel="huber", k=HUBER_K),
                                  relative_error_tol=cfg.convex_tol)
     stage = problem.stage(convex, cfg.convex_thin, floor=False)
-    result, first = optimise(problem, stage, problem.initial, convex)
+    result, first = optimise(problem, stage, problem.start, convex)
     final, second = optimise(problem, problem.final, result, cfg)
     return final, first + second, result, stage
 
@@ -232,10 +232,10 @@ def _solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     covs_kf = _covariances(problem, final, result) if covariance else None
     covs = frame_covariances(priors, kf, covs_kf) if covs_kf is not None else [None] * len(priors)
     t4 = time.perf_counter()
-    solved, start = final.split(result), final.split(problem.initial)
+    solved, start = final.split(result), final.split(problem.start)
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
              "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.factor_count,
-             "variables": problem.initial.size(), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
+             "variables": problem.start.rest.size() + len(problem.start.sensors), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
              "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(solved[1]),
              "error_initial": final.error(*start), "error_final": final.error(*solved)}
     return Solution(trans, covs, offsets, stats)
