@@ -37,14 +37,14 @@ def _dposv():
         from scipy.linalg import cython_lapack
 
         capsule = cython_lapack.__pyx_capi__["dposv"]
-        api = ctypes.pythonapi
-        api.PyCapsule_GetName.restype, api.PyCapsule_GetName.argtypes = ctypes.c_char_p, [ctypes.py_object]
-        api.PyCapsule_GetPointer.restype = ctypes.c_void_p
-        api.PyCapsule_GetPointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
-        name = api.PyCapsule_GetName(capsule)
+        # prototypes of our own, so that ctypes.pythonapi's shared entries keep their settings
+        get_name = ctypes.PYFUNCTYPE(ctypes.c_char_p, ctypes.py_object)(("PyCapsule_GetName", ctypes.pythonapi))
+        get_pointer = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.py_object, ctypes.c_char_p)(
+            ("PyCapsule_GetPointer", ctypes.pythonapi))
+        name = get_name(capsule)
         if name is None or not _SIGNATURE.fullmatch(name.decode()):
             return None
-        pointer = api.PyCapsule_GetPointer(capsule, name)
+        pointer = get_pointer(capsule, name)
     except (ImportError, AttributeError, KeyError, ValueError):
         return None
     ip = ctypes.POINTER(ctypes.c_int)
