@@ -38,6 +38,7 @@ def main() -> None:
     ap.add_argument("--presets", default="gipdb,realistic")
     ap.add_argument("--priors", default="oracle,network")
     ap.add_argument("--methods", default="graph,lbfgs")
+    ap.add_argument("--weights", default=None, help="network checkpoint (default: the shipped weights)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a solver key for every solve")
     args = ap.parse_args()
     configure_torch()
@@ -52,7 +53,8 @@ def main() -> None:
             session, _ = simulate_session(motions, load_noise(name, [s for s in sets.split(";") if s]), seed, body=body)
             for prior in priors:
                 for method in methods:
-                    result = solve_session(session, prior=prior, method=method, config=cfg, covariance=False, body=body)
+                    result = solve_session(session, prior=prior, method=method, config=cfg, covariance=False,
+                                           weights=args.weights, body=body)
                     rel = evaluate_result(result, session, body)["mean"]["rel_rmse_cm"]
                     runs.setdefault((preset, prior, method), []).append(rel)
                     print(f"seed {seed} {preset} {prior} {method}: rel_rmse {rel:.2f} cm", flush=True)

@@ -13,6 +13,10 @@ without the `pose.`, '' = the defaults; `net` is the raw prior, `bones` step 1 a
     python scripts/pose_fit_dev.py dev.pt kick+spin,crawl+kick,spin+crawl 30001,30002 ";angle_sigma_deg=90" graph
     python scripts/pose_fit_dev.py dev.pt proc 30001,30002,30003,30004 ";fit_shape=false" graph
 
+A sixth argument names the noise preset (default gipdb):
+
+    python scripts/pose_fit_dev.py dev.pt kick+spin,crawl+kick,spin+crawl 30001,30002 "" graph realistic
+
 SCENES: pairs of clips of ../shared/motions played to 12 s and placed as the real-motion study
 places them, or `proc` (procedural, 2 people x 30 s; `procD` with every sensor misaligned on its
 bone by rotations of std D deg). Prints per scene, then mean +- std per
@@ -55,7 +59,8 @@ def mounts(names: tuple[str, ...], seed: int) -> list | None:
     return [SensorMount.draw(rng, deg, 0.0) for _ in range(2)] if deg else None
 
 
-def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool) -> None:
+def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool,
+         noise: str = "gipdb") -> None:
     body, cfg = load_body_model(), load_solver_config()
     variants = {"net": PoseFitConfig(enabled=False), "bones": PoseFitConfig(fit=False)}
     variants.update({f"fit {s}": load_solver_config(None, [f"pose.{o}" for o in s.split(",") if o]).pose
@@ -63,7 +68,7 @@ def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: l
     acc: dict[str, list] = {}
     for seed in seeds:
         for names in scenes:
-            session, _ = simulate_session(motions(names, seed, body), load_noise("gipdb"), seed, body=body,
+            session, _ = simulate_session(motions(names, seed, body), load_noise(noise), seed, body=body,
                                           mounts=mounts(names, seed))
             raw = network_priors(session, body, weights)
             row = {}
@@ -87,4 +92,5 @@ def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: l
 
 if __name__ == "__main__":
     main(sys.argv[1], [tuple(a.split("+")) for a in sys.argv[2].split(",")], [int(s) for s in sys.argv[3].split(",")],
-         sys.argv[4].split(";") if len(sys.argv) > 4 else [""], len(sys.argv) > 5 and sys.argv[5] == "graph")
+         sys.argv[4].split(";") if len(sys.argv) > 4 else [""], len(sys.argv) > 5 and sys.argv[5] == "graph",
+         sys.argv[6] if len(sys.argv) > 6 else "gipdb")

@@ -288,9 +288,15 @@ def train_network(args) -> str:
 
         scale = recalibrate(args.output)
         return f"{args.output}: sigma temperature offsets {scale['off']:.3f}, velocity {scale['vel']:.3f}"
+    from gipgraph.synth import load_noise
+
+    noises = tuple(n.strip() for n in args.noises.split(",") if n.strip()) if args.noises else TrainConfig.noises
+    for name in noises:
+        load_noise(name, flag="--noises")  # an unknown preset fails here, not after minutes of data
     cfg = TrainConfig(steps=args.steps, batch=args.batch, train_scenes=args.scenes, scene_s=args.scene_seconds,
                       seed=args.seed, checkpoint_every=args.every, repertoire=args.repertoire,
-                      clips=args.clips or "", clip_variants=args.clip_variants, mount=not args.no_mount)
+                      clips=args.clips or "", clip_variants=args.clip_variants, mount=not args.no_mount,
+                      noises=noises)
     hist = train(args.output, cfg, NetConfig(backbone=args.backbone, hidden=args.hidden), args.amass, args.resume)
     if args.export:
         from gipgraph.net.train import export_weights

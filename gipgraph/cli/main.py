@@ -125,6 +125,9 @@ def _parser() -> argparse.ArgumentParser:
                         "gipgraph.motion.clips.VALIDATION_CLIPS, are kept out)")
     t.add_argument("--clip-variants", type=int, default=8, help="augmented copies of each training clip")
     t.add_argument("--no-mount", action="store_true", help="sensors exactly on the model's points (no random placement)")
+    t.add_argument("--noises", default=None, metavar="PRESETS",
+                   help="comma-separated noise presets (configs/noise/), one drawn per scene: repeat a name to "
+                        "draw it more often (default: gipgraph.net.train.TrainConfig.noises)")
     t.add_argument("--amass", default=None, metavar="DIR", help="folder of AMASS-style .npz files to train on instead")
     t.add_argument("--resume", action="store_true", help="continue the -o checkpoint where it stopped")
     t.add_argument("--export", default=None, metavar="FILE", help="also write the weights alone (no optimiser state) here")

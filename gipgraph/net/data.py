@@ -15,9 +15,6 @@ import numpy as np
 from gipgraph.net.features import dense_distances, inputs, targets
 from gipgraph.rotations import aa_to_matrix, quat_to_matrix
 
-NOISES = ("clean", "gipdb", "gipdb")  # drawn per scene
-
-
 @dataclass
 class Sequence:
     x: np.ndarray  # (N, 96) features
@@ -38,12 +35,15 @@ def person_features(person, uwb_rows, n_sensors: int = 6):
 MOUNT_ROT_DEG, MOUNT_OFFSET_M = 5.0, 0.015
 
 
-def sequences_from_motions(motions, seed: int, body, mount: bool = False) -> list[Sequence]:
+def sequences_from_motions(motions, seed: int, body, mount: bool = False, *,
+                           noises: tuple[str, ...]) -> list[Sequence]:
+    """One sequence per person of the motions, their sensors simulated under one of the noise
+    presets `noises` (configs/noise/), drawn by the seed."""
     from gipgraph.synth import load_noise, simulate_session
     from gipgraph.synth.mount import SensorMount, mounted
 
     rng = np.random.default_rng(seed)
-    noise = load_noise(NOISES[rng.integers(len(NOISES))])
+    noise = load_noise(noises[rng.integers(len(noises))])
     mounts = [SensorMount.draw(rng, MOUNT_ROT_DEG, MOUNT_OFFSET_M) for _ in motions] if mount else None
     session, _ = simulate_session(motions, noise, seed, body=body, mounts=mounts)
     out = []
@@ -58,14 +58,14 @@ def sequences_from_motions(motions, seed: int, body, mount: bool = False) -> lis
 
 
 def procedural_sequences(n_scenes: int, seed: int, duration: float, body, repertoire: str = "locomotion",
-                         mount: bool = False) -> list[Sequence]:
+                         mount: bool = False, *, noises: tuple[str, ...]) -> list[Sequence]:
     from gipgraph.motion import generate_scene
 
     out = []
     for s in range(n_scenes):
         scene_seed = seed * 100_003 + s
         motions = generate_scene(2, duration, scene_seed, body=body, repertoire=repertoire)
-        out += sequences_from_motions(motions, scene_seed, body, mount)
+        out += sequences_from_motions(motions, scene_seed, body, mount, noises=noises)
     return out
 
 
@@ -91,7 +91,8 @@ def augmented(motion, rng: np.random.Generator, body, min_s: float = 12.0):
     return place(m, float(x), float(y), float(rng.uniform(-180, 180)), body.rest_joints(betas)[0])
 
 
-def clip_sequences(files: list, n_variants: int, seed: int, body, mount: bool = False) -> list[Sequence]:
+def clip_sequences(files: list, n_variants: int, seed: int, body, mount: bool = False, *,
+                   noises: tuple[str, ...]) -> list[Sequence]:
     """n_variants augmented copies (see `augmented`) of every motion file, one person each."""
     from gipgraph.motion import load_amass
 
@@ -100,11 +101,12 @@ def clip_sequences(files: list, n_variants: int, seed: int, body, mount: bool = 
     for f in files:
         motion = load_amass(f)
         for _ in range(n_variants):
-            out += sequences_from_motions([augmented(motion, rng, body)], int(rng.integers(2**31)), body, mount)
+            out += sequences_from_motions([augmented(motion, rng, body)], int(rng.integers(2**31)), body, mount,
+                                          noises=noises)
     return out
 
 
-def amass_sequences(folder: str, seed: int, body) -> list[Sequence]:
+def amass_sequences(folder: str, seed: int, body, *, noises: tuple[str, ...]) -> list[Sequence]:
     from gipgraph.motion import load_amass
 
     files = sorted(Path(folder).rglob("*.npz"))
@@ -112,5 +114,5 @@ def amass_sequences(folder: str, seed: int, body) -> list[Sequence]:
         raise FileNotFoundError(f"{folder}: no .npz motion files")
     out = []
     for i, f in enumerate(files):
-        out += sequences_from_motions([load_amass(f)], seed + i, body)
+        out += sequences_from_motions([load_amass(f)], seed + i, body, noises=noises)
     return out

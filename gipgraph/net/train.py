@@ -31,6 +31,9 @@ class TrainConfig:
     clip_variants: int = 8  # augmented copies of each training clip (net.data.augmented)
     mount: bool = True  # random sensor-to-bone placement per person (net.data.MOUNT_ROT_DEG, MOUNT_OFFSET_M)
     mirror_tta: bool = True  # inference averages each input with its mirror image (net/mirror.py)
+    # Noise presets (configs/noise/) of the sensors, one drawn per scene and clip copy: the network
+    # sees clean and noisy inputs in these proportions
+    noises: tuple[str, ...] = ("clean", "gipdb", "gipdb")
 
 
 SSM_PARAMETERS = ("log_dt", "log_A_real", "A_imag")  # S4D's state matrix and step
@@ -97,9 +100,11 @@ def training_data(cfg: TrainConfig, body, amass: str | None = None) -> tuple[lis
     from gipgraph.motion.clips import split_clips
     from gipgraph.net.data import amass_sequences, clip_sequences, procedural_sequences, sequences_from_motions
 
-    train = amass_sequences(amass, cfg.seed, body) if amass else \
-        procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body, cfg.repertoire, cfg.mount)
-    val = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, body, cfg.repertoire, cfg.mount)
+    noises = tuple(cfg.noises)
+    train = amass_sequences(amass, cfg.seed, body, noises=noises) if amass else \
+        procedural_sequences(cfg.train_scenes, cfg.seed, cfg.scene_s, body, cfg.repertoire, cfg.mount, noises=noises)
+    val = procedural_sequences(cfg.val_scenes, cfg.seed + 10_000, cfg.scene_s, body, cfg.repertoire, cfg.mount,
+                               noises=noises)
     real_val: list = []
     if cfg.clips:
         from gipgraph.motion import load_amass
@@ -107,11 +112,12 @@ def training_data(cfg: TrainConfig, body, amass: str | None = None) -> tuple[lis
 
         fit, held = split_clips(cfg.clips)
         if not amass:
-            train += clip_sequences(fit, cfg.clip_variants, cfg.seed, body, cfg.mount)
-        val += clip_sequences(fit, 1, cfg.seed + 10_000, body, cfg.mount)
+            train += clip_sequences(fit, cfg.clip_variants, cfg.seed, body, cfg.mount, noises=noises)
+        val += clip_sequences(fit, 1, cfg.seed + 10_000, body, cfg.mount, noises=noises)
         for i, f in enumerate(held):
             m = load_amass(f)
-            real_val += sequences_from_motions([extend_to(m, cfg.window + 1)], cfg.seed + 20_000 + i, body)
+            real_val += sequences_from_motions([extend_to(m, cfg.window + 1)], cfg.seed + 20_000 + i, body,
+                                               noises=noises)
     return train, val, real_val
 
 
@@ -214,7 +220,7 @@ def _describe(cfg: TrainConfig, n_seqs: int) -> str:
     text = f"procedural ({cfg.repertoire}): {cfg.train_scenes}x{cfg.scene_s:g}s x2 people, seed {cfg.seed}"
     if cfg.clips:
         text += f"; clips of {cfg.clips} but its validation clips, {cfg.clip_variants} augmented copies each"
-    return text + f"; {n_seqs} sequences"
+    return text + f"; noise {'/'.join(cfg.noises)}; {n_seqs} sequences"
 
 
 RELEASE_KEYS = ("model", "net_config", "train_config", "mean_pose", "history", "data", "step", "sigma_scale")

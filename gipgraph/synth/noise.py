@@ -116,12 +116,13 @@ class NoiseModel:
     uwb: UwbNoise = field(default_factory=UwbNoise)
 
 
-def load_noise(spec: str, overrides=()) -> NoiseModel:
-    """A preset name (`clean`, `gipdb`) or a path to a TOML file, with `--set key=value` overrides."""
+def load_noise(spec: str, overrides=(), flag: str = "--noise") -> NoiseModel:
+    """A preset name (`clean`, `gipdb`) or a path to a TOML file, with `--set key=value` overrides.
+    An unknown preset is a ConfigError naming `flag`, the option it came from."""
     path = Path(spec)
     if not spec.endswith(".toml"):
         path = PRESET_DIR / f"{spec}.toml"
         if not path.is_file():
             known = ", ".join(sorted(p.name[:-5] for p in PRESET_DIR.iterdir() if p.name.endswith(".toml")))
-            raise ConfigError(f"--noise {spec}: unknown preset (known: {known}, or a .toml file)")
+            raise ConfigError(f"{flag} {spec}: unknown preset (known: {known}, or a .toml file)")
     return load_toml(NoiseModel, path, overrides)

@@ -4,15 +4,14 @@ from gipgraph.net.mirror import mirror_inputs, mirror_outputs
 from gipgraph.net.output import NetOutput
 
 
-def test_mirroring_features_and_targets_matches_mirroring_the_motion(body, monkeypatch):
+def test_mirroring_features_and_targets_matches_mirroring_the_motion(body):
     import gipgraph.net.data as data
     from gipgraph.motion import generate_scene
     from gipgraph.motion.augment import mirror
 
-    monkeypatch.setattr(data, "NOISES", ("clean",))
     m = generate_scene(1, 6.0, 3, body=body, repertoire="full")[0]
-    a = data.sequences_from_motions([m], 1, body)[0]
-    b = data.sequences_from_motions([mirror(m, body.rest_joints(m.betas)[0])], 1, body)[0]
+    a = data.sequences_from_motions([m], 1, body, noises=("clean",))[0]
+    b = data.sequences_from_motions([mirror(m, body.rest_joints(m.betas)[0])], 1, body, noises=("clean",))[0]
     xa = mirror_inputs(a.x)
     np.testing.assert_allclose(xa[:, :48], b.x[:, :48], atol=1e-6)  # orientations and gravity: exact
     # accelerations, distances, offsets: up to the stand-in's asymmetric sensor vertices (mm to cm)

@@ -27,6 +27,26 @@ def test_training_is_deterministic_and_resumable(tmp_path):
         torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
 
 
+def test_training_noise_presets_are_drawn_and_recorded(tmp_path, body):
+    """`TrainConfig.noises`: the presets the scenes' sensors are simulated under, one drawn per
+    scene, kept in the checkpoint's train_config and data line."""
+    from dataclasses import replace
+
+    from gipgraph.motion import generate_scene
+    from gipgraph.net.checkpoint import load_checkpoint
+    from gipgraph.net.data import sequences_from_motions
+
+    motions = generate_scene(1, 3.0, 5, body=body)
+    clean, loud = (sequences_from_motions(motions, 7, body, noises=(n,))[0].x for n in ("clean", "realistic"))
+    assert clean.shape == loud.shape and not np.allclose(clean, loud)
+    again = sequences_from_motions(motions, 7, body, noises=("clean", "clean"))[0].x
+    np.testing.assert_array_equal(clean, again)
+    out = tmp_path / "n.pt"
+    train(str(out), replace(_cfg(2), noises=("clean", "realistic")), TINY)
+    ck = load_checkpoint(out)
+    assert tuple(ck["train_config"]["noises"]) == ("clean", "realistic") and "noise clean/realistic" in ck["data"]
+
+
 def test_network_prior_from_a_checkpoint(tmp_path, gipdb_session, body):
     from gipgraph.net.infer import network_priors
     from gipgraph.pipeline import Method, solve
