@@ -408,6 +408,7 @@ class GroupTracker:
     def _initialise(self, now: float) -> None:
         """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over."""
         from gipgraph.graph.solve import full_values, local_solve, start_positions
+        from gipgraph.runtime import one_blas_thread
 
         priors = [s.prior() for s in self.streams]
         count = int(np.floor((now - self._half() - self._t0()) * self.cfg.keyframe_hz)) + 1
@@ -418,8 +419,9 @@ class GroupTracker:
         # Keyframes 0..count-1 exactly: cut the priors at the last keyframe's nearest frame.
         ends = [min(s.nearest(self._time(count - 1)) + 2, s.n) for s in self.streams]  # one frame past it
         batch = [pr.cut(0, e) for pr, e in zip(priors, ends)]
-        start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
-        local = local_solve(batch, ranges, start, self.anchors, self.cfg)
+        with one_blas_thread():  # as the batch solve (solve.solve_graph): small blocks, faster on one
+            start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
+            local = local_solve(batch, ranges, start, self.anchors, self.cfg)
         problem, result = local.problem, full_values(local.result)
         kf = problem.keyframes
         self._grow(len(kf.t))
