@@ -23,6 +23,11 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    Exp(d)^T u = w with u = G_shin a and w = G_hip^guess a. Under a measured shin that leaves the
    hip one free angle, which the ranges (and the guess) pick. The shape matters as much: fitted
    to the mean body's sensors, people of other shapes get bent joints (measured in the README).
+   Optionally (`shift_fit_sigma_m`, off by default: config.py has why), with the pose then held,
+   each sensor's shift off its model point (a strap sits a centimetre or two away from where the
+   model puts it, a constant o_s in its IMU's frame) is fitted to the same rows, s_a + G_a o_a,
+   with a Gaussian prior on o; the graph's sensor offsets include it. Fitted together with the pose, the shifts made the pose worse
+   (the development network's unseen clips: SIP 10.2 -> 17.7 deg).
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -155,17 +160,19 @@ def to_local(glob: np.ndarray) -> np.ndarray:
 
 
 def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: PoseFitConfig,
-               betas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,)) to the
-    same-person ranges (t, sensor a, sensor b, d) (step 2 of the module docstring); glob the
-    rotations to start from, t (N,) the frames' times; `betas` given: that shape, held fixed."""
+               betas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,), each
+    sensor's shift off its model point (N, 6, 3), world frame) to the same-person ranges (t,
+    sensor a, sensor b, d) (step 2 of the module docstring); glob the rotations to start from,
+    t (N,) the frames' times; `betas` given: that shape, held fixed. The shifts are zero unless
+    `cfg.shift_fit_sigma_m`."""
     import torch
     from smplx.lbs import batch_rodrigues
 
     rt, ra, rb, rd = ranges
     n, fk, nb = len(glob), len(FIT_JOINTS), len(shape.dc)
     if n < 2:
-        return glob, np.zeros(nb) if betas is None else betas
+        return glob, np.zeros(nb) if betas is None else betas, np.zeros((n, len(SENSOR_ORIENTATION_JOINTS), 3))
     T = lambda x: torch.as_tensor(x, dtype=torch.float64)  # noqa: E731
     frame = torch.as_tensor(nearest_index(t, rt))
     ra, rb, rd = torch.as_tensor(ra), torch.as_tensor(rb), T(rd)
@@ -188,20 +195,32 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     free_shape = cfg.fit_shape and betas is None
     betas = torch.zeros(nb, dtype=torch.float64) if betas is None else T(betas)
     betas.requires_grad_(free_shape)
+    # Each sensor's shift off its model point (a strap sits a centimetre or two away), constant
+    # in its IMU's frame over the chunk: G_s o_s in the world. Fitted after the pose, with the
+    # pose held (fitted together, the pose came out worse: module docstring).
+    shifted = cfg.shift_fit_sigma_m > 0
+    shift = torch.zeros(len(SENSOR_ORIENTATION_JOINTS), 3, dtype=torch.float64)
+    Gs = G[:, list(SENSOR_ORIENTATION_JOINTS)]  # (N, 6, 3, 3)
     opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=cfg.iterations,
                             line_search_fn="strong_wolfe")
 
     def cost():
-        opt.zero_grad()
+        for v in (delta, betas, shift):
+            v.grad = None
         rot = batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3)  # (N, F, 3, 3)
         lev = lever + torch.einsum("i,inksa->nksa", betas, dlever)
         s = base + torch.einsum("i,insa->nsa", betas, dbase) + torch.einsum("nkab,nksb->nsa", rot - eye, lev)
+        prior_shift = 0.0
+        if shifted:
+            s = s + torch.einsum("nsab,sb->nsa", Gs, shift)
+            prior_shift = (shift**2).sum() / (2 * cfg.shift_fit_sigma_m**2)
         r = (torch.linalg.norm(s[frame, ra] - s[frame, rb], dim=-1) - rd) / cfg.range_sigma  # (M,)
         a = r.abs()
         huber = torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)).sum()
         walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum() / (2 * smooth**2)
         bent = ((torch.einsum("nkba,nkb->nka", rot, u) - w) ** 2).sum() / (2 * hinge**2)
         total = huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
+        total = total + prior_shift
         total.backward()
         return total
 
@@ -209,21 +228,27 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     torch.set_num_threads(1)  # small tensors: 2 people x 30 s took 4.9 s on one thread, 11.0 on two, beside another job
     try:
         opt.step(cost)
+        if shifted:
+            delta.requires_grad_(False)
+            betas.requires_grad_(False)
+            shift.requires_grad_(True)
+            torch.optim.LBFGS([shift], max_iter=cfg.iterations, line_search_fn="strong_wolfe").step(cost)
     finally:
         torch.set_num_threads(threads)
     out = glob.copy()
     with torch.no_grad():
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
-    return out, betas.detach().numpy()
+        shifts = torch.einsum("nsab,sb->nsa", Gs, shift).numpy()
+    return out, betas.detach().numpy(), shifts
 
 
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
-             cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray]:
-    """One person's (pose (N, 24, 3) axis-angle, body shape betas) fitted to their IMU
-    orientations ori (N, 6, 3, 3) and same-person ranges (t, sensor a, sensor b, d), frames at
-    times t (N,)."""
+             cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One person's (pose (N, 24, 3) axis-angle, body shape betas, sensor shifts (N, 6, 3) off
+    the model's points, see fit_joints) fitted to their IMU orientations ori (N, 6, 3, 3) and
+    same-person ranges (t, sensor a, sensor b, d), frames at times t (N,)."""
     local = aa_to_matrix(np.asarray(pose, dtype=np.float64))
-    betas = np.zeros(len(shape.dc))
+    betas, shifts = np.zeros(len(shape.dc)), np.zeros((len(t), len(SENSOR_ORIENTATION_JOINTS), 3))
     if cfg.mount_sigma_deg > 0:  # the IMUs as their bones would read them, without each mount
         ori = ori.copy()
         ori[:, :5] = ori[:, :5] @ np.swapaxes(estimate_mounts(local, ori, t, cfg.mount_sigma_deg), -1, -2)
@@ -236,10 +261,11 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
         # L-BFGS history holds 100 copies of the variables); the shape comes from the first.
         for lo in range(0, len(t), FIT_CHUNK):
             rows = (frame >= lo) & (frame < lo + FIT_CHUNK)
-            glob[lo:lo + FIT_CHUNK], betas = fit_joints(glob[lo:lo + FIT_CHUNK], t[lo:lo + FIT_CHUNK],
-                                                        tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas)
+            glob[lo:lo + FIT_CHUNK], betas, shifts[lo:lo + FIT_CHUNK] = fit_joints(
+                glob[lo:lo + FIT_CHUNK], t[lo:lo + FIT_CHUNK], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg,
+                betas)
         local = to_local(glob)
-    return matrix_to_aa(local), betas
+    return matrix_to_aa(local), betas, shifts
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
@@ -255,11 +281,11 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     out = []
     for prior, person, own in zip(priors, session.people, session.own_ranges()):
         ori = quat_to_matrix(np.asarray(person.ori, dtype=np.float64))
-        pose, betas = fit_pose(prior.pose, ori, prior.t, own, shape, cfg)
+        pose, betas, shifts = fit_pose(prior.pose, ori, prior.t, own, shape, cfg)
         extra = {}
         if cfg.fit and cfg.sensor_offsets == "fitted":  # the network's pose with its IMU bones alone places them worse
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
-            extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root)
+            extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root) + shifts
             extra["offset_sigma"] = prior.offset_sigma * cfg.fitted_offset_sigma
         out.append(with_pose(prior, pose, body, **extra))
     return out

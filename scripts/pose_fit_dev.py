@@ -13,7 +13,8 @@ without the `pose.`, '' = the defaults; `net` is the raw prior, `bones` step 1 a
     python scripts/pose_fit_dev.py dev.pt kick+spin,crawl+kick,spin+crawl 30001,30002 ";angle_sigma_deg=90" graph
     python scripts/pose_fit_dev.py dev.pt proc 30001,30002,30003,30004 ";fit_shape=false" graph
 
-A sixth argument names the noise preset (default gipdb):
+A sixth argument names the noise preset (default gipdb), with overrides after a colon as in
+scripts/noise_presets.py (`gipdb:imu.mount_rot_deg=5;imu.mount_offset_m=0.01`):
 
     python scripts/pose_fit_dev.py dev.pt kick+spin,crawl+kick,spin+crawl 30001,30002 "" graph realistic
 
@@ -62,13 +63,15 @@ def mounts(names: tuple[str, ...], seed: int) -> list | None:
 def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool,
          noise: str = "gipdb") -> None:
     body, cfg = load_body_model(), load_solver_config()
+    name, _, sets = noise.partition(":")
+    noise_model = load_noise(name, [x for x in sets.split(";") if x])
     variants = {"net": PoseFitConfig(enabled=False), "bones": PoseFitConfig(fit=False)}
     variants.update({f"fit {s}": load_solver_config(None, [f"pose.{o}" for o in s.split(",") if o]).pose
                      for s in specs})
     acc: dict[str, list] = {}
     for seed in seeds:
         for names in scenes:
-            session, _ = simulate_session(motions(names, seed, body), load_noise(noise), seed, body=body,
+            session, _ = simulate_session(motions(names, seed, body), noise_model, seed, body=body,
                                           mounts=mounts(names, seed))
             raw = network_priors(session, body, weights)
             row = {}

@@ -67,7 +67,7 @@ def test_imu_bones_take_the_measured_rotation_and_nothing_else_moves(body, rng):
 def test_a_true_pose_stays_where_it_is(scene, body):
     pose, betas, ori, sensors = _truth(scene, body)
     t = np.arange(len(pose)) / 60.0
-    fitted, _ = fit_pose(pose, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    fitted, _, _ = fit_pose(pose, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
     assert _sip(fitted, pose) < 1.5
 
 
@@ -76,10 +76,33 @@ def test_turned_hips_and_shoulders_come_back_and_the_shape_is_found(scene, body,
     t = np.arange(len(pose)) / 60.0
     guess = _turned(pose, rng, 25.0)
     before = _sip(guess, pose)
-    fitted, est = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    fitted, est, _ = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
     assert before > 15.0
     assert _sip(fitted, pose) < before / 4
     assert np.sign(est[0]) == np.sign(betas[0]) and abs(est[0] - betas[0]) < 0.5 * abs(betas[0]) + 0.3
+
+
+def test_sensors_that_sit_off_their_model_points_are_found(scene, body, rng):
+    """Straps a centimetre or two off the model's sensor points (a constant shift in each IMU's
+    frame): with `shift_fit_sigma_m` the fit's sensor points (the pose's plus the shifts) land
+    nearer the true ones, against each other, than the pose's alone. (Each shift by itself is
+    not what the ranges fix: the pose and shape take up part of it.)"""
+    pose, _, ori, sensors = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    shift = rng.normal(0.0, 0.015, (6, 3))
+    moved = sensors + np.einsum("nsab,sb->nsa", ori, shift)
+    shape = shape_basis(body)
+
+    def placed(cfg):
+        fitted, betas, shifts = fit_pose(pose, ori, t, _exact_ranges(moved, t), shape, cfg)
+        glob = global_rotations(aa_to_matrix(fitted), SMPL_PARENTS)
+        points = sensor_points(glob, shape.at(betas), shape.root) + shifts
+        return points - points[:, 5:]  # against the pelvis sensor (the root's place is the graph's to find)
+
+    truth = moved - moved[:, 5:]
+    plain, found = placed(PoseFitConfig(shift_fit_sigma_m=0.0)), placed(PoseFitConfig(shift_fit_sigma_m=0.02))
+    err = lambda p: np.linalg.norm(p - truth, axis=-1)[:, :5].mean()  # noqa: E731
+    assert err(found) < 0.8 * err(plain)  # 2.0 -> 1.4 cm here
 
 
 def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):
@@ -90,7 +113,7 @@ def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):
     guess = _turned(pose, rng, 25.0)
     glob = global_rotations(with_imu_bones(aa_to_matrix(guess), ori), SMPL_PARENTS)
     none = (np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0))
-    fitted, _ = fit_joints(glob, t, none, shape_basis(body), PoseFitConfig(fit_shape=False))
+    fitted, _, _ = fit_joints(glob, t, none, shape_basis(body), PoseFitConfig(fit_shape=False))
 
     def off_axis(g):  # degrees the knees' and elbows' hinge axes are turned by their local rotation
         local = np.swapaxes(g[:, list(FIT_JOINTS)], -1, -2) @ g[:, list(HINGES)]
@@ -129,9 +152,9 @@ def test_a_long_recording_is_fitted_in_chunks_with_one_shape(scene, body, rng, m
     pose, betas, ori, sensors = _truth(scene, body)
     t = np.arange(len(pose)) / 60.0
     guess = _turned(pose, rng, 25.0)
-    whole, shape_whole = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    whole, shape_whole, _ = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
     monkeypatch.setattr(pose_fit, "FIT_CHUNK", 100)  # 240 frames: three chunks
-    chunked, shape_chunked = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
+    chunked, shape_chunked, _ = fit_pose(guess, ori, t, _exact_ranges(sensors, t), shape_basis(body), PoseFitConfig())
     assert _sip(chunked, pose) < _sip(guess, pose) / 3
     assert abs(_sip(chunked, pose) - _sip(whole, pose)) < 2.0
     assert np.sign(shape_chunked[0]) == np.sign(shape_whole[0])

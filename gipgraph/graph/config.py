@@ -117,10 +117,25 @@ class PoseFitConfig:
     # 1.57 and 5.83 / 5.79 / 5.79; ideal mounts, unseen clips 5.83 / 8.55 / 10.92 and 14.67 /
     # 15.66 / 17.92. Set it (5) for straps that sit off their bones on everyday motion.
     mount_sigma_deg: float = 0.0
+    # Each sensor's shift off the model's sensor point (straps sit a centimetre or two away),
+    # constant in its IMU's frame per chunk, fitted after the pose (step 2) with this prior std
+    # in m per axis (0: none); the graph's fitted sensor offsets include it. Off by default: on
+    # the real validation clips (gipdb noise, ideal straps) it made the pair scenes worse.
+    # Development scenes (2 people x 20 s, seeds 30001-30008, the shipped network:
+    # scripts/noise_presets.py --set pose.shift_fit_sigma_m=S), rel_rmse cm at 0 / 0.01 / 0.015:
+    # gipdb 5.91 / 6.08 / 6.14; gipdb with straps off their points (imu.mount_rot_deg=5,
+    # imu.mount_offset_m=0.01) 10.24 / 8.16 / 8.10; realistic 13.11 / 11.67 / 11.60. The
+    # development network's unseen clips (scripts/pose_fit_dev.py, pairs of kick, spin, crawl,
+    # seeds 30001-30002) at 0 / 0.015: gipdb 14.70 / 14.17, straps off 16.29 / 16.27. At 0.015
+    # the evaluation seeds 20001-20010 (2 people x 20 s) gave gipdb 7.08 -> 6.88 and realistic
+    # 11.58 -> 11.48; the validation clips' pair scenes (`gipgraph study network --motion`)
+    # 12.19 -> 14.02 cm on the mean, four people 8.31 -> 10.53, offsets inside 1 sigma 0.72 ->
+    # 0.66. Set it (0.015) for straps that sit off the model's points on familiar motion.
+    shift_fit_sigma_m: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.mount_sigma_deg < 0:
-            raise ValueError("mount_sigma_deg must be >= 0")
+        if min(self.mount_sigma_deg, self.shift_fit_sigma_m) < 0:
+            raise ValueError("mount_sigma_deg and shift_fit_sigma_m must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
                self.smooth_sigma_deg, self.fitted_offset_sigma) <= 0:
             raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma, "
