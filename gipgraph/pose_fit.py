@@ -26,8 +26,9 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    Optionally (`shift_fit_sigma_m`, off by default: config.py has why), with the pose then held,
    each sensor's shift off its model point (a strap sits a centimetre or two away from where the
    model puts it, a constant o_s in its IMU's frame) is fitted to the same rows, s_a + G_a o_a,
-   with a Gaussian prior on o; the graph's sensor offsets include it. Fitted together with the pose, the shifts made the pose worse
-   (the development network's unseen clips: SIP 10.2 -> 17.7 deg).
+   with a Gaussian prior on o; the graph's sensor offsets include it. Fitted together with the
+   pose, the shifts made the pose worse (the development network's unseen clips: SIP 10.2 ->
+   17.7 deg).
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -219,8 +220,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         huber = torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)).sum()
         walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum() / (2 * smooth**2)
         bent = ((torch.einsum("nkba,nkb->nka", rot, u) - w) ** 2).sum() / (2 * hinge**2)
-        total = huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
-        total = total + prior_shift
+        total = (huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
+                 + prior_shift)
         total.backward()
         return total
 
