@@ -8,6 +8,7 @@ paper: every 20 epochs).
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,6 +36,8 @@ class TrainConfig:
     # sees clean and noisy inputs in these proportions
     noises: tuple[str, ...] = ("clean", "gipdb", "gipdb")
 
+
+log = logging.getLogger(__name__)
 
 SSM_PARAMETERS = ("log_dt", "log_A_real", "A_imag")  # S4D's state matrix and step
 
@@ -213,6 +216,9 @@ def train(out: str, cfg: TrainConfig, net_cfg=None, amass: str | None = None, re
                   "sigma_scale": sigma_scales(model, val_seqs, cfg.window, cfg.mirror_tta),
                   "data": f"amass:{amass}" if amass else _describe(cfg, len(train_seqs))}
             save_checkpoint(ck, out)
+            # the progress bar is off where stderr is no terminal (a log file, CI): this line shows the run is alive
+            log.info("%s: step %d of %d, train loss %.3f, val loss %.3f, %.0f s", out, step + 1, cfg.steps, running,
+                     history["val"][-1], history["train_s"])
     return history
 
 

@@ -27,9 +27,11 @@ def test_training_is_deterministic_and_resumable(tmp_path):
         torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0)
 
 
-def test_training_noise_presets_are_drawn_and_recorded(tmp_path, body):
+def test_training_noise_presets_are_drawn_and_recorded(tmp_path, body, caplog):
     """`TrainConfig.noises`: the presets the scenes' sensors are simulated under, one drawn per
-    scene, kept in the checkpoint's train_config and data line."""
+    scene, kept in the checkpoint's train_config and data line. Each checkpoint logs a line."""
+    import logging
+
     from dataclasses import replace
 
     from gipgraph.motion import generate_scene
@@ -42,7 +44,9 @@ def test_training_noise_presets_are_drawn_and_recorded(tmp_path, body):
     again = sequences_from_motions(motions, 7, body, noises=("clean", "clean"))[0].x
     np.testing.assert_array_equal(clean, again)
     out = tmp_path / "n.pt"
-    train(str(out), replace(_cfg(2), noises=("clean", "realistic")), TINY)
+    with caplog.at_level(logging.INFO, logger="gipgraph.net.train"):
+        train(str(out), replace(_cfg(2), noises=("clean", "realistic")), TINY)
+    assert any("step 2 of 2" in r.getMessage() for r in caplog.records)
     ck = load_checkpoint(out)
     assert tuple(ck["train_config"]["noises"]) == ("clean", "realistic") and "noise clean/realistic" in ck["data"]
 
