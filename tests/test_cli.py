@@ -91,6 +91,7 @@ def test_simulate_from_amass_files(tmp_path, scene):
     (["solve", "missing.h5", "-o", "r.h5"], "missing.h5: /: cannot open"),
     (["simulate", "--noise", "loud", "-o", "x.h5"], "unknown preset"),
     (["train", "-o", "t.pt", "--noises", "clean,loud"], "--noises loud: unknown preset"),
+    (["train", "-o", "t.pt", "--noises", ","], "--noises: name at least one"),
     (["eval", "nothing.h5", "--truth", "nothing.h5"], "nothing.h5: /: cannot open"),
 ])
 def test_known_errors_are_one_line_and_exit_2(tmp_path, monkeypatch, capsys, args, needle):

@@ -288,9 +288,12 @@ def train_network(args) -> str:
 
         scale = recalibrate(args.output)
         return f"{args.output}: sigma temperature offsets {scale['off']:.3f}, velocity {scale['vel']:.3f}"
+    from gipgraph.config import ConfigError
     from gipgraph.synth import load_noise
 
-    noises = tuple(n.strip() for n in args.noises.split(",") if n.strip()) if args.noises else TrainConfig.noises
+    noises = TrainConfig.noises if args.noises is None else tuple(n.strip() for n in args.noises.split(",") if n.strip())
+    if not noises:
+        raise ConfigError("--noises: name at least one noise preset")
     for name in noises:
         load_noise(name, flag="--noises")  # an unknown preset fails here, not after minutes of data
     cfg = TrainConfig(steps=args.steps, batch=args.batch, train_scenes=args.scenes, scene_s=args.scene_seconds,
