@@ -28,7 +28,7 @@ def main() -> None:
     from gipgraph.pipeline import solve_session
     from gipgraph.runtime import configure_torch
     from gipgraph.studies import mean_std
-    from gipgraph.synth import load_noise, simulate_session
+    from gipgraph.synth import load_noise_spec, simulate_session
     from gipgraph.tables import table
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -49,8 +49,7 @@ def main() -> None:
     for seed in seed_list(args.seeds):
         motions = generate_scene(args.people, args.duration, seed, body=body)
         for preset in presets:
-            name, _, sets = preset.partition(":")
-            session, _ = simulate_session(motions, load_noise(name, [s for s in sets.split(";") if s]), seed, body=body)
+            session, _ = simulate_session(motions, load_noise_spec(preset), seed, body=body)
             for prior in priors:
                 for method in methods:
                     result = solve_session(session, prior=prior, method=method, config=cfg, covariance=False,

@@ -40,7 +40,7 @@ from gipgraph.net.infer import network_priors
 from gipgraph.pipeline import Method
 from gipgraph.pose_fit import fitted_priors
 from gipgraph.studies import _pair_placements, _rel_rmse_cm
-from gipgraph.synth import load_noise, simulate_session
+from gipgraph.synth import load_noise_spec, simulate_session
 from gipgraph.synth.mount import SensorMount
 
 
@@ -63,8 +63,7 @@ def mounts(names: tuple[str, ...], seed: int) -> list | None:
 def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool,
          noise: str = "gipdb") -> None:
     body, cfg = load_body_model(), load_solver_config()
-    name, _, sets = noise.partition(":")
-    noise_model = load_noise(name, [x for x in sets.split(";") if x])
+    noise_model = load_noise_spec(noise)
     variants = {"net": PoseFitConfig(enabled=False), "bones": PoseFitConfig(fit=False)}
     variants.update({f"fit {s}": load_solver_config(None, [f"pose.{o}" for o in s.split(",") if o]).pose
                      for s in specs})

@@ -2,7 +2,7 @@ import pytest
 
 from gipgraph.config import ConfigError, from_dict, load_toml, to_toml
 from gipgraph.graph.config import SolverConfig, load_solver_config
-from gipgraph.synth.noise import NoiseModel, load_noise
+from gipgraph.synth.noise import NoiseModel, load_noise, load_noise_spec
 
 
 def test_unknown_key_is_named():
@@ -33,6 +33,15 @@ def test_resolved_config_round_trips(tmp_path):
 def test_unknown_preset():
     with pytest.raises(ConfigError, match="unknown preset"):
         load_noise("loud")
+
+
+def test_a_preset_spec_carries_its_overrides_after_a_colon():
+    spec = load_noise_spec("realistic:imu.mount_rot_deg=0;uwb.radio_bias_m=0.01")
+    assert spec == load_noise("realistic", ["imu.mount_rot_deg=0", "uwb.radio_bias_m=0.01"])
+    assert spec.imu.mount_rot_deg == 0 and spec.uwb.radio_bias_m == 0.01
+    assert load_noise_spec("gipdb") == load_noise("gipdb")
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_noise_spec("gipdb:imu.bogus=1")
 
 
 def test_one_source_of_solver_defaults_and_partial_tables_keep_the_rest(tmp_path):

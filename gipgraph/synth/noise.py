@@ -126,3 +126,10 @@ def load_noise(spec: str, overrides=(), flag: str = "--noise") -> NoiseModel:
             known = ", ".join(sorted(p.name[:-5] for p in PRESET_DIR.iterdir() if p.name.endswith(".toml")))
             raise ConfigError(f"{flag} {spec}: unknown preset (known: {known}, or a .toml file)")
     return load_toml(NoiseModel, path, overrides)
+
+
+def load_noise_spec(spec: str) -> NoiseModel:
+    """`load_noise` of a preset with its overrides after a colon, `;`-separated:
+    `realistic:imu.mount_rot_deg=0;uwb.radio_bias_m=0` (the study scripts' way of naming one)."""
+    name, _, sets = spec.partition(":")
+    return load_noise(name, [s for s in sets.split(";") if s])
