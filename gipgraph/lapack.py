@@ -51,6 +51,18 @@ def _dposv():
     return ctypes.CFUNCTYPE(None, ctypes.c_char_p, ip, ip, ctypes.c_void_p, ip, ctypes.c_void_p, ip, ip)(pointer)
 
 
+def wrapper_spd_solve(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`spd_solve` through scipy's f2py wrapper (which holds Python's lock): where the pointer
+    cannot be had, and the baseline of scripts/lapack_threads.py."""
+    import scipy.linalg
+
+    out, definite = np.empty(b.shape), np.zeros(len(a), dtype=bool)
+    for i in range(len(a)):
+        _, out[i], info = scipy.linalg.lapack.dposv(a[i], b[i], lower=1)
+        definite[i] = info == 0
+    return out, definite
+
+
 def spd_solve(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(a^-1 b, whether each a is positive definite) for a batch of symmetric a (C, n, n) and b (C,
     n, r), float64, by Cholesky block by block (each a's lower triangle); a block that is not
@@ -59,13 +71,7 @@ def spd_solve(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r = b.shape[2]
     dposv = _dposv()
     if dposv is None:
-        import scipy.linalg
-
-        out, definite = np.empty((count, n, r)), np.zeros(count, dtype=bool)
-        for i in range(count):
-            _, out[i], info = scipy.linalg.lapack.dposv(a[i], b[i], lower=1)
-            definite[i] = info == 0
-        return out, definite
+        return wrapper_spd_solve(a, b)
     # dposv overwrites its a with the factor and its b with the answer, both column-major (one
     # scratch block, reused; b goes in transposed). A block's lower triangle is read as scipy's
     # wrapper reads it: a "symmetric" block built by sums in another order need not be so to the

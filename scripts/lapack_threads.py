@@ -11,17 +11,13 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
-import scipy.linalg
 
-from gipgraph.lapack import spd_solve
+from gipgraph.lapack import spd_solve, wrapper_spd_solve
 from gipgraph.runtime import configure_memory
 
 
 def wrapper(a, b):
-    out = np.empty_like(b)
-    for i in range(len(a)):
-        _, out[i], _ = scipy.linalg.lapack.dposv(a[i], b[i], lower=1)
-    return out
+    return wrapper_spd_solve(a, b)[0]
 
 
 def pointer(a, b):
