@@ -100,7 +100,8 @@ def _trans(priors, problem: Problem, result: "gtsam.Values | Estimate") -> list[
     return [to_frames(pr, kf.frames[p], kf.t, roots[p]) for p, pr in enumerate(priors)]
 
 
-def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple["gtsam.Values | Estimate", int, "gtsam.Values | Estimate", Stage]:
+def _robust_solve(problem: Problem, cfg: SolverConfig) -> tuple["gtsam.Values | Estimate", int,
+                                                                "gtsam.Values | Estimate", Stage]:
     """LM on the problem from its initial values: (solution, iterations, the convex stage's
     solution: every range pulls there, none is rejected, and that stage; the solution itself and
     the final stage without a convex one)."""
@@ -235,7 +236,8 @@ def _solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
     solved, start = final.split(result), final.split(problem.start)
     stats = {"offset_search_s": t1 - t0, "build_s": t2 - t1, "optimise_s": t3 - t2, "covariance_s": t4 - t3,
              "graph_s": t3 - t0, "iterations": local.iterations, "factors": problem.factor_count,
-             "variables": problem.start.rest.size() + len(problem.start.sensors), "keyframes": len(kf.t), "ranges_used": problem.n_rows,
-             "range_factors": len(problem.final.rows), "outliers": final.terms.outliers(solved[1]),
+             "variables": problem.start.rest.size() + len(problem.start.sensors), "keyframes": len(kf.t),
+             "ranges_used": problem.n_rows, "range_factors": len(problem.final.rows),
+             "outliers": final.terms.outliers(solved[1]),
              "error_initial": final.error(*start), "error_final": final.error(*solved)}
     return Solution(trans, covs, offsets, stats)
