@@ -300,12 +300,6 @@ def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np
     return sensor_points(glob, shape.at(None), shape.root)
 
 
-def imu_bone_prior(prior, ori: np.ndarray, body):
-    """Step 1 alone (the live pipeline's, per hop): the prior with its sensor bones turned to
-    their IMU orientations ori (N, 6, 3, 3)."""
-    return with_pose(prior, matrix_to_aa(with_imu_bones(aa_to_matrix(prior.pose), ori)), body)
-
-
 def with_pose(prior, pose: np.ndarray, body, **fields):
     """The prior with another pose (N, 24, 3), the feet and floor height it implies, and `fields`."""
     joints = body.joints_np(pose)

@@ -17,7 +17,7 @@ from gipgraph.constants import FOOT_JOINTS, WORKING_FPS
 from gipgraph.geometry import floor_height, runs_at
 from gipgraph.inertial import with_imu
 from gipgraph.net.output import NetOutput
-from gipgraph.pose_fit import bone_to_imu
+from gipgraph.pose_fit import bone_to_imu, with_imu_bones
 from gipgraph.priors import PersonPrior
 from gipgraph.rotations import geodesic_deg, matrix_to_aa
 
@@ -130,18 +130,22 @@ NETWORK_VEL_BIAS = 1.0  # m/s per rad
 
 
 def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
-             sigma_scale: dict[str, float] | None = None, starts: np.ndarray | None = None) -> PersonPrior:
+             sigma_scale: dict[str, float] | None = None, starts: np.ndarray | None = None,
+             imu_bones: bool = False) -> PersonPrior:
     """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
     sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`; the
     displacements state NETWORK_DRIFT_FRACTION and NETWORK_VEL_BIAS's persistent error.
     starts: the rows where a sequence begins, for several people's frames stacked in one call
-    (each sequence's trans starts at 0, and `cut` splits them); default one sequence."""
+    (each sequence's trans starts at 0, and `cut` splits them); default one sequence.
+    imu_bones: the pose with its sensor bones turned to their IMU orientations (step 1 of the
+    pose fit, gipgraph/pose_fit.py: what the live pipeline emits), turned before the pose is made
+    axis-angle, not after (8 people x 30 s live: one conversion and one body pass less a hop)."""
     n = len(t)
     starts = np.zeros(1, dtype=np.int64) if starts is None else np.asarray(starts, dtype=np.int64)
     scale = sigma_scale or {"off": 1.0, "vel": 1.0}
     root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
     local = np.concatenate([root[:, None], _local_rotations(out.rot)], axis=1)  # (N, 24, 3, 3)
-    pose = matrix_to_aa(local)
+    pose = matrix_to_aa(with_imu_bones(local, ori) if imu_bones else local)
     j0 = body.rest_joints()[0]  # world root joint = trans + J0 (mean shape)
     off = np.einsum("nij,nsj->nsi", root, out.off.reshape(n, 6, 3)) + j0
     off_sigma = scale["off"] * np.sqrt(np.exp(out.off_logvar).reshape(n, 6, 3).mean(axis=2))

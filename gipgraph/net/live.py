@@ -31,7 +31,6 @@ from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
-from gipgraph.pose_fit import imu_bone_prior
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
@@ -46,7 +45,9 @@ class _Person:
     def __init__(self, pid: str) -> None:
         self.pid = pid
         self.t: list[float] = []
-        self.ori: list[np.ndarray] = []  # (6, 3, 3) sensor to world
+        # (6, 4) quaternions (w, x, y, z) sensor to world: made matrices a block at a time, in
+        # `_features` (scipy's conversion per frame cost 8 people x 30 s 0.7 s)
+        self.quat: list[np.ndarray] = []
         self.acc: list[np.ndarray] = []  # (6, 3) world
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
@@ -88,8 +89,12 @@ class LivePriors:
         if len(p.t) == CHECK_RATE_AFTER and not runs_at(np.append(p.t, t), WORKING_FPS):
             raise ValueError(f"person {p.pid!r}: IMU at {clock_rate(np.append(p.t, t), WORKING_FPS):.1f} Hz; "
                              f"LivePriors runs the network at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
+        quat = np.asarray(ori, dtype=np.float64)
+        if quat.shape != (6, 4) or not np.all(np.abs(np.sqrt(np.einsum("si,si->s", quat, quat)) - 1.0) <= 1e-3):
+            raise ValueError(f"person {p.pid!r}: ori at t={t} must be (6, 4) unit quaternions, got shape {quat.shape}"
+                             + ("" if quat.shape != (6, 4) else " with norms off 1 by more than 1e-3"))
         p.t.append(float(t))
-        p.ori.append(quat_to_matrix(np.asarray(ori, dtype=np.float64)))
+        p.quat.append(quat)
         p.acc.append(np.asarray(acc, dtype=np.float64))
         p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))
         if ranges is not None and len(ranges):
@@ -97,7 +102,7 @@ class LivePriors:
         keep = 2 * self.window  # frames long emitted are dropped
         if len(p.t) > keep and p.emitted > 0:
             drop = min(len(p.t) - keep, p.emitted)
-            p.t, p.ori, p.acc, p.pos = p.t[drop:], p.ori[drop:], p.acc[drop:], p.pos[drop:]
+            p.t, p.quat, p.acc, p.pos = p.t[drop:], p.quat[drop:], p.acc[drop:], p.pos[drop:]
             p.emitted -= drop
 
     def ready(self) -> list[list[PriorFrame]]:
@@ -129,7 +134,7 @@ class LivePriors:
 
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(p.t[lo:hi])
-        ori, acc = np.stack(p.ori[lo:hi]), np.stack(p.acc[lo:hi])
+        ori, acc = quat_to_matrix(np.stack(p.quat[lo:hi])), np.stack(p.acc[lo:hi])
         seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
         seen = seen[seen[:, 0] <= t[-1]]
         # rows more than _ROW_CONTEXT_S before these frames cannot change their distances
@@ -173,9 +178,7 @@ class LivePriors:
             ori_all = np.concatenate(oris)
             raw_all = NetOutput.combine(lambda *v: np.concatenate(v), *raws)
             together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
-                                starts=bounds[:-1])
-            if self.imu_bones:
-                together = imu_bone_prior(together, ori_all, self.body)
+                                starts=bounds[:-1], imu_bones=self.imu_bones)
         emitted = [[] for _ in self.people]
         for n, k in enumerate(stepped):
             p, ori, t = self.people[k], oris[n], times[n]

@@ -87,13 +87,19 @@ class S4D(nn.Module):
         return y + u * self.D[:, None]
 
     def initial_state(self, batch: int) -> torch.Tensor:
-        return torch.zeros(batch, self.h, self.n, dtype=torch.complex64, device=self.D.device)
+        """A zero state for `batch` sequences: (H, N, batch) real, the batch last (the layout
+        `step_channels` multiplies fastest), each channel's N/2 complex modes as their real
+        parts, then their imaginary parts."""
+        return torch.zeros(self.h, 2 * self.n, batch, device=self.D.device)
 
     def _block_maps(self, length: int) -> tuple[torch.Tensor, ...]:
-        """What a block of `length` samples needs: the (H, L, L) causal Toeplitz matrix of the
-        kernel, C dA^(l+1) (H, N/2, L) from the state before the block to each output, dA^(L-1-l)
-        dB (H, N/2, L) from each input to the state after it, and dA^L (H, N/2). In eval mode
-        without gradients they are kept per length, like the kernels."""
+        """What a block of `length` samples needs, in real arithmetic per channel (H of them):
+        w_out (H, L, L + N) from [inputs, state] to the outputs (the kernel's causal Toeplitz
+        matrix with D on its diagonal, then 2 Re(C dA^(l+1) x) as a column per mode's real part
+        and one per its imaginary part), w_in (H, N, L) from the inputs to the state after the
+        block (dA^(L-1-l) dB), and dA^L as the pair (H, N, 1) that turns [re; im] into
+        keep * [re; im] + swap * [im; re]. In eval mode without gradients they are kept per
+        length, like the kernels."""
         cache = not self.training and not torch.is_grad_enabled()
         if cache and length in self._blocks:
             return self._blocks[length]
@@ -101,26 +107,38 @@ class S4D(nn.Module):
         k = self.kernel(length)  # (H, L)
         idx = torch.arange(length, device=dta.device)
         lag = idx[:, None] - idx[None, :]  # (L, L): l - m
-        toeplitz = k[:, lag.clamp(min=0)] * (lag >= 0)  # (H, L, L)
-        to_out = c[..., None] * torch.exp(dta[..., None] * (idx + 1))  # (H, N/2, L)
+        toeplitz = k[:, lag.clamp(min=0)] * (lag >= 0) + torch.diag_embed(self.D[:, None].expand(-1, length))
+        to_out = (c[..., None] * torch.exp(dta[..., None] * (idx + 1))).transpose(1, 2)  # (H, L, N/2)
         to_state = d_b[..., None] * torch.exp(dta[..., None] * (length - 1 - idx))  # (H, N/2, L)
-        maps = (toeplitz, to_out, to_state, torch.exp(dta * length))
+        decay = torch.exp(dta * length)[..., None]  # (H, N/2, 1)
+        w_out = torch.cat([toeplitz, 2.0 * to_out.real, -2.0 * to_out.imag], dim=2).contiguous()
+        w_in = torch.cat([to_state.real, to_state.imag], dim=1).contiguous()
+        keep = torch.cat([decay.real, decay.real], dim=1)
+        swap = torch.cat([-decay.imag, decay.imag], dim=1)
+        maps = (w_out, w_in, keep, swap)
         if cache:
             self._blocks[length] = maps
         return maps
 
+    def step_channels(self, u: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`step_block` channel-major: u (H, L, B), state (H, N, B) -> y (H, L, B), the state
+        after. Products with the batch as the last axis ran ~6x faster than with it in the
+        middle (256 channels of 32 sequences: 0.18 against 1.1 ms, this machine's MKL)."""
+        length, half = u.shape[1], self.n
+        w_out, w_in, keep, swap = self._block_maps(length)
+        both = torch.cat([u, state], dim=1)  # u copied to rows of the batch: `u` may be a transposed view
+        swapped = torch.cat([state[:, half:], state[:, :half]], dim=1)
+        return torch.bmm(w_out, both), torch.baddbmm(torch.addcmul(keep * state, swap, swapped), w_in, both[:, :length])
+
     def step_block(self, u: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """L samples after a state: u (B, H, L), state (B, H, N/2) complex -> y (B, H, L), the
-        state after them. The same recurrence as `forward` (a zero state gives its outputs), in
-        a few batched products per block instead of a loop over samples."""
-        toeplitz, to_out, to_state, decay = self._block_maps(u.shape[-1])
-        u = u.contiguous()  # einsum on a transposed view is several times slower
-        y = torch.einsum("hlm,bhm->bhl", toeplitz, u) + 2.0 * torch.einsum("hnl,bhn->bhl", to_out, state).real
-        state = decay * state + torch.einsum("hnl,bhl->bhn", to_state, u.to(to_state.dtype))
-        return y + u * self.D[:, None], state
+        """L samples after a state: u (B, H, L), state (`initial_state`'s layout) -> y (B, H, L),
+        the state after them. The same recurrence as `forward` (a zero state gives its outputs),
+        in two batched real products per block instead of a loop over samples."""
+        y, state = self.step_channels(u.permute(1, 2, 0), state)
+        return y.permute(2, 0, 1), state
 
     def step(self, u: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One sample: u (B, H), state (B, H, N/2) complex -> y (B, H), new state."""
+        """One sample: u (B, H), state -> y (B, H), new state."""
         y, state = self.step_block(u[..., None], state)
         return y[..., 0], state
 
@@ -142,8 +160,8 @@ class S4Block(nn.Module):
 
     def step_block(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """x (B, L, H): L samples after `state`."""
-        z, state = self.ssm.step_block(self.norm(x).transpose(1, 2), state)
-        return x + self.out(self.drop(nn.functional.gelu(z.transpose(1, 2)))), state
+        z, state = self.ssm.step_channels(self.norm(x).permute(2, 1, 0), state)  # (H, L, B)
+        return x + self.out(self.drop(nn.functional.gelu(z.permute(2, 1, 0)))), state
 
 
 class S4Net(nn.Module):

@@ -36,7 +36,7 @@ class StreamingEstimator:
         rows = rows + [r + self.rows for r in rows]  # both lanes
         for layers in self.states.values():
             for s in layers:
-                s[rows] = 0
+                s[..., rows] = 0  # the batch is the last axis (S4D.initial_state)
 
     def step(self, x: np.ndarray) -> NetOutput:
         """x (P, L, 96): every stream's next L frames -> the network outputs (P, L, .) there."""
@@ -58,7 +58,7 @@ class StreamingEstimator:
             lane = (self.count // self.stride) % 2
             for layers in self.states.values():
                 for s in layers:
-                    s[lane * self.rows:(lane + 1) * self.rows] = 0
+                    s[..., lane * self.rows:(lane + 1) * self.rows] = 0
         feats = np.concatenate([x, mirror_inputs(x)]) if self.mirror else x
         with torch.no_grad():
             both = torch.as_tensor(np.concatenate([feats, feats]), dtype=torch.float32)

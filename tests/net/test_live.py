@@ -48,7 +48,7 @@ def test_live_network_and_tracker_end_to_end(gipdb_session, body):
     assert np.sqrt(np.mean(np.sum(rel**2, axis=1))) < 0.2
 
 
-def test_live_refuses_a_bad_hop_and_time_going_back(body):
+def test_live_refuses_a_bad_hop_time_going_back_and_bad_orientations(body):
     with pytest.raises(ValueError, match="hop must be"):
         LivePriors(["a"], body, hop=0)
     live = LivePriors(["a"], body)
@@ -56,6 +56,11 @@ def test_live_refuses_a_bad_hop_and_time_going_back(body):
     live.push(0, 1.0, q, np.zeros((6, 3)))
     with pytest.raises(ValueError, match="person 'a': IMU time"):
         live.push(0, 0.5, q, np.zeros((6, 3)))
+    with pytest.raises(ValueError, match=r"person 'a': ori at t=2.0 must be \(6, 4\) unit quaternions, got shape \(5, 4\)"):
+        live.push(0, 2.0, q[:5], np.zeros((6, 3)))
+    with pytest.raises(ValueError, match="norms off 1"):
+        live.push(0, 2.0, 2.0 * q, np.zeros((6, 3)))
+    assert len(live.people[0].t) == 1  # nothing of a refused frame was kept
     fast = LivePriors(["b"], body)
     with pytest.raises(ValueError, match=r"person 'b': IMU at 100.0 Hz"):
         for i in range(CHECK_RATE_AFTER + 10):
