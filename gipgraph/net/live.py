@@ -136,7 +136,8 @@ class LivePriors:
         t = np.asarray(p.t[lo:hi])
         ori, acc = quat_to_matrix(np.stack(p.quat[lo:hi])), np.stack(p.acc[lo:hi])
         seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
-        seen = seen[seen[:, 0] <= t[-1]]
+        upto = seen[:, 0] <= t[-1]  # rows after these frames wait for theirs
+        seen = seen if upto.all() else seen[upto]
         # rows more than _ROW_CONTEXT_S before these frames cannot change their distances
         rows = seen[seen[:, 0] >= t[0] - _ROW_CONTEXT_S]
         dist, mask = dense_distances(t, rows[:, 0], rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64), rows[:, 3])

@@ -35,6 +35,30 @@ def test_dense_distances_interpolate_and_mask_gaps():
     assert m[:, 1:].sum() == 0  # other pairs never measured
 
 
+def test_dense_distances_are_each_pairs_interpolation():
+    """All pairs at once = np.interp over each pair's rows (rows at equal times, pairs with one
+    row or none, frames before and after every row), and the 0.5 s gap mask."""
+    from gipgraph.net.features import PAIRS
+
+    rng = np.random.default_rng(4)
+    for trial in range(40):
+        r = int(rng.integers(0, 300))
+        rows_t, ja, jb = np.sort(rng.uniform(0, 3, r)), rng.integers(0, 6, r), rng.integers(0, 6, r)
+        if trial % 2:  # every other trial: each row twice, at the same time, another distance
+            rows_t, ja, jb = np.repeat(rows_t, 2), np.repeat(ja, 2), np.repeat(jb, 2)
+        d = rng.uniform(0.1, 1.5, len(rows_t))
+        t = np.sort(np.concatenate([rng.uniform(-0.7, 3.7, 30), rows_t[::7]]))  # some frames at rows' times
+        got, got_mask = dense_distances(t, rows_t, ja, jb, d)
+        for k, (i, j) in enumerate(PAIRS):
+            m = (np.minimum(ja, jb) == i) & (np.maximum(ja, jb) == j)
+            if m.sum() < 2:
+                assert not got_mask[:, k].any() and not got[:, k].any()
+                continue
+            gap = np.abs(t[:, None] - rows_t[m][None, :]).min(axis=1)
+            np.testing.assert_array_equal(got_mask[:, k], gap < 0.5)
+            np.testing.assert_allclose(got[:, k], np.interp(t, rows_t[m], d[m]) * (gap < 0.5), rtol=0, atol=1e-12)
+
+
 def test_targets_of_a_standing_body(body):
     pose = np.zeros((30, 24, 3))
     st = body.forward_np(pose, np.zeros((30, 3)), mesh=False)
