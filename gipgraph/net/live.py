@@ -46,7 +46,7 @@ class _Person:
         self.pid = pid
         self.t: list[float] = []
         # (6, 4) quaternions (w, x, y, z) sensor to world: made matrices a block at a time, in
-        # `_features` (scipy's conversion per frame cost 8 people x 30 s 0.7 s)
+        # `_features` (one scipy conversion per frame was most of what `push` cost at 8 people)
         self.quat: list[np.ndarray] = []
         self.acc: list[np.ndarray] = []  # (6, 3) world
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
