@@ -26,3 +26,24 @@ def test_streaming_gives_the_windowed_pass(mirror):
     NetOutput.combine(lambda a, b: np.testing.assert_allclose(a, b, atol=1e-4, rtol=1e-3), got, want)
     whole = estimate(model, x, None, mirror)  # one pass differs after the first window: the lanes restart
     assert np.abs(got.vel[:, window:] - whole.vel[:, window:]).max() > 1e-3
+
+
+def test_a_reset_stream_starts_from_zero_in_both_lanes_and_the_others_keep_theirs():
+    """`reset(k)`: stream k's state (and its mirror image's) is zero in both lanes; every other
+    stream's state is what it was."""
+    from gipgraph.net.model import NetConfig, PoseEstimator
+    from gipgraph.net.stream import StreamingEstimator
+
+    torch.manual_seed(0)
+    model = PoseEstimator(NetConfig(hidden=16, hidden_contact=8, state=8, gcn_hidden=8)).eval()
+    x = np.random.default_rng(1).normal(size=(3, 25, 96)).astype(np.float32)
+    stream = StreamingEstimator(model, 3, 40, mirror=True)
+    stream.step(x)  # 25 frames: both lanes carry a state (lane 1 restarted at frame 20)
+    before = {name: [s.clone() for s in layers] for name, layers in stream.states.items()}
+    stream.reset(1)
+    mine = [1, 4, 7, 10]  # stream 1, its mirror image, in lane 0 and lane 1 (6 rows a lane)
+    others = [r for r in range(12) if r not in mine]
+    for name, layers in stream.states.items():
+        for old, new in zip(before[name], layers):
+            assert old[..., mine].abs().sum() > 0 and not new[..., mine].any()
+            torch.testing.assert_close(new[..., others], old[..., others])
