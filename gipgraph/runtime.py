@@ -1,5 +1,6 @@
-"""Process-wide settings: torch and BLAS threads, the worker threads of `thread_map`, the C
-heap's reuse of freed memory, and the progress bars every long step shows."""
+"""Process-wide settings: torch and BLAS threads, torch.optim without torch._dynamo, the worker
+threads of `thread_map`, the C heap's reuse of freed memory, and the progress bars every long
+step shows."""
 
 from __future__ import annotations
 
@@ -17,13 +18,31 @@ def workers() -> int:
 
 
 def configure_torch(threads: int | None = None) -> None:
-    """Set torch's intra-op threads (default: `workers()`).
+    """Set torch's intra-op threads (default: `workers()`), and let torch.optim's optimizers
+    skip importing torch._dynamo (`_optimizers_uncompiled`).
 
     Small per-frame tensor work gains nothing from more threads and loses to their overhead.
     """
     import torch
 
     torch.set_num_threads(threads or workers())
+    _optimizers_uncompiled()
+
+
+def _optimizers_uncompiled() -> None:
+    """torch.optim.Optimizer's methods are wrapped so that their first call imports torch._dynamo
+    (1.2 s here, a quarter of `gipgraph solve` of 2 people x 30 s: the pose fit's L-BFGS makes
+    the first call) only to mark them as never compiled. Nothing here is compiled, so mark them
+    as their own uncompiled versions, which is what that wrapper caches (torch._compile's
+    `__dynamo_disable`). Only for this project's own processes (the CLI, batch workers): a
+    process that compiles its own optimizer steps should not call it. Where a torch version
+    wraps them otherwise, nothing changes."""
+    import torch
+
+    for name in ("add_param_group", "zero_grad", "state_dict", "load_state_dict"):
+        raw = getattr(getattr(torch.optim.Optimizer, name, None), "__wrapped__", None)
+        if raw is not None and not hasattr(raw, "__dynamo_disable"):
+            setattr(raw, "__dynamo_disable", raw)
 
 
 _pools: dict[int, object] = {}

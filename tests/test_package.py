@@ -69,3 +69,26 @@ def test_configure_memory_keeps_numpy_working():
     assert configure_memory() == (platform.libc_ver()[0] == "glibc")
     a = np.arange(3_000_000, dtype=np.float64)
     assert float((a + a).sum()) == 2 * float(a.sum())
+
+
+def test_configured_torch_runs_an_lbfgs_fit_without_importing_dynamo():
+    """`configure_torch` marks torch.optim's optimizer methods uncompiled, so the pose fit's
+    L-BFGS no longer imports torch._dynamo (1.2 s a process here) and fits as before. In a fresh
+    interpreter: this test process may have imported it already."""
+    code = (
+        "import sys, torch\n"
+        "from gipgraph.runtime import configure_torch\n"
+        "configure_torch(1)\n"
+        "x = torch.zeros(3, requires_grad=True)\n"
+        "opt = torch.optim.LBFGS([x], max_iter=20, line_search_fn='strong_wolfe')\n"
+        "def cost():\n"
+        "    opt.zero_grad()\n"
+        "    loss = ((x - torch.tensor([1.0, 2.0, 3.0])) ** 2).sum()\n"
+        "    loss.backward()\n"
+        "    return loss\n"
+        "opt.step(cost)\n"
+        "print('torch._dynamo' in sys.modules, [round(v, 6) for v in x.tolist()])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[0] == "False", out
+    assert " ".join(out[1:]) == "[1.0, 2.0, 3.0]"
