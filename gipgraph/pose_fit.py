@@ -182,11 +182,11 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     # sensors minus J_0 = base(beta) + sum_k (Exp(d_k) - I) lever_k(beta), both linear in beta
     G, c, dc = T(glob), T(shape.c), T(shape.dc)
     base = torch.einsum("nkab,skb->nsa", G, c)  # (N, 6, 3)
-    lever = torch.einsum("nkab,skb->nksa", G[:, fit], c[:, fit])  # (N, F, 6, 3)
+    lever = torch.einsum("nkab,skb->nksa", g, c[:, fit])  # (N, F, 6, 3)
     # What the shape adds to both, G_k sum_i beta_i dc_ik, is formed from the shape's sum (6, K, 3)
     # each call, not read from the sensors and levers of every shape direction (B, N, F, 6, 3):
     # 10 MB a chunk, read twice a call, had been most of the fit's time.
-    g_fit, dc_fit = G[:, fit], dc[:, :, fit]
+    dc_fit = dc[:, :, fit]
     eye = torch.eye(3, dtype=torch.float64)
     # hinge axis of each child as its own bone holds it (u) and as the fitted joint does (w): the
     # child's local rotation R_k^T G_child keeps its axis iff Exp(d)^T u = w
@@ -211,7 +211,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         for v in (delta, betas, shift):
             v.grad = None
         rot = batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3)  # (N, F, 3, 3)
-        lev = lever + torch.einsum("nkab,skb->nksa", g_fit, torch.einsum("i,iskb->skb", betas, dc_fit))
+        lev = lever + torch.einsum("nkab,skb->nksa", g, torch.einsum("i,iskb->skb", betas, dc_fit))
         s = (base + torch.einsum("nkab,skb->nsa", G, torch.einsum("i,iskb->skb", betas, dc))
              + torch.einsum("nkab,nksb->nsa", rot - eye, lev))
         prior_shift = 0.0
