@@ -42,6 +42,9 @@ WORKING_FPS = 60.0
 # A clock within this fraction of a rate runs at it (`geometry.runs_at`): the network takes a
 # stream at WORKING_FPS as it is (offline, others are resampled; live, others are refused).
 RATE_TOLERANCE = 0.02
+# A quaternion whose norm is off 1 by more than this is refused (`geometry.off_unit`: the
+# session reader, `LivePriors.push`).
+UNIT_QUATERNION_TOL = 1e-3
 
 
 def sensor_index(name: str) -> int:

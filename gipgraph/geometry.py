@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gipgraph.constants import RATE_TOLERANCE
+from gipgraph.constants import RATE_TOLERANCE, UNIT_QUATERNION_TOL
 
 # Capsules that stand for a body when deciding whether a UWB path is blocked:
 # (joint a, joint b, radius in metres). The radii are a little inside the skin, where the
@@ -42,6 +42,12 @@ def clock_rate(t: np.ndarray, default: float) -> float:
 def runs_at(t: np.ndarray, fps: float) -> bool:
     """Whether clock `t` runs at `fps` Hz (`clock_rate`, within RATE_TOLERANCE)."""
     return abs(clock_rate(t, fps) - fps) < RATE_TOLERANCE * fps
+
+
+def off_unit(q: np.ndarray) -> np.ndarray:
+    """(...,) whether each quaternion (..., 4) has a norm off 1 by more than UNIT_QUATERNION_TOL
+    (NaN counts as off)."""
+    return ~(np.abs(np.linalg.norm(q, axis=-1) - 1.0) <= UNIT_QUATERNION_TOL)
 
 
 def nearest_index(t: np.ndarray, times: np.ndarray, later_on_tie: bool = False) -> np.ndarray:

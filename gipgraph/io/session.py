@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gipgraph.constants import ANCHOR, SENSOR_NAMES, UNTRACKED
+from gipgraph.geometry import off_unit
 from gipgraph.io.atomic import atomic_path
 from gipgraph.io.errors import FileFormatError, check_finite, check_shape, open_h5
 
@@ -127,9 +128,9 @@ def _validate_person(path, p: PersonData) -> None:
         check_shape(path, f"{base}/imu/{name}", x, shape)
         check_finite(path, f"{base}/imu/{name}", x)
     _increasing(path, f"{base}/imu/t", p.t, strict=True)
-    norms = np.linalg.norm(p.ori, axis=-1)
-    if np.abs(norms - 1).max() > 1e-3:
-        row = int(np.argwhere(np.abs(norms - 1) > 1e-3)[0][0])
+    off = off_unit(p.ori)
+    if off.any():
+        row = int(np.argwhere(off)[0][0])
         raise FileFormatError(path, f"{base}/imu/ori", f"quaternion at row {row} is not unit length")
     if p.truth is not None:
         _validate_truth(path, base, p.truth)

@@ -24,8 +24,8 @@ import time
 import numpy as np
 
 from gipgraph.buffers import Growing
-from gipgraph.constants import WORKING_FPS
-from gipgraph.geometry import clock_rate, runs_at
+from gipgraph.constants import UNIT_QUATERNION_TOL, WORKING_FPS
+from gipgraph.geometry import clock_rate, off_unit, runs_at
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
@@ -90,9 +90,9 @@ class LivePriors:
             raise ValueError(f"person {p.pid!r}: IMU at {clock_rate(np.append(p.t, t), WORKING_FPS):.1f} Hz; "
                              f"LivePriors runs the network at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
         quat = np.asarray(ori, dtype=np.float64)
-        if quat.shape != (6, 4) or not np.all(np.abs(np.sqrt(np.einsum("si,si->s", quat, quat)) - 1.0) <= 1e-3):
+        if quat.shape != (6, 4) or off_unit(quat).any():
             raise ValueError(f"person {p.pid!r}: ori at t={t} must be (6, 4) unit quaternions, got shape {quat.shape}"
-                             + ("" if quat.shape != (6, 4) else " with norms off 1 by more than 1e-3"))
+                             + ("" if quat.shape != (6, 4) else f" with norms off 1 by more than {UNIT_QUATERNION_TOL:g}"))
         p.t.append(float(t))
         p.quat.append(quat)
         p.acc.append(np.asarray(acc, dtype=np.float64))
