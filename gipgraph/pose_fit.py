@@ -84,10 +84,17 @@ class ShapeBasis:
     c: np.ndarray  # (6, 24, 3) the mean shape
     dc: np.ndarray  # (B, 6, 24, 3) per shape coefficient
     root: np.ndarray  # (3,) the mean shape's root joint
+    droot: np.ndarray  # (B, 3) the root joint's change per shape coefficient
 
     def at(self, betas: np.ndarray | None) -> np.ndarray:
         """(6, 24, 3) the coefficients of shape `betas` (B,) (None: the mean)."""
         return self.c if betas is None else self.c + np.einsum("i,isja->sja", betas, self.dc)
+
+    def root_at(self, betas: np.ndarray | None) -> np.ndarray:
+        """(3,) the root joint of shape `betas` (None: the mean): the sensors minus the
+        translation are this plus the rotated coefficients (a real SMPL's pelvis moves with
+        the shape by centimetres)."""
+        return self.root if betas is None else self.root + betas @ self.droot
 
 
 def shape_basis(body) -> ShapeBasis:
@@ -98,9 +105,9 @@ def shape_basis(body) -> ShapeBasis:
     dirs = smpl.shapedirs[ids].double().numpy()  # (6, 3, B)
     rest = body.rest_joints()
     c = skin_coefficients(rest, smpl.v_template[ids].double().numpy(), weights)
-    dc = np.stack([skin_coefficients(body.rest_joints(np.eye(dirs.shape[-1])[i]) - rest, dirs[..., i], weights)
-                   for i in range(dirs.shape[-1])])
-    return ShapeBasis(c, dc, rest[0])
+    moved = [body.rest_joints(np.eye(dirs.shape[-1])[i]) - rest for i in range(dirs.shape[-1])]
+    dc = np.stack([skin_coefficients(d, dirs[..., i], weights) for i, d in enumerate(moved)])
+    return ShapeBasis(c, dc, rest[0], np.stack([d[0] for d in moved]))
 
 
 def sensor_points(glob: np.ndarray, coef: np.ndarray, root_joint: np.ndarray) -> np.ndarray:
@@ -289,7 +296,7 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
         extra = {}
         if cfg.fit and cfg.sensor_offsets == "fitted":  # the network's pose with its IMU bones alone places them worse
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
-            extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root) + shifts
+            extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root_at(betas)) + shifts
             extra["offset_sigma"] = prior.offset_sigma * cfg.fitted_offset_sigma
         out.append(with_pose(prior, pose, body, **extra))
     return out
