@@ -1,0 +1,94 @@
+"""Which part of the network prior's sensor offsets costs the graph most under a noise preset:
+each person's offsets swapped, in part, for the truth (the sensors as mounted), the rest kept.
+
+    python scripts/offset_swap.py 30001,30002,30003,30004 realistic 5,0.01
+    python scripts/offset_swap.py 30001,30002,30003,30004 gipdb 0,0
+
+SEEDS (development seeds only: 2 people x 20 s procedural), PRESET (noise_presets.py's syntax),
+MOUNTS "ROT_DEG,SHIFT_M" (every sensor turned and shifted on its bone, drawn here so that the
+truth knows them). Variants, rel_rmse cm of the graph: `net` the priors as the solver makes them
+(clock estimate and pose fit included); `true_off` every offset true; `true_rel` each frame's set
+true about the prior's own centroid; `true_orient` the prior's set turned onto the truth's
+orientation (the rotation that best takes one centred set onto the other, per frame);
+`true_shape` the truth's set turned onto the prior's orientation; `true_motion` the offsets kept
+and the root's path true instead (the prior's and the pelvis IMU's). Also prints the size of that
+rotation (median and 90th percentile, its vertical and tilt parts). A fourth argument sets solver
+keys (`KEY=VALUE;...`).
+"""
+
+import dataclasses
+import sys
+
+import numpy as np
+
+
+def best_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) per frame the rotation r with |r a - b|^2 least, a and b (N, S, 3) about the origin."""
+    u, _, vt = np.linalg.svd(np.einsum("nsi,nsj->nij", a, b))
+    u[:, :, -1] *= np.sign(np.linalg.det(u @ vt))[:, None]
+    return np.swapaxes(u @ vt, -1, -2)
+
+
+def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: list[str]) -> None:
+    from scipy.spatial.transform import Rotation
+
+    from gipgraph.body import load_body_model
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.motion import generate_scene
+    from gipgraph.pipeline import Method, synchronised_priors
+    from gipgraph.runtime import configure_torch
+    from gipgraph.studies import _rel_rmse_cm
+    from gipgraph.synth import load_noise_spec, simulate_session
+    from gipgraph.synth.mount import SensorMount, mounted
+
+    configure_torch()
+    body, cfg, noise = load_body_model(), load_solver_config(None, sets), load_noise_spec(preset)
+    acc: dict[str, list[float]] = {}
+    for seed in seeds:
+        motions = generate_scene(2, 20.0, seed, body=body)
+        rng = np.random.default_rng(seed + 7)
+        mounts = [SensorMount.draw(rng, rot_deg, shift_m) for _ in motions]
+        session, _ = simulate_session(motions, noise, seed, body=body, mounts=mounts)
+        synced, priors, _ = synchronised_priors(session, "network", 0, body, None, cfg)
+        truth, paths = [], []
+        for who, m in zip(session.people, mounts):
+            tr = who.truth
+            st = body.forward_np(tr.pose.astype(np.float64), tr.trans.astype(np.float64),
+                                 tr.betas.astype(np.float64), mesh=False)
+            truth.append(mounted(m, st.sensor_rots, st.sensors)[1] - tr.trans[:, None])
+            paths.append(tr.trans - tr.trans[0])
+
+        def swapped(kind: str) -> list:
+            if kind == "true_motion":
+                return [dataclasses.replace(p, trans=path, imu_trans=path) for p, path in zip(priors, paths)]
+            out = []
+            for p, true in zip(priors, truth):
+                own = p.sensor_offsets
+                mid, true_mid = own.mean(axis=1, keepdims=True), true.mean(axis=1, keepdims=True)
+                a, b = own - mid, true - true_mid
+                turn = best_rotations(a, b)  # b ~ turn a, per frame
+                off = {"net": own, "true_off": true, "true_rel": b + mid,
+                       "true_orient": np.einsum("nij,nsj->nsi", turn, a) + mid,
+                       "true_shape": np.einsum("nji,nsj->nsi", turn, b) + mid}[kind]
+                if kind == "true_orient":
+                    rv = np.degrees(Rotation.from_matrix(turn).as_rotvec())
+                    size = np.linalg.norm(rv, axis=1)
+                    print(f"  {p.id}: turn deg median {np.median(size):.2f}, p90 {np.quantile(size, 0.9):.2f}, "
+                          f"vertical rms {np.sqrt(np.mean(rv[:, 2] ** 2)):.2f}, tilt rms "
+                          f"{np.sqrt(np.mean(rv[:, :2] ** 2)):.2f}")
+                out.append(dataclasses.replace(p, sensor_offsets=off))
+            return out
+
+        row = {k: _rel_rmse_cm(synced, swapped(k), Method.GRAPH, cfg, body)
+               for k in ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_motion")}
+        for k, v in row.items():
+            acc.setdefault(k, []).append(v)
+        print(seed, " ".join(f"{k} {v:.2f}" for k, v in row.items()), flush=True)
+    for k, v in acc.items():
+        print(f"{k:12s} {np.mean(v):.2f} +- {np.std(v):.2f}")
+
+
+if __name__ == "__main__":
+    rot, shift = (float(x) for x in sys.argv[3].split(","))
+    main([int(s) for s in sys.argv[1].split(",")], sys.argv[2], rot, shift,
+         [x for x in sys.argv[4].split(";") if x] if len(sys.argv) > 4 else [])
