@@ -90,11 +90,12 @@ class ShapeBasis:
         """(6, 24, 3) the coefficients of shape `betas` (B,) (None: the mean)."""
         return self.c if betas is None else self.c + np.einsum("i,isja->sja", betas, self.dc)
 
-    def root_at(self, betas: np.ndarray | None) -> np.ndarray:
-        """(3,) the root joint of shape `betas` (None: the mean): the sensors minus the
-        translation are this plus the rotated coefficients (a real SMPL's pelvis moves with
-        the shape by centimetres)."""
-        return self.root if betas is None else self.root + betas @ self.droot
+    def sensors(self, glob: np.ndarray, betas: np.ndarray | None = None) -> np.ndarray:
+        """(N, 6, 3) sensor points minus the translation of shape `betas` (None: the mean) at
+        global rotations glob (N, 24, 3, 3): that shape's root joint (a real SMPL's pelvis moves
+        with the shape by centimetres) plus the rotated coefficients."""
+        root = self.root if betas is None else self.root + betas @ self.droot
+        return root + np.einsum("nkab,skb->nsa", glob, self.at(betas))
 
 
 def shape_basis(body) -> ShapeBasis:
@@ -108,11 +109,6 @@ def shape_basis(body) -> ShapeBasis:
     moved = [body.rest_joints(np.eye(dirs.shape[-1])[i]) - rest for i in range(dirs.shape[-1])]
     dc = np.stack([skin_coefficients(d, dirs[..., i], weights) for i, d in enumerate(moved)])
     return ShapeBasis(c, dc, rest[0], np.stack([d[0] for d in moved]))
-
-
-def sensor_points(glob: np.ndarray, coef: np.ndarray, root_joint: np.ndarray) -> np.ndarray:
-    """(N, 6, 3) sensor points minus the translation, from global rotations (N, 24, 3, 3)."""
-    return root_joint + np.einsum("nkab,skb->nsa", glob, coef)
 
 
 def with_imu_bones(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
@@ -296,7 +292,7 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
         extra = {}
         if cfg.fit and cfg.sensor_offsets == "fitted":  # the network's pose with its IMU bones alone places them worse
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
-            extra["sensor_offsets"] = sensor_points(glob, shape.at(betas), shape.root_at(betas)) + shifts
+            extra["sensor_offsets"] = shape.sensors(glob, betas) + shifts
             extra["offset_sigma"] = prior.offset_sigma * cfg.fitted_offset_sigma
         out.append(with_pose(prior, pose, body, **extra))
     return out
@@ -307,7 +303,7 @@ def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np
     sensor bones turned to their IMU orientations ori (N, 6, 3, 3): where the IMUs alone put the
     sensors against each other, on the IMU clock (gipgraph/clocks.py lines the ranges up with it)."""
     glob = global_rotations(with_imu_bones(aa_to_matrix(pose), ori), SMPL_PARENTS)
-    return sensor_points(glob, shape.at(None), shape.root)
+    return shape.sensors(glob)
 
 
 def with_pose(prior, pose: np.ndarray, body, **fields):

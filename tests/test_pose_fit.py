@@ -6,7 +6,7 @@ import pytest
 
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
-from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_joints, fit_pose, fitted_priors, sensor_points,
+from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_joints, fit_pose, fitted_priors,
                                shape_basis, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
 
@@ -49,7 +49,7 @@ def test_skinning_coefficients_give_the_body_models_sensors(body, rng):
     pose, betas = rng.normal(0, 0.5, (4, 24, 3)), rng.normal(0, 1, 10)
     glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
     st = body.forward_np(pose, None, betas, mesh=False)
-    got = sensor_points(glob, shape.at(betas), shape.root_at(betas))
+    got = shape.sensors(glob, betas)
     assert np.allclose(got, st.sensors, atol=1e-6)
 
 
@@ -96,7 +96,7 @@ def test_sensors_that_sit_off_their_model_points_are_found(scene, body, rng):
     def placed(cfg):
         fitted, betas, shifts = fit_pose(pose, ori, t, _exact_ranges(moved, t), shape, cfg)
         glob = global_rotations(aa_to_matrix(fitted), SMPL_PARENTS)
-        points = sensor_points(glob, shape.at(betas), shape.root_at(betas)) + shifts
+        points = shape.sensors(glob, betas) + shifts
         return points - points[:, 5:]  # against the pelvis sensor (the root's place is the graph's to find)
 
     truth = moved - moved[:, 5:]
