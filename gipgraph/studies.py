@@ -5,7 +5,8 @@
   paper's L-BFGS on identical inputs.
 - `people_study`: one scene per seed with N people; every person's error as more people join
   (the paper's Table 3 trend: each extra person adds ranges to everyone).
-Oracle prior throughout; numbers are means over seeds.
+Oracle prior throughout; numbers are means over seeds. Each study takes a `cfg`
+(`load_solver_config`'s, the defaults when None) for every solve it runs.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.evaluation import evaluate_priors, evaluate_result, online_rel_rmse_cm, prior_calibration
-from gipgraph.graph.config import load_solver_config
+from gipgraph.graph.config import SolverConfig, load_solver_config
 from gipgraph.metrics import mean_of, mean_std
 from gipgraph.pipeline import Method, make_priors, make_result, solve
 from gipgraph.priors import PriorNoise
@@ -48,13 +49,13 @@ def _sessions(n_people: int, duration: float, seed: int, noises: list[str], body
     return [simulate_session(motions, load_noise(n), seed, body=body)[0] for n in noises]
 
 
-def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list], list[list]]:
+def outlier_study(seeds: list[int], duration: float = 30.0, cfg: SolverConfig | None = None) -> tuple[list[list], list[list]]:
     """Rows: method, rel_rmse and Dist Err without / with outliers ((mean, std) over seeds), growth
     of the mean in %; and per noise and method, Dist Err at each horizon (4, 8, 12, 16, 20 s),
     means over seeds."""
     from gipgraph.body import load_body_model
 
-    body, cfg = load_body_model(), load_solver_config()
+    body, cfg = load_body_model(), cfg or load_solver_config()
     acc = {(m, n): [] for m in (Method.GRAPH, Method.LBFGS) for n in ("gipdb", "gipdb_outliers")}
     for seed in progress(seeds, desc="study", unit="seed"):
         for noise, session in zip(("gipdb", "gipdb_outliers"), _sessions(2, duration, seed, ["gipdb", "gipdb_outliers"], body, 10.0)):
@@ -76,7 +77,7 @@ def outlier_study(seeds: list[int], duration: float = 30.0) -> tuple[list[list],
 
 
 
-def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) -> list[list]:
+def people_study(counts: list[int], seeds: list[int], duration: float = 30.0, cfg: SolverConfig | None = None) -> list[list]:
     """Rows: people, then (mean, std) over seeds of person 2's rel_rmse against person 1, mean
     rel_rmse, mean Dist Err, graph seconds.
 
@@ -87,7 +88,7 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
 
     from gipgraph.body import load_body_model
 
-    body, cfg = load_body_model(), load_solver_config()
+    body, cfg = load_body_model(), cfg or load_solver_config()
     scenes = [_sessions(max(counts), duration, seed, ["gipdb"], body, 10.0)[0] for seed in seeds]
     rows = []
     for n in counts:
@@ -100,7 +101,8 @@ def people_study(counts: list[int], seeds: list[int], duration: float = 30.0) ->
     return rows
 
 
-def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0) -> dict:
+def network_study(seeds: list[int], weights: str | None = None, duration: float = 30.0,
+                  cfg: SolverConfig | None = None) -> dict:
     """Held-out procedural sessions (2 people, gipdb): pose metrics of the network (fitted to the
     sensors, gipgraph/pose_fit.py, as every solve uses it), of its raw answer (`unfitted`) and of
     the fitted mean-pose baseline, calibration of the network prior's sigmas (`evaluation.prior_calibration`,
@@ -113,7 +115,7 @@ def network_study(seeds: list[int], weights: str | None = None, duration: float 
     from gipgraph.net.infer import load_estimator, network_priors
     from gipgraph.pose_fit import fitted_priors
 
-    body, cfg = load_body_model(), load_solver_config()
+    body, cfg = load_body_model(), cfg or load_solver_config()
     model, _ = load_estimator(weights)
     acc: dict[str, list] = {}
 
@@ -162,7 +164,7 @@ def _pair_placements(rng: np.random.Generator) -> list[tuple[float, float, float
 
 
 def real_motion_study(folder: str, seeds: list[int], weights: str | None = None, noise: str = "gipdb",
-                      pair_s: float = 12.0) -> tuple[list[list], list[list]]:
+                      pair_s: float = 12.0, cfg: SolverConfig | None = None) -> tuple[list[list], list[list]]:
     """Real clips through the network, and pair scenes of them through the graph.
 
     Per clip of `folder` (its split: validation or train, `motion.clips`), per seed: one
@@ -181,7 +183,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     from gipgraph.motion.clips import VALIDATION_CLIPS, split_clips
     from gipgraph.synth import load_noise, simulate_session
 
-    body, cfg, model = load_body_model(), load_solver_config(), load_noise(noise)
+    body, cfg, model = load_body_model(), cfg or load_solver_config(), load_noise(noise)
     fit, val = split_clips(folder)
     keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm")
     clip_rows = []
@@ -217,7 +219,8 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     return clip_rows, pair_rows
 
 
-def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float = 3.0) -> list[list]:
+def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float = 3.0,
+                        cfg: SolverConfig | None = None) -> list[list]:
     """The oracle prior made `drift` times noisier in velocity (white noise, scale drift and its
     random walk), once with the sigmas it then states (honest) and once with the original
     oracle's sigmas (overconfident by that factor), solved by the graph with and without the
@@ -227,7 +230,7 @@ def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float =
     from gipgraph.body import load_body_model
     from gipgraph.priors import oracle_priors
 
-    body, cfg = load_body_model(), load_solver_config()
+    body, cfg = load_body_model(), cfg or load_solver_config()
     noisy = PriorNoise(vel_white=PriorNoise.vel_white * drift, scale_drift=PriorNoise.scale_drift * drift,
                        drift_walk=PriorNoise.drift_walk * drift)
     off = dataclasses.replace(cfg, prior_check=dataclasses.replace(cfg.prior_check, rounds=0))

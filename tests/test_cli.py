@@ -210,6 +210,20 @@ def test_study_and_bench_write_json(tmp_path, capsys):
     assert table["headers"][-1] == "graph rel_rmse cm" and 0 < rows[0][-1] < 20  # oracle prior: a few cm
 
 
+def test_a_study_solves_with_the_settings_it_is_given(tmp_path, capsys):
+    out = tmp_path / "study.json"
+    assert main(["study", "overconfident", "-q", "--seeds", "4", "--duration", "10", "--set", "prior_check.rounds=0",
+                 "--json", str(out)]) == 0
+    table = json.loads(out.read_text())[0]
+    rel = {(r[0], r[1]): r[2]["mean"] for r in table["rows"]}
+    # the check switched off by --set: its "on" rows solve exactly as its "off" rows (with the
+    # defaults this scene's overconfident prior gives 66.7 cm checked, 87.6 unchecked)
+    assert rel[("original (1x)", "on")] == rel[("original (1x)", "off")]
+    assert table["notes"][-1] == "solver settings: --set prior_check.rounds=0"
+    assert main(["study", "overconfident", "-q", "--seeds", "4", "--set", "prior_check.nope=1"]) == 2
+    assert "--set prior_check.nope: unknown key" in capsys.readouterr().err
+
+
 def test_every_public_name_is_documented():
     import inspect
 

@@ -230,12 +230,26 @@ def evaluate_folders(results: str, truth: str, json_path: str | None) -> Table:
 
 
 def study(which: str, seeds: list[int], duration: float, counts: list[int], weights: str | None = None,
-          motion: str | None = None) -> list[Table]:
-    """`gipgraph study WHICH`: its tables (mean +- std over seeds)."""
+          motion: str | None = None, config: str | None = None, overrides=()) -> list[Table]:
+    """`gipgraph study WHICH`: its tables (mean +- std over seeds), every solve with the solver
+    settings of `config` and `overrides` (the defaults when neither is given); a table of a study
+    run with other settings says so in a note."""
+    from gipgraph.graph.config import load_solver_config
+
+    cfg = load_solver_config(config, overrides)
+    tables = _study_tables(which, seeds, duration, counts, weights, motion, cfg)
+    if config or overrides:
+        settings = ", ".join(([f"--config {config}"] if config else []) + [f"--set {o}" for o in overrides])
+        for t in tables:
+            t.notes = list(t.notes) + [f"solver settings: {settings}"]
+    return tables
+
+
+def _study_tables(which, seeds, duration, counts, weights, motion, cfg) -> list[Table]:
     from gipgraph import studies
 
     if which == "network" and motion:
-        clips, pairs = studies.real_motion_study(motion, seeds, weights)
+        clips, pairs = studies.real_motion_study(motion, seeds, weights, cfg=cfg)
         head = ["clip", "split", "sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm",
                 "offsets in 1 sigma", "velocity in 1 sigma"]
         rows = [list(r) for r in clips]
@@ -249,7 +263,7 @@ def study(which: str, seeds: list[int], duration: float, counts: list[int], weig
                 Table(["validation scene, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm",
                        "network isam2 rel_rmse cm"], [list(r) for r in pairs])]
     if which == "network":
-        r = studies.network_study(seeds, weights, duration)
+        r = studies.network_study(seeds, weights, duration, cfg)
         keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")
         pose = Table(["prior"] + list(keys), [[n] + [r[f"{n}.{k}"] for k in keys] for n in ("network", "unfitted", "mean")],
                      f"held-out procedural sessions, 2 people x {duration:g} s, seeds {seeds}, gipdb noise "
@@ -263,18 +277,18 @@ def study(which: str, seeds: list[int], duration: float, counts: list[int], weig
                        notes=[f"network inference, 2 people: {fmt(r['network_s'])} s; pose fit: {fmt(r['pose_fit_s'])} s"])
         return [pose, cal, solver]
     if which == "overconfident":
-        rows = studies.overconfident_study(seeds, duration)
+        rows = studies.overconfident_study(seeds, duration, cfg=cfg)
         return [Table(["sigmas the prior states", "prior check", "graph rel_rmse cm"], [list(r) for r in rows],
                       f"oracle prior with 3x the velocity noise and drift, 2 people x {duration:g} s, seeds {seeds}, "
                       "gipdb noise")]
     if which == "outliers":
-        rows, horizons = studies.outlier_study(seeds, duration)
+        rows, horizons = studies.outlier_study(seeds, duration, cfg)
         head = ["method", "rel_rmse gipdb", "rel_rmse +20% outliers", "growth %", "Dist Err gipdb", "Dist Err +outliers"]
         title = (f"2 people x {duration:g} s, seeds {seeds}, oracle prior; cm (mean +- std over seeds), "
                  "Dist Err = mean over 4-20 s")
         return [Table(head, [list(r) for r in rows], title),
                 Table(["noise", "method", "Dist Err 4 s", "8 s", "12 s", "16 s", "20 s"], horizons)]
-    rows = [list(r) for r in studies.people_study(counts, seeds, duration)]
+    rows = [list(r) for r in studies.people_study(counts, seeds, duration, cfg)]
     head = ["people", "p2 vs p1 rel_rmse", "mean rel_rmse", "mean Dist Err", "graph s"]
     return [Table(head, rows, f"graph, {duration:g} s, seeds {seeds}, gipdb noise, oracle prior; cm (mean +- std over seeds)")]
 

@@ -106,6 +106,9 @@ def _parser() -> argparse.ArgumentParser:
     y.add_argument("--counts", default="2,3,4,6", help="people per scene (study people)")
     y.add_argument("--motion", default=None, metavar="DIR",
                    help="study network on the real clips of DIR instead: per clip pose errors, pair scenes' rel_rmse")
+    y.add_argument("--config", default=None, help="solver TOML for every solve of the study (as solve's --config)")
+    y.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
+                   help="override one solver key for every solve of the study (as solve's --set; repeatable)")
     y.add_argument("--json", default=None, metavar="FILE", help="also write the tables as JSON")
 
     t = command("train", "train the per-person pose network (CPU is fine)")
@@ -209,7 +212,8 @@ def _run(args: argparse.Namespace):
                           args.methods.split(","), args.seed, args.repeat)]
     if args.command == "study":
         return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
-                              [int(x) for x in args.counts.split(",")], args.weights, args.motion)
+                              [int(x) for x in args.counts.split(",")], args.weights, args.motion,
+                              args.config, args.overrides)
     if args.command == "train":
         return commands.train_network(args)
     if args.command == "eval":
