@@ -11,7 +11,10 @@ truth knows them). Variants, rel_rmse cm of the graph: `net` the priors as the s
 true about the prior's own centroid; `true_orient` the prior's set turned onto the truth's
 orientation (the rotation that best takes one centred set onto the other, per frame);
 `true_shape` the truth's set turned onto the prior's orientation; `true_motion` the offsets kept
-and the root's path true instead (the prior's and the pelvis IMU's). Also prints the size of that
+and the root's path true instead (the prior's and the pelvis IMU's); `const_orient` the prior's
+offsets turned about the root by the one rotation that best takes them onto the truth over all
+frames (what one turn per person could at best give); `const_root` the same in the root's
+frame, which turns with the person (what estimating the pelvis sensor's mount could at best give). Also prints the size of that
 rotation (median and 90th percentile, its vertical and tilt parts). A fourth argument sets solver
 keys (`KEY=VALUE;...`).
 """
@@ -29,6 +32,9 @@ def best_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.swapaxes(u @ vt, -1, -2)
 
 
+KINDS = ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_motion", "const_orient", "const_root")
+
+
 def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: list[str]) -> None:
     from scipy.spatial.transform import Rotation
 
@@ -36,6 +42,7 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
     from gipgraph.graph.config import load_solver_config
     from gipgraph.motion import generate_scene
     from gipgraph.pipeline import Method, synchronised_priors
+    from gipgraph.rotations import aa_to_matrix
     from gipgraph.runtime import configure_torch
     from gipgraph.studies import _rel_rmse_cm
     from gipgraph.synth import load_noise_spec, simulate_session
@@ -67,9 +74,20 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
                 mid, true_mid = own.mean(axis=1, keepdims=True), true.mean(axis=1, keepdims=True)
                 a, b = own - mid, true - true_mid
                 turn = best_rotations(a, b)  # b ~ turn a, per frame
+                # one rotation over every frame, about the root: what a constant mount would give
+                whole = best_rotations(own.reshape(1, -1, 3), true.reshape(1, -1, 3))[0]
+                # and one in the root's frame, which turns with the person: a constant pelvis mount
+                root = aa_to_matrix(p.pose[:, 0])
+                body_own, body_true = (np.einsum("nji,nsj->nsi", root, x) for x in (own, true))
+                in_root = best_rotations(body_own.reshape(1, -1, 3), body_true.reshape(1, -1, 3))[0]
                 off = {"net": own, "true_off": true, "true_rel": b + mid,
                        "true_orient": np.einsum("nij,nsj->nsi", turn, a) + mid,
-                       "true_shape": np.einsum("nji,nsj->nsi", turn, b) + mid}[kind]
+                       "true_shape": np.einsum("nji,nsj->nsi", turn, b) + mid,
+                       "const_orient": own @ whole.T,
+                       "const_root": np.einsum("nij,nsj->nsi", root, body_own @ in_root.T)}[kind]
+                if kind in ("const_orient", "const_root"):
+                    r = whole if kind == "const_orient" else in_root
+                    print(f"  {p.id}: {kind} turn {np.degrees(np.linalg.norm(Rotation.from_matrix(r).as_rotvec())):.2f} deg")
                 if kind == "true_orient":
                     rv = np.degrees(Rotation.from_matrix(turn).as_rotvec())
                     size = np.linalg.norm(rv, axis=1)
@@ -80,7 +98,7 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
             return out
 
         row = {k: _rel_rmse_cm(synced, swapped(k), Method.GRAPH, cfg, body)
-               for k in ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_motion")}
+               for k in KINDS}
         for k, v in row.items():
             acc.setdefault(k, []).append(v)
         print(seed, " ".join(f"{k} {v:.2f}" for k, v in row.items()), flush=True)
