@@ -14,9 +14,9 @@ orientation (the rotation that best takes one centred set onto the other, per fr
 and the root's path true instead (the prior's and the pelvis IMU's); `const_orient` the prior's
 offsets turned about the root by the one rotation that best takes them onto the truth over all
 frames (what one turn per person could at best give); `const_root` the same in the root's
-frame, which turns with the person (what estimating the pelvis sensor's mount could at best give). Also prints the size of that
-rotation (median and 90th percentile, its vertical and tilt parts). A fourth argument sets solver
-keys (`KEY=VALUE;...`).
+frame, which turns with the person (what knowing the pelvis sensor's mount could at best give).
+Also prints the size of the per-frame rotation (median and 90th percentile, its vertical and
+tilt parts) and of the constant ones. A fourth argument sets solver keys (`KEY=VALUE;...`).
 """
 
 import dataclasses
@@ -74,7 +74,7 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
                 mid, true_mid = own.mean(axis=1, keepdims=True), true.mean(axis=1, keepdims=True)
                 a, b = own - mid, true - true_mid
                 turn = best_rotations(a, b)  # b ~ turn a, per frame
-                # one rotation over every frame, about the root: what a constant mount would give
+                # one rotation over every frame, about the root, in the world frame
                 whole = best_rotations(own.reshape(1, -1, 3), true.reshape(1, -1, 3))[0]
                 # and one in the root's frame, which turns with the person: a constant pelvis mount
                 root = aa_to_matrix(p.pose[:, 0])
