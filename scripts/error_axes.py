@@ -4,7 +4,7 @@ the scene, network prior, graph (procedural scenes, 2 people x 20 s, noise_prese
 
     python scripts/error_axes.py 30001,30002,30003,30004,30005,30006,30007,30008 realistic,gipdb
 
-Development seeds only. A fourth argument sets solver keys (`KEY=VALUE;...`).
+Development seeds only. A third argument sets solver keys (`KEY=VALUE;...`).
 """
 
 import sys

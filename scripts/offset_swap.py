@@ -65,40 +65,38 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
             truth.append(mounted(m, st.sensor_rots, st.sensors)[1] - tr.trans[:, None])
             paths.append(tr.trans - tr.trans[0])
 
+        # every person's offsets under each kind, and the turns behind them, made once per scene
+        offsets = []
+        for p, true in zip(priors, truth):
+            own = p.sensor_offsets
+            mid, true_mid = own.mean(axis=1, keepdims=True), true.mean(axis=1, keepdims=True)
+            a, b = own - mid, true - true_mid
+            turn = best_rotations(a, b)  # b ~ turn a, per frame
+            # one rotation over every frame, about the root, in the world frame
+            whole = best_rotations(own.reshape(1, -1, 3), true.reshape(1, -1, 3))[0]
+            # and one in the root's frame, which turns with the person: a constant pelvis mount
+            root = aa_to_matrix(p.pose[:, 0])
+            body_own, body_true = (np.einsum("nji,nsj->nsi", root, x) for x in (own, true))
+            in_root = best_rotations(body_own.reshape(1, -1, 3), body_true.reshape(1, -1, 3))[0]
+            offsets.append({"net": own, "true_off": true, "true_rel": b + mid,
+                            "true_orient": np.einsum("nij,nsj->nsi", turn, a) + mid,
+                            "true_shape": np.einsum("nji,nsj->nsi", turn, b) + mid,
+                            "const_orient": own @ whole.T,
+                            "const_root": np.einsum("nij,nsj->nsi", root, body_own @ in_root.T)})
+            rv = np.degrees(Rotation.from_matrix(turn).as_rotvec())
+            size = np.linalg.norm(rv, axis=1)
+            print(f"  {p.id}: turn deg median {np.median(size):.2f}, p90 {np.quantile(size, 0.9):.2f}, "
+                  f"vertical rms {np.sqrt(np.mean(rv[:, 2] ** 2)):.2f}, tilt rms "
+                  f"{np.sqrt(np.mean(rv[:, :2] ** 2)):.2f}")
+            for kind, r in (("const_orient", whole), ("const_root", in_root)):
+                print(f"  {p.id}: {kind} turn {np.degrees(np.linalg.norm(Rotation.from_matrix(r).as_rotvec())):.2f} deg")
+
         def swapped(kind: str) -> list:
             if kind == "true_motion":
                 return [dataclasses.replace(p, trans=path, imu_trans=path) for p, path in zip(priors, paths)]
-            out = []
-            for p, true in zip(priors, truth):
-                own = p.sensor_offsets
-                mid, true_mid = own.mean(axis=1, keepdims=True), true.mean(axis=1, keepdims=True)
-                a, b = own - mid, true - true_mid
-                turn = best_rotations(a, b)  # b ~ turn a, per frame
-                # one rotation over every frame, about the root, in the world frame
-                whole = best_rotations(own.reshape(1, -1, 3), true.reshape(1, -1, 3))[0]
-                # and one in the root's frame, which turns with the person: a constant pelvis mount
-                root = aa_to_matrix(p.pose[:, 0])
-                body_own, body_true = (np.einsum("nji,nsj->nsi", root, x) for x in (own, true))
-                in_root = best_rotations(body_own.reshape(1, -1, 3), body_true.reshape(1, -1, 3))[0]
-                off = {"net": own, "true_off": true, "true_rel": b + mid,
-                       "true_orient": np.einsum("nij,nsj->nsi", turn, a) + mid,
-                       "true_shape": np.einsum("nji,nsj->nsi", turn, b) + mid,
-                       "const_orient": own @ whole.T,
-                       "const_root": np.einsum("nij,nsj->nsi", root, body_own @ in_root.T)}[kind]
-                if kind in ("const_orient", "const_root"):
-                    r = whole if kind == "const_orient" else in_root
-                    print(f"  {p.id}: {kind} turn {np.degrees(np.linalg.norm(Rotation.from_matrix(r).as_rotvec())):.2f} deg")
-                if kind == "true_orient":
-                    rv = np.degrees(Rotation.from_matrix(turn).as_rotvec())
-                    size = np.linalg.norm(rv, axis=1)
-                    print(f"  {p.id}: turn deg median {np.median(size):.2f}, p90 {np.quantile(size, 0.9):.2f}, "
-                          f"vertical rms {np.sqrt(np.mean(rv[:, 2] ** 2)):.2f}, tilt rms "
-                          f"{np.sqrt(np.mean(rv[:, :2] ** 2)):.2f}")
-                out.append(dataclasses.replace(p, sensor_offsets=off))
-            return out
+            return [dataclasses.replace(p, sensor_offsets=off[kind]) for p, off in zip(priors, offsets)]
 
-        row = {k: _rel_rmse_cm(synced, swapped(k), Method.GRAPH, cfg, body)
-               for k in KINDS}
+        row = {k: _rel_rmse_cm(synced, swapped(k), Method.GRAPH, cfg, body) for k in KINDS}
         for k, v in row.items():
             acc.setdefault(k, []).append(v)
         print(seed, " ".join(f"{k} {v:.2f}" for k, v in row.items()), flush=True)
