@@ -10,7 +10,9 @@ truth knows them). Variants, rel_rmse cm of the graph: `net` the priors as the s
 (clock estimate and pose fit included); `true_off` every offset true; `true_rel` each frame's set
 true about the prior's own centroid; `true_orient` the prior's set turned onto the truth's
 orientation (the rotation that best takes one centred set onto the other, per frame);
-`true_shape` the truth's set turned onto the prior's orientation; `true_motion` the offsets kept
+`true_shape` the truth's set turned onto the prior's orientation; `true_yaw` the prior's set
+turned by the vertical part of that per-frame rotation alone (what a heading per person and
+frame could at best give); `true_motion` the offsets kept
 and the root's path true instead (the prior's and the pelvis IMU's); `const_orient` the prior's
 offsets turned about the root by the one rotation that best takes them onto the truth over all
 frames (what one turn per person could at best give); `const_root` the same in the root's
@@ -32,7 +34,18 @@ def best_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.swapaxes(u @ vt, -1, -2)
 
 
-KINDS = ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_motion", "const_orient", "const_root")
+def heading_part(r: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) the turn about the vertical of each rotation r (N, 3, 3): the heading that best
+    matches its horizontal 2 x 2 block."""
+    psi = np.arctan2(r[:, 1, 0] - r[:, 0, 1], r[:, 0, 0] + r[:, 1, 1])
+    out = np.zeros_like(r)
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = np.cos(psi), -np.sin(psi), np.sin(psi), np.cos(psi)
+    out[:, 2, 2] = 1.0
+    return out
+
+
+KINDS = ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_yaw", "true_motion", "const_orient",
+         "const_root")
 
 
 def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: list[str]) -> None:
@@ -81,6 +94,7 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
             offsets.append({"net": own, "true_off": true, "true_rel": b + mid,
                             "true_orient": np.einsum("nij,nsj->nsi", turn, a) + mid,
                             "true_shape": np.einsum("nji,nsj->nsi", turn, b) + mid,
+                            "true_yaw": np.einsum("nij,nsj->nsi", heading_part(turn), a) + mid,
                             "const_orient": own @ whole.T,
                             "const_root": np.einsum("nij,nsj->nsi", root, body_own @ in_root.T)})
             rv = np.degrees(Rotation.from_matrix(turn).as_rotvec())
