@@ -6,8 +6,10 @@ prior, graph; noise_presets.py's scenes and preset syntax).
 
 Variants: `base` every row; `no_nlos_between` the NLOS rows between people dropped; `los_between`
 those rows kept with a line-of-sight distance instead (the true one plus the preset's
-between-person sigma: no blockage between people at all); `no_nlos` every NLOS row dropped
-(within people too). Development seeds only.
+between-person sigma: no blockage between people at all); `one_bias_between` those rows less one
+constant, the median of their excess over the truth in the scene (what a perfect detector and
+one bias the solver could learn would give); `no_nlos` every NLOS row dropped (within people
+too). Development seeds only.
 """
 
 import copy
@@ -40,9 +42,12 @@ def main(seeds: list[int], presets: list[str]) -> None:
             rng = np.random.default_rng(seed)
             los = u.d.copy()
             los[blocked] = rows.d_true[blocked] + rng.normal(0.0, noise.uwb.between.sigma, blocked.sum())
+            one = u.d.copy()
+            one[blocked] -= np.median(u.d[blocked] - rows.d_true[blocked])
             row = {}
             every = np.ones(len(nlos), dtype=bool)
             for name, keep, d in (("base", every, u.d), ("no_nlos_between", ~blocked, u.d), ("los_between", every, los),
+                                  ("one_bias_between", every, one),
                                   ("no_nlos", ~nlos, u.d)):
                 cut = copy.copy(session)
                 cut.uwb = type(u)(u.t[keep], u.a[keep], u.b[keep], d[keep], u.sensors)
