@@ -12,11 +12,11 @@ true about the prior's own centroid; `true_orient` the prior's set turned onto t
 orientation (the rotation that best takes one centred set onto the other, per frame);
 `true_shape` the truth's set turned onto the prior's orientation; `true_yaw` the prior's set
 turned by the vertical part of that per-frame rotation alone (what a heading per person and
-frame could at best give); `true_motion` the offsets kept
-and the root's path true instead (the prior's and the pelvis IMU's); `const_orient` the prior's
-offsets turned about the root by the one rotation that best takes them onto the truth over all
-frames (what one turn per person could at best give); `const_root` the same in the root's
-frame, which turns with the person (what knowing the pelvis sensor's mount could at best give).
+frame could at best give); `true_motion` the offsets kept and the root's path true instead (the
+prior's and the pelvis IMU's); `const_orient` the prior's offsets turned about the root by the
+one rotation that best takes them onto the truth over all frames (what one turn per person could
+at best give); `const_root` the same in the root's frame, which turns with the person (what
+knowing the pelvis sensor's mount could at best give).
 Also prints the size of the per-frame rotation (median and 90th percentile, its vertical and
 tilt parts) and of the constant ones. A fourth argument sets solver keys (`KEY=VALUE;...`).
 """
