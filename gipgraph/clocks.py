@@ -7,6 +7,9 @@ same-person ranges measure them on the UWB clock: the lag that best lines the tw
 offset between the clocks. `estimate_offsets` finds it per person (a grid over
 +-`max_offset_s`, refined; per window where the session is long, and a line through the
 windows' lags for a clock that drifts); `synchronised` puts the session on the UWB clock.
+Before all that, `regular_stamps` takes the jitter out of each person's frame stamps: an IMU
+samples at a steady rate, and stamps that wander around it (arrival times) would otherwise reach
+every step the priors integrate.
 
 Cost per candidate lag: the mean absolute residual of the person's same-person rows against the
 predicted distances at the lagged time, after each pair's mean residual is taken out (a network
@@ -138,6 +141,53 @@ def estimate_offsets(session, sensors: list[np.ndarray], cfg: ClockConfig) -> di
     # people side by side (`runtime.thread_map`)
     fits = thread_map(fit_of, zip(session.people, sensors, session.own_ranges()))
     return {person.id: fit for person, fit in zip(session.people, fits)}
+
+
+# A step longer than this many median steps is a gap (frames lost), where a run of steady
+# sampling ends; stamps that stray from their run's line by more than _REGULAR_RMS median steps
+# (rms) are kept as they are: that stream is not sampled at a steady rate.
+# Runs within _STEADY_RMS of their line are steady already, and keep their stamps to the bit.
+_GAP_STEPS, _REGULAR_RMS, _STEADY_RMS = 1.9, 0.25, 1e-6
+
+
+def regular_stamps(t: np.ndarray) -> np.ndarray:
+    """The frame stamps t (strictly increasing) with their jitter taken out: within each run of
+    frames between gaps, the least-squares line through (frame number, stamp), which keeps a
+    clock's offset and drift; a run of fewer than 3 frames, one whose stamps stray from their
+    line by more than _REGULAR_RMS median steps, or one already steady keeps its stamps. t
+    itself where nothing changes."""
+    if len(t) < 3:
+        return t
+    steps = np.diff(t)
+    step = float(np.median(steps))
+    out, changed = np.array(t, dtype=np.float64), False
+    for run in np.split(np.arange(len(t)), np.flatnonzero(steps > _GAP_STEPS * step) + 1):
+        if len(run) < 3:
+            continue
+        k = np.arange(len(run), dtype=np.float64)
+        slope, intercept = np.polyfit(k, out[run], 1)
+        line = intercept + slope * k
+        stray = np.sqrt(np.mean((out[run] - line) ** 2))
+        if _STEADY_RMS * step < stray <= _REGULAR_RMS * step:
+            out[run], changed = line, True
+    return out if changed and np.all(np.diff(out) > 0) else t
+
+
+def regularised(session):
+    """A shallow copy of the session whose people's frame stamps (and their truth's, which share
+    them) are `regular_stamps`; the people whose stamps do not change keep their arrays."""
+    out = copy.copy(session)
+    out.people = []
+    for p in session.people:
+        t = regular_stamps(p.t)
+        if t is not p.t:
+            old, p = p.t, copy.copy(p)
+            p.t = t
+            if p.truth is not None:
+                p.truth = copy.copy(p.truth)
+                p.truth.t = t if np.array_equal(p.truth.t, old) else regular_stamps(p.truth.t)
+        out.people.append(p)
+    return out
 
 
 def synchronised(session, fits: dict[str, ClockFit]):

@@ -88,16 +88,19 @@ def source_priors(session, kind: str, seed: int, body, weights: str | None = Non
 
 
 def synchronised_priors(session, kind: str, seed: int, body, weights: str | None, cfg: SolverConfig):
-    """`make_priors` on the session put on the UWB clock first (cfg.clock, gipgraph/clocks.py:
+    """`make_priors` on the session with its frame stamps made steady (`clocks.regularised`,
+    cfg.clock.regular_stamps) and put on the UWB clock first (cfg.clock, gipgraph/clocks.py:
     each person's IMU clock offset and drift from where their IMUs put their sensors against
     their same-person ranges; up to cfg.clock.passes rounds, each on the priors of the last, as
     a network whose inputs were misaligned leans toward the ranges' timing). Returns (that
-    session, its priors, the ClockFit of each person by id); the session as it came where the
-    estimate is off or finds nothing to correct."""
-    from gipgraph.clocks import ClockFit, estimate_offsets, synchronised
+    session, its priors, the ClockFit of each person by id); the session as it came (its stamps
+    steadied) where the estimate is off or finds nothing to correct."""
+    from gipgraph.clocks import ClockFit, estimate_offsets, regularised, synchronised
     from gipgraph.pose_fit import imu_bone_sensors, shape_basis
     from gipgraph.rotations import quat_to_matrix
 
+    if cfg.clock.regular_stamps:
+        session = regularised(session)
     raw = source_priors(session, kind, seed, body, weights)
     fits = {p.id: ClockFit() for p in session.people}
     if not cfg.clock.estimate:

@@ -92,3 +92,39 @@ def test_solve_corrects_an_offset_clock(body, scene):
     assert np.array_equal(fixed.people[1].t, late.t)
     rel = [evaluate_result(r, session, body)["mean"]["rel_rmse_cm"] for r in (fixed, plain)]
     assert rel[0] < 0.8 * rel[1], rel
+
+
+def test_regular_stamps_take_the_jitter_out(rng):
+    """A 60 Hz clock with an offset, a drift, 2 ms of stamp jitter and 3 s of lost frames: the
+    stamps come back within 0.5 ms of the frames' times, the gap kept. Steady stamps come back as
+    they are, and a stream that is not sampled at a steady rate keeps its own."""
+    from gipgraph.clocks import regular_stamps
+
+    true = 0.03 + (1 + 20e-6) * np.arange(1800) / 60
+    true = np.delete(true, np.arange(600, 780))  # 3 s lost
+    stamps = true + np.clip(rng.normal(0.0, 0.002, len(true)), -0.006, 0.006)
+    fixed = regular_stamps(stamps)
+    assert np.abs(fixed - true).max() < 5e-4 < np.abs(stamps - true).max()
+    assert fixed[600] - fixed[599] == pytest.approx(3 + 1 / 60, abs=1e-3)
+    steady = np.arange(100) / 60
+    assert regular_stamps(steady) is steady
+    wander = np.cumsum(rng.uniform(0.005, 0.03, 500))
+    assert regular_stamps(wander) is wander
+
+
+def test_solve_takes_stamp_jitter_out(body, scene):
+    """Stamps with 2 ms jitter (gipdb otherwise, oracle prior): steadied before the priors they
+    give a better trajectory than as they came, and the result keeps the stamps as they came."""
+    from gipgraph.evaluation import evaluate_result
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.pipeline import solve_session
+    from gipgraph.synth import load_noise, simulate_session
+
+    session, _ = simulate_session(scene, load_noise("gipdb", ["imu.timestamp_jitter_s=0.002"]), 1, body=body)
+    cfg = load_solver_config()
+    steady = solve_session(session, prior="oracle", config=cfg, covariance=False, body=body)
+    plain = solve_session(session, prior="oracle", covariance=False, body=body,
+                          config=dataclasses.replace(cfg, clock=dataclasses.replace(cfg.clock, regular_stamps=False)))
+    assert all(np.array_equal(r.t, p.t) for r, p in zip(steady.people, session.people))
+    rel = [evaluate_result(r, session, body)["mean"]["rel_rmse_cm"] for r in (steady, plain)]
+    assert rel[0] < 0.8 * rel[1], rel

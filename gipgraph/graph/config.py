@@ -152,6 +152,14 @@ class ClockConfig:
     before the priors are made (gipgraph/clocks.py); the solver's `[clock]` table."""
 
     estimate: bool = True
+    # Each person's frame stamps with their jitter taken out first (clocks.regular_stamps: a
+    # line per run of frames between gaps, where the stamps keep close to one): the pelvis IMU's
+    # root motion integrates every step. Development scenes (2 people x 20 s, realistic, whose
+    # stamps jitter by 2 ms; seeds 30001-30008, `scripts/noise_presets.py --set
+    # clock.regular_stamps=false` against the default), rel_rmse cm off / on: oracle 6.71 / 4.93
+    # (7 of 8 better; 4.92 with the jitter not simulated at all), network 13.20 / 13.23; gipdb
+    # (steady stamps) unchanged.
+    regular_stamps: bool = True
     # rounds of estimate and re-made priors: a network fed misaligned ranges leans toward their
     # timing, so its first lag falls short (development scenes, 2 x 12 s, seeds 30001-30006:
     # 58 ms found of 71, 50 of 56)
