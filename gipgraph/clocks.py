@@ -173,35 +173,35 @@ def regular_stamps(t: np.ndarray) -> np.ndarray:
     return out if changed and np.all(np.diff(out) > 0) else t
 
 
-def regularised(session):
-    """A shallow copy of the session whose people's frame stamps (and their truth's, which share
-    them) are `regular_stamps`; the people whose stamps do not change keep their arrays."""
+def _restamped(session, stamp):
+    """A shallow copy of the session with each person's frame stamps, and their truth's (the
+    person's new array where the truth shares their stamps), replaced by stamp(person, t); a
+    person for whom stamp returns t itself keeps their arrays."""
     out = copy.copy(session)
     out.people = []
     for p in session.people:
-        t = regular_stamps(p.t)
+        t = stamp(p, p.t)
         if t is not p.t:
             old, p = p.t, copy.copy(p)
             p.t = t
             if p.truth is not None:
                 p.truth = copy.copy(p.truth)
-                p.truth.t = t if np.array_equal(p.truth.t, old) else regular_stamps(p.truth.t)
+                p.truth.t = t if np.array_equal(p.truth.t, old) else stamp(p, p.truth.t)
         out.people.append(p)
     return out
+
+
+def regularised(session):
+    """A shallow copy of the session whose people's frame stamps (and their truth's) are
+    `regular_stamps`; the people whose stamps do not change keep their arrays."""
+    return _restamped(session, lambda p, t: regular_stamps(t))
 
 
 def synchronised(session, fits: dict[str, ClockFit]):
     """A shallow copy of the session whose people (and their truth, on the same clock) are on the
     UWB clock: t - lag(t). People with no fit, or ClockFit(), keep their arrays."""
-    out = copy.copy(session)
-    out.people = []
-    for p in session.people:
-        fit = fits.get(p.id, ClockFit())
-        if fit.windows:
-            p = copy.copy(p)
-            p.t = p.t - fit.lag(p.t)
-            if p.truth is not None:
-                p.truth = copy.copy(p.truth)
-                p.truth.t = p.truth.t - fit.lag(p.truth.t)
-        out.people.append(p)
-    return out
+    def stamp(person, t: np.ndarray) -> np.ndarray:
+        fit = fits.get(person.id, ClockFit())
+        return t - fit.lag(t) if fit.windows else t
+
+    return _restamped(session, stamp)
