@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gipgraph.buffers import Growing
+from gipgraph.constants import WORKING_FPS
 from gipgraph.graph.config import ClockConfig
 from gipgraph.graph.ranges import frame_positions
 from gipgraph.runtime import thread_map
@@ -73,11 +75,12 @@ def _cost(lags: np.ndarray, t_imu: np.ndarray, predicted: np.ndarray, pair: np.n
     return out
 
 
-def _best_lag(t_imu, predicted, pair, t, d, cfg: ClockConfig) -> tuple[float, bool]:
-    """The lag of least cost (s) on a coarse grid then a fine one around it, and whether it lowers
-    the cost at lag 0 by at least cfg.min_gain (relative)."""
+def _best_lag(t_imu, predicted, pair, t, d, cfg: ClockConfig, coarse_stride: int = 1) -> tuple[float, bool]:
+    """The lag of least cost (s) on a coarse grid (every `coarse_stride`-th row) then a fine one
+    around it, and whether it lowers the cost at lag 0 by at least cfg.min_gain (relative)."""
     coarse = np.arange(-cfg.max_offset_s, cfg.max_offset_s + 1e-9, cfg.coarse_step_s)
-    cost = _cost(coarse, t_imu, predicted, pair, t, d)
+    every = slice(None, None, coarse_stride)
+    cost = _cost(coarse, t_imu, predicted, pair[every], t[every], d[every])
     centre = coarse[int(np.argmin(cost))]
     fine = centre + np.arange(-cfg.coarse_step_s, cfg.coarse_step_s + 1e-9, cfg.fine_step_s)
     fine_cost = _cost(fine, t_imu, predicted, pair, t, d)
@@ -120,6 +123,75 @@ def estimate_offset(t: np.ndarray, sensors: np.ndarray, own: tuple, cfg: ClockCo
     # a line through the windows' lags, robust to a window that locked onto the wrong lag
     slope, intercept = _theil_sen(centres, lags)
     return ClockFit(float(intercept), float(slope), len(lags))
+
+
+class LiveClock:
+    """One person's IMU clock against the UWB clock as their frames arrive (net/live.LivePriors).
+
+    `stamp` puts each frame pushed on the UWB clock, t - lag. `add` keeps the frames emitted
+    since the lag last changed, with where their IMUs put the sensors. Once they span `span_s`,
+    and every `every_s` after (the first a fraction `turn` of that later, so that people take
+    turns), `refit` finds the lag left over against the same-person rows (estimate_offset's
+    cost, over the newest `window_s`) and, where it is clear, aims the lag at it. The lag is
+    slewed, at most `slew` of a frame step per frame, so that the stamps stay in order. Refits go
+    on, as the network then reads ranges better lined up (the offline estimate's rounds) and a
+    drifting clock moves on. A refit takes about 20 ms on a 2-core machine (15 s of frames, 8,500
+    rows, every 4th on the coarse grid)."""
+
+    def __init__(self, cfg: ClockConfig, span_s: float = 10.0, every_s: float = 5.0, window_s: float = 15.0,
+                 turn: float = 0.0, slew: float = 0.25) -> None:
+        self.cfg, self.span_s, self.every_s, self.window_s, self.turn = cfg, span_s, every_s, window_s, turn
+        self.slew = slew
+        self.lag = self.target = 0.0
+        self.refits = 0  # refits that moved the target
+        self._due = -np.inf
+        self._since = -np.inf  # the UWB time from which frames carry the lag that is aimed at
+        self._frames = self._empty()
+
+    def _empty(self) -> Growing:
+        return Growing({"t": np.float64, "sensors": np.float64}, keep_last=int(np.ceil(self.window_s * WORKING_FPS)))
+
+    def stamp(self, t: float, step: float) -> float:
+        """The UWB time of a frame stamped t on the IMU clock, step (s) its nominal frame step."""
+        if self.lag != self.target:
+            move = self.target - self.lag
+            self.lag = self.target if abs(move) <= self.slew * step else self.lag + np.sign(move) * self.slew * step
+            self._since = np.inf if self.lag != self.target else t - self.lag
+        return t - self.lag
+
+    def add(self, t: np.ndarray, sensors: np.ndarray) -> None:
+        """Frames emitted (their UWB stamps) and where their IMUs put the sensors (n, 6, 3), any
+        common origin (`pose_fit.imu_bone_sensors`); those stamped while the lag was still moving
+        are not kept."""
+        keep = t >= self._since
+        if not keep.any():
+            return
+        if not len(self._frames):
+            self._due = float(t[keep][0]) + self.span_s + self.turn * self.every_s
+        self._frames.extend(t=t[keep], sensors=sensors[keep])
+
+    def refit(self, rows: np.ndarray) -> bool:
+        """Aim the lag at what the kept frames and rows (R, 4): (t, sensor a, sensor b, d), UWB
+        clock, make of it, when due. True where the target moved."""
+        if not len(self._frames) or self._frames.last("t") < self._due:
+            return False
+        cfg = self.cfg
+        t = self._frames.view("t")
+        self._due = float(t[-1]) + self.every_s
+        keep = t >= t[-1] - self.window_s
+        t, sensors = t[keep], self._frames.view("sensors")[keep]
+        # rows whose every candidate lag falls inside the frames
+        rows = rows[(rows[:, 0] >= t[0] + cfg.max_offset_s) & (rows[:, 0] <= t[-1] - cfg.max_offset_s)]
+        if len(rows) < cfg.min_rows:
+            return False
+        predicted, pair = _pair_distances(sensors, rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64))
+        left, clear = _best_lag(t, predicted, pair, rows[:, 0], rows[:, 3], cfg, coarse_stride=4)
+        target = self.lag + left if clear else self.target
+        target = target if abs(target) >= cfg.min_offset_s else 0.0
+        if abs(target - self.target) < cfg.fine_step_s:
+            return False
+        self.target, self.refits, self._since, self._frames = target, self.refits + 1, np.inf, self._empty()
+        return True
 
 
 def _theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:

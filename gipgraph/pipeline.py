@@ -232,7 +232,8 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
 
     ids = list(session.ids)
     ranges = resolve_ranges(session, ids)
-    feed = RecordingFeed(session, LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones))
+    live = LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones, clock=cfg.clock)
+    feed = RecordingFeed(session, live)
     tracker = GroupTracker(ids, cfg, _anchors(session), covariances=covariance, journal=False)  # replayed: never saved
     t_start = time.perf_counter()
     online = replay(session.people[0].t, feed, ranges, tracker)

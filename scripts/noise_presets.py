@@ -6,7 +6,8 @@ realistic-against-gipdb check).
 
 Each cell is `gipgraph simulate --scene P --duration D --seed S --noise PRESET`, `gipgraph solve
 --prior PRIOR --method METHOD` and `gipgraph eval`; the table gives mean +- std over the seeds.
-A preset may carry noise overrides after a colon: `realistic:imu.mount_rot_deg=0;uwb.radio_bias_m=0`;
+Method `live` is `--method isam2 --live` (network prior only: the network stepped as the
+frames arrive). A preset may carry noise overrides after a colon: `realistic:imu.mount_rot_deg=0;uwb.radio_bias_m=0`;
 `--set KEY=VALUE` (repeatable) sets a solver key for every solve (`--set pose.enabled=false`).
 """
 
@@ -52,8 +53,9 @@ def main() -> None:
             session, _ = simulate_session(motions, load_noise_spec(preset), seed, body=body)
             for prior in priors:
                 for method in methods:
-                    result = solve_session(session, prior=prior, method=method, config=cfg, covariance=False,
-                                           weights=args.weights, body=body)
+                    live = method == "live"
+                    result = solve_session(session, prior=prior, method="isam2" if live else method, config=cfg,
+                                           covariance=False, weights=args.weights, live=live, body=body)
                     rel = evaluate_result(result, session, body)["mean"]["rel_rmse_cm"]
                     runs.setdefault((preset, prior, method), []).append(rel)
                     print(f"seed {seed} {preset} {prior} {method}: rel_rmse {rel:.2f} cm", flush=True)

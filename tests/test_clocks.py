@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gipgraph.clocks import ClockFit, estimate_offset, synchronised
+from gipgraph.clocks import ClockFit, LiveClock, estimate_offset, synchronised
 from gipgraph.graph.config import ClockConfig
 
 
@@ -60,6 +60,45 @@ def test_still_person_left_alone(rng):
     still = np.broadcast_to(rng.normal(0.0, 0.3, size=(6, 3)), (len(world), 6, 3))
     rows = _rows(np.arange(0.5, 19.5, 1 / 40), lambda t: np.broadcast_to(still[0], (len(t), 6, 3)), rng)
     assert estimate_offset(world + 0.1, still, rows, ClockConfig()) == ClockFit()
+
+
+def _live_lags(offset: float, sensors_at, rng, seconds: float = 40.0) -> tuple[LiveClock, np.ndarray]:
+    """A LiveClock fed, 10 frames at a time as LivePriors does, the frames of an IMU that stamps
+    world time w as w + offset, with the sensors sensors_at(w) and every pair's ranges up to then.
+    Returns the clock and the UWB stamps it gave."""
+    world = np.arange(0, seconds, 1 / 60)
+    rows = np.stack(_rows(np.arange(0.5, seconds - 0.5, 1 / 40), sensors_at, rng), axis=1)
+    clock = LiveClock(ClockConfig())
+    stamps = np.array([clock.stamp(w + offset, 1 / 60) for w in world[:10]])
+    for lo in range(10, len(world), 10):
+        clock.add(stamps[-10:], sensors_at(world[lo - 10:lo]))
+        clock.refit(rows[rows[:, 0] <= stamps[-1]])
+        stamps = np.append(stamps, [clock.stamp(w + offset, 1 / 60) for w in world[lo:lo + 10]])
+    return clock, stamps
+
+
+@pytest.mark.parametrize("offset", [-0.07, 0.0, 0.04])
+def test_live_clock_lines_up_as_frames_come(rng, offset):
+    """Live: the lag is found once 10 s of frames have come and slewed in, the stamps kept in
+    order; a synchronised IMU keeps its stamps to the bit."""
+    def sensors_at(t):
+        return _swinging(t, np.random.default_rng(0))
+
+    clock, stamps = _live_lags(offset, sensors_at, rng)
+    world = np.arange(0, 40, 1 / 60)
+    assert np.all(np.diff(stamps) > 0.5 / 60)
+    if offset == 0.0:
+        assert clock.target == 0.0 and np.array_equal(stamps, world)
+    else:
+        assert clock.refits >= 1 and abs(clock.lag - offset) < 0.003, (clock.lag, clock.refits)
+        late = world > 15.0
+        assert np.abs(stamps[late] - world[late]).max() < 0.003
+
+
+def test_live_clock_leaves_a_still_person_alone(rng):
+    still = rng.normal(0.0, 0.3, size=(6, 3))
+    clock, _ = _live_lags(0.1, lambda t: np.broadcast_to(still, (len(t), 6, 3)), rng)
+    assert clock.target == 0.0 and clock.refits == 0
 
 
 def test_synchronised_moves_people_and_truth_only(gipdb_session):

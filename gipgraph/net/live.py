@@ -8,9 +8,12 @@ context (the network's regime: see `infer.predict`), at two recurrent passes ove
 instead of a window's convolution per hop. The latency is at most `hop` frames (hop 10 at 60 Hz: 0.17 s).
 The sensor bones take their IMU's rotation as offline (gipgraph/pose_fit.py, step 1); the
 offline fit of the hips, shoulders and shape to the same-person ranges (step 2) is not run live.
-Two more things differ from the offline prior, both causal versions of it: distances are normalised
-by the median of the ranges seen so far (offline: of the whole recording), and a pair's distance
-after its newest range holds that range's value.
+Three more things differ from the offline prior, all causal versions of it: distances are
+normalised by the median of the ranges seen so far (offline: of the whole recording), a pair's
+distance after its newest range holds that range's value, and each person's IMU clock is put
+on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the `[clock]`
+settings; offline: `clocks.estimate_offsets` over the whole recording). Frames are emitted with
+UWB stamps; their jitter is not taken out (offline: `clocks.regular_stamps`).
 
 Feed its output to `GroupTracker.update`: together they are the live pipeline
 (`gipgraph.pipeline.solve_live` replays a recording through both). Frames must come at
@@ -24,13 +27,16 @@ import time
 import numpy as np
 
 from gipgraph.buffers import Growing
+from gipgraph.clocks import LiveClock
 from gipgraph.constants import UNIT_QUATERNION_TOL, WORKING_FPS
 from gipgraph.geometry import clock_rate, off_unit, runs_at
+from gipgraph.graph.config import ClockConfig
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
+from gipgraph.pose_fit import imu_bone_sensors, shape_basis
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import quat_to_matrix
 
@@ -42,9 +48,11 @@ CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2
 
 
 class _Person:
-    def __init__(self, pid: str) -> None:
+    def __init__(self, pid: str, clock: LiveClock | None) -> None:
         self.pid = pid
-        self.t: list[float] = []
+        self.t: list[float] = []  # frame stamps on the UWB clock (as pushed where there is no clock estimate)
+        self.pushed = -np.inf  # the newest stamp as pushed (the IMU clock)
+        self.clock = clock
         # (6, 4) quaternions (w, x, y, z) sensor to world: made matrices a block at a time, in
         # `_features` (one scipy conversion per frame was most of what `push` cost at 8 people)
         self.quat: list[np.ndarray] = []
@@ -64,10 +72,11 @@ class LivePriors:
     newest frame is `dark_s` behind the newest of anybody's is dark (a sensor or an app dropped
     out): the others go on without them, and when they are back their network state starts
     again from zero and their integrated trans holds where it was (the tracker's steps across
-    the gap are blind)."""
+    the gap are blind). `clock`: the settings of each person's IMU clock estimate (the
+    `[clock]` table; None, or estimate off: the stamps as pushed)."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
-                 imu_bones: bool = True) -> None:
+                 imu_bones: bool = True, clock: ClockConfig | None = ClockConfig()) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
@@ -75,7 +84,11 @@ class LivePriors:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
         self.hop, self.body, self.dark_s = hop, body, dark_s
         self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
-        self.people = [_Person(i) for i in ids]
+        # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
+        estimate = clock is not None and clock.estimate
+        self.shape = shape_basis(body) if estimate else None
+        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None)
+                       for k, i in enumerate(ids)]
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
     def push(self, person: int, t: float, ori: np.ndarray, acc: np.ndarray, ranges: np.ndarray | None = None) -> None:
@@ -83,8 +96,8 @@ class LivePriors:
         (6, 3) free acceleration in the world frame; ranges (R, 4) rows (t, sensor a, sensor b, d)
         of that person's own sensors measured since their last push."""
         p = self.people[person]
-        if p.t and t <= p.t[-1]:
-            raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.t[-1]}")
+        if t <= p.pushed:
+            raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.pushed}")
         # checked once CHECK_RATE_AFTER steps have come, so that stamp jitter has averaged out
         if len(p.t) == CHECK_RATE_AFTER and not runs_at(np.append(p.t, t), WORKING_FPS):
             raise ValueError(f"person {p.pid!r}: IMU at {clock_rate(np.append(p.t, t), WORKING_FPS):.1f} Hz; "
@@ -93,10 +106,11 @@ class LivePriors:
         if quat.shape != (6, 4) or off_unit(quat).any():
             raise ValueError(f"person {p.pid!r}: ori at t={t} must be (6, 4) unit quaternions, got shape {quat.shape}"
                              + ("" if quat.shape != (6, 4) else f" with norms off 1 by more than {UNIT_QUATERNION_TOL:g}"))
-        p.t.append(float(t))
+        p.pushed = float(t)
+        p.t.append(float(t) if p.clock is None else p.clock.stamp(float(t), 1.0 / WORKING_FPS))
         p.quat.append(quat)
         p.acc.append(np.asarray(acc, dtype=np.float64))
-        p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))
+        p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))  # over the IMU clock's own steps
         if ranges is not None and len(ranges):
             p.rows.extend(row=np.asarray(ranges, dtype=np.float64).reshape(-1, 4))
         keep = 2 * self.window  # frames long emitted are dropped
@@ -180,6 +194,8 @@ class LivePriors:
             raw_all = NetOutput.combine(lambda *v: np.concatenate(v), *raws)
             together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
                                 starts=bounds[:-1], imu_bones=self.imu_bones)
+            # where the IMUs put the sensors in the poses emitted, for the clocks (as offline)
+            where = None if self.shape is None else imu_bone_sensors(together.pose, ori_all, self.shape)
         emitted = [[] for _ in self.people]
         for n, k in enumerate(stepped):
             p, ori, t = self.people[k], oris[n], times[n]
@@ -195,6 +211,9 @@ class LivePriors:
                 f.imu_trans = p.imu.root(t[i], p.pos[hi - len(t) + i], rot[i])
                 frames.append(f)
             p.trans = frames[-1].trans
+            if p.clock is not None and len(p.rows):
+                p.clock.add(t[first:], where[bounds[n] + first:bounds[n + 1]])
+                p.clock.refit(p.rows.view("row"))
             p.emitted = hi
             p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
             emitted[k] = frames
