@@ -186,8 +186,9 @@ class LiveClock:
             return False
         predicted, pair = _pair_distances(sensors, rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64))
         left, clear = _best_lag(t, predicted, pair, rows[:, 0], rows[:, 3], cfg, coarse_stride=4)
-        target = self.lag + left if clear else self.target
-        target = target if abs(target) >= cfg.min_offset_s else 0.0
+        if not clear:
+            return False
+        target = self.lag + left if abs(self.lag + left) >= cfg.min_offset_s else 0.0
         if abs(target - self.target) < cfg.fine_step_s:
             return False
         self.target, self.refits, self._since, self._frames = target, self.refits + 1, np.inf, self._empty()

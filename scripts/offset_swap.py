@@ -37,11 +37,9 @@ def best_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def heading_part(r: np.ndarray) -> np.ndarray:
     """(N, 3, 3) the turn about the vertical of each rotation r (N, 3, 3): the heading that best
     matches its horizontal 2 x 2 block."""
-    psi = np.arctan2(r[:, 1, 0] - r[:, 0, 1], r[:, 0, 0] + r[:, 1, 1])
-    out = np.zeros_like(r)
-    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = np.cos(psi), -np.sin(psi), np.sin(psi), np.cos(psi)
-    out[:, 2, 2] = 1.0
-    return out
+    from gipgraph.rotations import rot_z
+
+    return rot_z(np.arctan2(r[:, 1, 0] - r[:, 0, 1], r[:, 0, 0] + r[:, 1, 1]))
 
 
 KINDS = ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_yaw", "true_motion", "const_orient",
