@@ -16,15 +16,23 @@ frame could at best give); `true_motion` the offsets kept and the root's path tr
 prior's and the pelvis IMU's); `const_orient` the prior's offsets turned about the root by the
 one rotation that best takes them onto the truth over all frames (what one turn per person could
 at best give); `const_root` the same in the root's frame, which turns with the person (what
-knowing the pelvis sensor's mount could at best give).
+knowing the pelvis sensor's mount could at best give); `root_shift` each sensor's offset moved
+by its error's mean over the scene in the root's frame (what a constant correction per sensor
+could at best give), `root_shift_4s` the same per 4 s; `only_SENSOR` that sensor's offset true,
+the others the prior's; `but_SENSOR` every offset true but that one.
 Also prints the size of the per-frame rotation (median and 90th percentile, its vertical and
-tilt parts) and of the constant ones. A fourth argument sets solver keys (`KEY=VALUE;...`).
+tilt parts) and of the constant ones, and how much of the offsets' error persists: its rms about
+each frame's centroid, and the rms of its mean over the scene in the root's frame. A fourth
+argument sets solver keys (`KEY=VALUE;...`, may be empty), a fifth the variants to run
+(comma-separated; default the first nine).
 """
 
 import dataclasses
 import sys
 
 import numpy as np
+
+from gipgraph.constants import SENSOR_NAMES
 
 
 def best_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -44,9 +52,17 @@ def heading_part(r: np.ndarray) -> np.ndarray:
 
 KINDS = ("net", "true_off", "true_rel", "true_orient", "true_shape", "true_yaw", "true_motion", "const_orient",
          "const_root")
+MORE_KINDS = ("root_shift", "root_shift_4s") + tuple(f"{w}_{n}" for w in ("only", "but") for n in SENSOR_NAMES)
 
 
-def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: list[str]) -> None:
+def window_means(x: np.ndarray, frames: int) -> np.ndarray:
+    """x (N, ...) with each run of `frames` frames (the last one shorter) replaced by its mean."""
+    return np.concatenate([np.broadcast_to(x[i:i + frames].mean(axis=0), x[i:i + frames].shape)
+                           for i in range(0, len(x), frames)])
+
+
+def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: list[str],
+         kinds: tuple[str, ...] = KINDS) -> None:
     from scipy.spatial.transform import Rotation
 
     from gipgraph.body import load_body_model
@@ -95,6 +111,16 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
                             "true_yaw": np.einsum("nij,nsj->nsi", heading_part(turn), a) + mid,
                             "const_orient": own @ whole.T,
                             "const_root": np.einsum("nij,nsj->nsi", root, body_own @ in_root.T)})
+            err = body_true - body_own  # in the prior's root frame
+            for kind, shift in (("root_shift", err.mean(axis=0)), ("root_shift_4s", window_means(err, 240))):
+                offsets[-1][kind] = np.einsum("nij,nsj->nsi", root, body_own + shift)
+            for j, name in enumerate(SENSOR_NAMES):
+                offsets[-1][f"only_{name}"], offsets[-1][f"but_{name}"] = own.copy(), true.copy()
+                offsets[-1][f"only_{name}"][:, j], offsets[-1][f"but_{name}"][:, j] = true[:, j], own[:, j]
+            centred = (own - mid) - (true - true_mid)
+            print(f"  {p.id}: offset error about the centroid rms {100 * np.sqrt(np.mean(np.sum(centred**2, axis=2))):.2f}"
+                  f" cm, its scene mean in the root frame rms "
+                  f"{100 * np.sqrt(np.mean(np.sum(np.einsum('nji,nsj->nsi', root, centred).mean(axis=0)**2, axis=1))):.2f}")
             rv = np.degrees(Rotation.from_matrix(turn).as_rotvec())
             size = np.linalg.norm(rv, axis=1)
             print(f"  {p.id}: turn deg median {np.median(size):.2f}, p90 {np.quantile(size, 0.9):.2f}, "
@@ -108,7 +134,7 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
                 return [dataclasses.replace(p, trans=path, imu_trans=path) for p, path in zip(priors, paths)]
             return [dataclasses.replace(p, sensor_offsets=off[kind]) for p, off in zip(priors, offsets)]
 
-        row = {k: _rel_rmse_cm(synced, swapped(k), Method.GRAPH, cfg, body) for k in KINDS}
+        row = {k: _rel_rmse_cm(synced, swapped(k), Method.GRAPH, cfg, body) for k in kinds}
         for k, v in row.items():
             acc.setdefault(k, []).append(v)
         print(seed, " ".join(f"{k} {v:.2f}" for k, v in row.items()), flush=True)
@@ -118,5 +144,9 @@ def main(seeds: list[int], preset: str, rot_deg: float, shift_m: float, sets: li
 
 if __name__ == "__main__":
     rot, shift = (float(x) for x in sys.argv[3].split(","))
+    chosen = tuple(sys.argv[5].split(",")) if len(sys.argv) > 5 else KINDS
+    unknown = [k for k in chosen if k not in KINDS + MORE_KINDS]
+    if unknown:
+        sys.exit(f"offset_swap.py: unknown variant {unknown[0]!r} (known: {', '.join(KINDS + MORE_KINDS)})")
     main([int(s) for s in sys.argv[1].split(",")], sys.argv[2], rot, shift,
-         [x for x in sys.argv[4].split(";") if x] if len(sys.argv) > 4 else [])
+         [x for x in sys.argv[4].split(";") if x] if len(sys.argv) > 4 else [], chosen)
