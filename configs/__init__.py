@@ -12,3 +12,8 @@ from importlib.resources.abc import Traversable
 def preset(*parts: str) -> Traversable:
     """The shipped file configs/<parts...> (e.g. preset("noise", "gipdb.toml"))."""
     return resources.files(__name__).joinpath(*parts)
+
+
+def names(folder: str) -> list[str]:
+    """The names of the shipped presets configs/<folder>/*.toml, without the ending, sorted."""
+    return sorted(p.name[:-5] for p in preset(folder).iterdir() if p.name.endswith(".toml"))

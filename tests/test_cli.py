@@ -162,6 +162,10 @@ def test_version_help_and_module_entry(capsys):
         main(["solve", "--help"])
     text = capsys.readouterr().out
     assert "(default: graph)" in text and "session file (.h5), or a folder" in text and "-q, --quiet" in text
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps the help
+    assert "noise preset (clean | gipdb | gipdb_outliers | realistic)" in text  # every shipped preset
     run = subprocess.run([sys.executable, "-m", "gipgraph", "--version"], capture_output=True, text=True)
     assert run.returncode == 0 and run.stdout.strip() == f"gipgraph {gipgraph.__version__}"
 

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from gipgraph import __version__
+from gipgraph.configs import names
 from gipgraph.constants import EVALUATION_SEEDS
 
 log = logging.getLogger("gipgraph")
@@ -51,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--room", type=float, default=10.0, help="side of the procedural room, metres")
     s.add_argument("--repertoire", default="locomotion", choices=["locomotion", "full"],
                    help="procedural motion: locomotion (walk, talk, meet) or full (whole-body activities too)")
-    s.add_argument("--noise", default="gipdb", help="noise preset (clean | gipdb | gipdb_outliers) or FILE.toml")
+    s.add_argument("--noise", default="gipdb", help=f"noise preset ({' | '.join(names('noise'))}) or FILE.toml")
     s.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
                    help="override one key of the noise model, e.g. uwb.between.sigma=0.2 (repeatable)")
     s.add_argument("--fault", action="append", default=[], metavar="SPEC",

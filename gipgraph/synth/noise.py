@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gipgraph.config import ConfigError, load_toml
-from gipgraph.configs import preset
+from gipgraph.configs import names, preset
 
 PRESET_DIR = preset("noise")  # configs/noise/, shipped as package data
 
@@ -117,14 +117,14 @@ class NoiseModel:
 
 
 def load_noise(spec: str, overrides=(), flag: str = "--noise") -> NoiseModel:
-    """A preset name (`clean`, `gipdb`) or a path to a TOML file, with `--set key=value` overrides.
-    An unknown preset is a ConfigError naming `flag`, the option it came from."""
+    """A preset name (configs/noise/: `clean`, `gipdb`, `realistic`, ...) or a path to a TOML
+    file, with `--set key=value` overrides. An unknown preset is a ConfigError naming `flag`, the
+    option it came from."""
     path = Path(spec)
     if not spec.endswith(".toml"):
         path = PRESET_DIR / f"{spec}.toml"
         if not path.is_file():
-            known = ", ".join(sorted(p.name[:-5] for p in PRESET_DIR.iterdir() if p.name.endswith(".toml")))
-            raise ConfigError(f"{flag} {spec}: unknown preset (known: {known}, or a .toml file)")
+            raise ConfigError(f"{flag} {spec}: unknown preset (known: {', '.join(names('noise'))}, or a .toml file)")
     return load_toml(NoiseModel, path, overrides)
 
 
