@@ -24,7 +24,7 @@ from gipgraph.errors import SessionError
 from gipgraph.graph.config import PoseFitConfig, SolverConfig
 from gipgraph.graph.ranges import Ranges, resolve_ranges
 from gipgraph.io.result import PersonResult, Result
-from gipgraph.priors import PersonPrior, PriorNoise, oracle_priors
+from gipgraph.priors import PersonPrior, PriorNoise, oracle_priors, still_across_gaps
 
 if TYPE_CHECKING:
     from gipgraph.graph.solve import Solution
@@ -159,13 +159,15 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
         steps.update(1)
     else:
         t1 = time.perf_counter()
+        session, dead = _without_dead(session, cfg.dead_s, name)
         synced, priors, fits = synchronised_priors(session, prior, seed, body, weights, cfg)
         network_s = time.perf_counter() - t1
         log.info("%s: %s priors of %d people in %.2f s", name, prior, len(priors), network_s)
         steps.update(1)
         sol = solve(synced, priors, method, cfg, covariance=covariance)
         lags = [fit.largest(p.t) for p, fit in zip(session.people, fits.values()) if fit.windows]
-        sol.stats.update(clock_people=float(len(lags)), clock_offset_ms_max=1e3 * max(lags, default=0.0))
+        sol.stats.update(clock_people=float(len(lags)), clock_offset_ms_max=1e3 * max(lags, default=0.0),
+                         dead_sensor_spans=float(dead))
     steps.update(1)
     steps.close()
     log.info("%s: %s in %.2f s (%s)", name, method.value, sol.stats["graph_s"],
@@ -177,6 +179,21 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     return result
 
 
+def _without_dead(session, min_s: float, name: str):
+    """(the session with its dead sensors dealt with (gipgraph/dead_sensors.py), how many dead
+    spans it had); each span is logged."""
+    from gipgraph.constants import SENSOR_NAMES
+    from gipgraph.dead_sensors import dead_spans, without_dead
+
+    spans = dead_spans(session, min_s)
+    for s in spans:
+        t = session.person(s.person).t
+        log.warning("%s: %s's %s is dead from %.2f to %.2f s (its IMU repeats itself, its radio is silent)%s", name,
+                    s.person, SENSOR_NAMES[s.sensor], t[s.first - 1], t[s.last],
+                    {"pelvis": ": no prior there", "head": ""}.get(SENSOR_NAMES[s.sensor], ": held on the pelvis sensor"))
+    return without_dead(session, spans), len(spans)
+
+
 def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
           covariance: bool = True) -> Solution:
     """Fuse the priors with the session's ranges by `method`; stats get graph_s (the fusion's
@@ -186,6 +203,7 @@ def solve(session, priors: list[PersonPrior], method: Method, cfg: SolverConfig,
         sol = at_true_start(priors, session)
     else:
         ranges = resolve_ranges(session, [p.id for p in priors])
+        priors = [still_across_gaps(p, cfg.gap_s) for p in priors]
         sol = fuser(method)(priors, ranges, _anchors(session), cfg, covariance)
         sol.stats.setdefault("ranges_used", len(ranges))
     elapsed = time.perf_counter() - t0

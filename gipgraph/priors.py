@@ -7,6 +7,7 @@ A prior lives in its own frame: translation starts at 0; orientations share the 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -103,6 +104,20 @@ def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:
     d = {k: np.stack([np.asarray(getattr(f, k)) for f in frames]) for k in PRIOR_FIELDS}
     d["trans"], d["contacts"] = d["trans"] - d["trans"][0], d["contacts"].astype(bool)
     return PersonPrior(pid, **d)
+
+
+def still_across_gaps(prior: PersonPrior, gap_s: float) -> PersonPrior:
+    """The prior with its trans standing still across each gap in its stream (a frame step over
+    gap_s): whatever it integrated there (a velocity times the gap) is taken out, as the graph's
+    blind steps take a gap's displacement to be zero (graph/problem.py), so that the offset
+    search starts the person after the gap where they were before it. The prior itself where it
+    has no gap."""
+    gaps = np.flatnonzero(np.diff(prior.t) > gap_s) + 1
+    if not len(gaps):
+        return prior
+    jump = np.zeros_like(prior.trans)
+    jump[gaps] = prior.trans[gaps] - prior.trans[gaps - 1]
+    return dataclasses.replace(prior, trans=prior.trans - np.cumsum(jump, axis=0))
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ which it stays under 15 cm for 5 s, and the last frame over 15 cm. Oracle prior,
 
     python scripts/dark_person.py 20001 20002 20003 20004 20005
     python scripts/dark_person.py --network 20001 20002 ...   # network prior: isam2 offline and --live
+    python scripts/dark_person.py 30001 30002 --set gap_accel_sigma=0.2   # solver keys (repeatable)
 
 The same sessions as `gipgraph simulate --scene 4 --duration 30 --seed S [--fault dark:p3:10:20]`,
 solved as `gipgraph solve --prior oracle [--method isam2]` (with --network: `gipgraph solve
@@ -53,8 +54,8 @@ RUNS = {"oracle": [("graph", "oracle", Method.GRAPH, False), ("isam2", "oracle",
         "network": [("isam2", "network", Method.ISAM2, False), ("live", "network", Method.ISAM2, True)]}
 
 
-def main(seeds: list[int], prior: str = "oracle") -> None:
-    body, cfg = load_body_model(), load_solver_config()
+def main(seeds: list[int], prior: str = "oracle", sets: list[str] = ()) -> None:
+    body, cfg = load_body_model(), load_solver_config(None, list(sets))
     print("seed  method  others full cm  others dark cm  back under 15 cm (for 5 s) after s  last over 15 cm after s")
     rows: dict[str, list] = {}
     for seed in seeds:
@@ -80,4 +81,6 @@ def main(seeds: list[int], prior: str = "oracle") -> None:
 
 if __name__ == "__main__":
     args = sys.argv[1:]
-    main([int(s) for s in args if s != "--network"], "network" if "--network" in args else "oracle")
+    sets = [args[i + 1] for i, a in enumerate(args) if a == "--set"]
+    seeds = [int(a) for i, a in enumerate(args) if a not in ("--network", "--set") and (i == 0 or args[i - 1] != "--set")]
+    main(seeds, "network" if "--network" in args else "oracle", sets)

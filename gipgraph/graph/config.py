@@ -236,6 +236,22 @@ class SolverConfig:
     # the dark person's 31.4 / 34.1 -> 3.95 / 4.22; network prior 8.30 / 8.14 (7.48 / 8.27 full).
     gap_s: float = 0.25
     gap_speed: float = 2.0
+    # m, the least offset-prior sigma of a keyframe inside such a gap: the nearest frame's pose is
+    # all there is, and a person turns and bends in a second (a body's reach about its root)
+    gap_offset_sigma: float = 0.3
+    # m, the sigma of a zero second difference of the roots across a gap (1 m/s of velocity change
+    # per 5 Hz keyframe step). Where the person's radios range on through the gap (a dead pelvis),
+    # a tighter one dragged the path before the gap toward the one in it: development seeds
+    # 30001-30004, p1's pelvis dead for 10-20 s of 30, network prior, rel_rmse 6.94 / 6.12 / 6.07
+    # cm at 0.05 / 0.2 / 0.5 (`python scripts/dead_sensor.py 30001 30002 30003 30004 --sensors
+    # pelvis --set gap_accel_sigma=...`); a dark person (no ranges either: scripts/dark_person.py
+    # 30001-30004) is the same to the bit at all three.
+    gap_accel_sigma: float = 0.2
+    # A sensor whose IMU repeats its last reading to the bit, with zero free acceleration, while
+    # its radio is silent, for dead_s or longer, is dead there (gipgraph/dead_sensors.py: a dead
+    # pelvis makes its person dark to the priors, a dead wrist or knee is held on the pelvis
+    # sensor); 0: never looked for. Offline only: the live pipeline takes frames as they come.
+    dead_s: float = 0.5
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and
     # keyframes): it only has to pull the estimate into the robust kernel's basin, and the robust
@@ -287,8 +303,10 @@ class SolverConfig:
             raise ValueError("online_dark_s and online_replace_s must be >= 0")
         if self.online_lag_s < 0 or 0 < self.online_lag_s < self.warmup_s:
             raise ValueError("online_lag_s must be 0 (every keyframe stays in the graph) or at least warmup_s")
-        if self.gap_s <= 0 or self.gap_speed <= 0:
-            raise ValueError("gap_s and gap_speed must be > 0")
+        if min(self.gap_s, self.gap_speed, self.gap_offset_sigma, self.gap_accel_sigma) <= 0:
+            raise ValueError("gap_s, gap_speed, gap_offset_sigma and gap_accel_sigma must be > 0")
+        if self.dead_s < 0:
+            raise ValueError("dead_s must be >= 0 (0: dead sensors are not looked for)")
         if self.imu_sigma < 0:
             raise ValueError("imu_sigma must be >= 0 (0: the prior's second differences only)")
         if self.floor_sigma < 0:

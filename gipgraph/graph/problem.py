@@ -418,10 +418,10 @@ def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, c
                        blind: bool = False):
     """The second-difference factor on three keyframe roots (prior frames `frames`): from the
     pelvis IMU's root (imu_trans) at imu_sigma where it is known and the frames are distinct,
-    else from the prior's trans at accel_sigma; across a gap (blind) zero at accel_sigma (the
-    motion through the gap as smooth as it can be)."""
+    else from the prior's trans at accel_sigma; across a gap (blind) zero at gap_accel_sigma (the
+    motion through the gap as smooth as the ranges there let it be)."""
     if blind:
-        return second_difference(root_keys, np.zeros(3), cfg.accel_sigma, x0)
+        return second_difference(root_keys, np.zeros(3), cfg.gap_accel_sigma, x0)
     tt = prior.t[frames]
     if cfg.imu_sigma > 0 and tt[0] < tt[1] < tt[2] and np.isfinite(prior.imu_trans[frames]).all():
         w = second_difference_weights(*tt)
@@ -482,16 +482,22 @@ def _add_offset_priors(graph, needed: np.ndarray, offsets: np.ndarray, sigmas: n
         graph.add(offset_prior(keys.root(p, kk), keys.sensor(p, kk, j), offset, fnoise.isotropic(3, sigma)))
 
 
-def offset_terms(priors, kf: Keyframes, needed: np.ndarray, scales: list | None = None) -> tuple[np.ndarray, np.ndarray]:
+def offset_terms(priors, kf: Keyframes, needed: np.ndarray, cfg: SolverConfig,
+                 scales: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The offset prior of each sensor point needed (M, 3: person, keyframe, sensor): (sigma (M,),
     offset from the root (M, 3)) at its keyframe's prior frame; scales: per person (offset (K,),
-    displacement (K,)) sigma scales (`prior_check`), or None."""
+    displacement (K,)) sigma scales (`prior_check`), or None. A keyframe inside a gap in the
+    person's stream (its nearest frame more than half of cfg.gap_s away) has no pose of its own:
+    the nearest frame's offsets at cfg.gap_offset_sigma at least (whatever the person did there,
+    their live radios still range)."""
     sigma, offset = np.empty(len(needed)), np.empty((len(needed), 3))
     for p, prior in enumerate(priors):
         mine = np.flatnonzero(needed[:, 0] == p)
         kk, j = needed[mine, 1], needed[mine, 2]
         frame = kf.frames[p][kk]
         sigma[mine] = prior.offset_sigma[frame, j] * (1.0 if scales is None else scales[p][0][kk])
+        in_gap = np.abs(prior.t[frame] - kf.t[kk]) > 0.5 * cfg.gap_s
+        sigma[mine] = np.where(in_gap, np.maximum(sigma[mine], cfg.gap_offset_sigma), sigma[mine])
         offset[mine] = prior.sensor_offsets[frame, j]
     return sigma, offset
 
@@ -516,7 +522,7 @@ def keyframe_factors(priors, rows: ReducedRanges, kf: Keyframes, k: int, roots0:
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     _add_ranges(graph, rows, cfg)
     needed = rows.sensor_points()
-    sigmas, offsets = offset_terms(priors, kf, needed)
+    sigmas, offsets = offset_terms(priors, kf, needed, cfg)
     _add_offset_priors(graph, needed, offsets, sigmas)
     _add_motion(graph, priors, kf, roots0, cfg, first=k)
     _add_floor(graph, priors, kf, cfg, first=k)
@@ -550,7 +556,7 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         needed = rows.sensor_points()
     else:
         n_rows, own, between, needed = rows_of.n_rows, rows_of.own, rows_of.between, rows_of.sensor_points
-    offset_sigma, offsets = offset_terms(priors, kf, needed, scales)
+    offset_sigma, offsets = offset_terms(priors, kf, needed, cfg, scales)
     rest = gtsam.NonlinearFactorGraph()
     _add_motion(rest, priors, kf, roots0, cfg, scales=scales)
     initial = gtsam.Values()  # the rest's: roots, anchors, floor (the sensor points stay an array)

@@ -186,6 +186,33 @@ def test_a_person_who_goes_dark_is_placed_again_by_the_ranges(gipdb_session, bod
     assert rel < 10.0  # measured 8.0 (the 1 m did not stick)
 
 
+def test_a_prior_stands_still_across_the_gaps_in_its_stream(gipdb_session, body):
+    """What a prior integrated across a gap (here the oracle's velocity times 6 s) is taken out,
+    and its offset-prior sigma inside the gap is at least gap_offset_sigma: the offset search
+    then starts the person after the gap where they were before it."""
+    import copy
+
+    from gipgraph.graph.problem import make_keyframes, offset_terms
+    from gipgraph.priors import still_across_gaps
+    from gipgraph.synth.faults import apply_faults, parse_fault
+
+    session = apply_faults(copy.deepcopy(gipdb_session[0]), [parse_fault("dark:1:3:9")])
+    priors = make_priors(session, "oracle", 0, body)
+    cfg = load_solver_config()
+    held = [still_across_gaps(p, cfg.gap_s) for p in priors]
+    assert held[0] is priors[0]  # no gap
+    t, before, after = priors[1].t, held[1].trans, priors[1].trans
+    edge = int(np.flatnonzero(np.diff(t) > cfg.gap_s)[0])
+    assert np.allclose(before[edge + 1], before[edge], atol=1e-12) and np.array_equal(before[:edge + 1], after[:edge + 1])
+    assert np.linalg.norm(after[edge + 1] - after[edge]) > 0.1  # the oracle's walk across the gap
+    assert np.allclose(np.diff(before[edge + 1:], axis=0), np.diff(after[edge + 1:], axis=0))
+    kf = make_keyframes(priors, cfg.keyframe_hz)
+    needed = np.array([(1, k, 0) for k in range(len(kf.t))])
+    sigma, _ = offset_terms(priors, kf, needed, cfg)
+    inside = (kf.t > 3.0 + 0.5 * cfg.gap_s) & (kf.t < 9.0 - 0.5 * cfg.gap_s)
+    assert np.all(sigma[inside] == cfg.gap_offset_sigma) and np.all(sigma[~inside] < cfg.gap_offset_sigma)
+
+
 def test_oracle_prior_drifts_like_an_inertial_estimator(gipdb_session, body):
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body)
