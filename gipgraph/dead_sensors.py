@@ -64,12 +64,13 @@ def dead_spans(session, min_s: float) -> list[DeadSpan]:
         for j in range(len(SENSOR_NAMES)):
             same = np.all(person.ori[1:, j] == person.ori[:-1, j], axis=1) & np.all(person.acc[1:, j] == 0.0, axis=1)
             frozen = np.concatenate([[False], same])  # frame n repeats frame n - 1
-            mine = np.flatnonzero((columns.owner == p) & (columns.index == j))
-            heard = np.sort(times[np.isin(ends, mine)])
-            for first, last in _runs(frozen):
-                t0, t1 = person.t[first - 1], person.t[last]  # from the last reading it repeats
-                if t1 - t0 < min_s:
-                    continue
+            # each run from the reading it repeats to its last frame
+            long = [(a, b) for a, b in _runs(frozen) if person.t[b] - person.t[a - 1] >= min_s]
+            if not long:
+                continue
+            heard = np.sort(times[np.isin(ends, np.flatnonzero((columns.owner == p) & (columns.index == j)))])
+            for first, last in long:
+                t0, t1 = person.t[first - 1], person.t[last]
                 if np.searchsorted(heard, t1, side="right") - np.searchsorted(heard, t0, side="left") == 0:
                     out.append(DeadSpan(person.id, j, first, last))
     return out
