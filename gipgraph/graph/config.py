@@ -245,7 +245,7 @@ class SolverConfig:
     # 30001-30004, p1's pelvis dead for 10-20 s of 30, network prior, rel_rmse 6.94 / 6.12 / 6.07
     # cm at 0.05 / 0.2 / 0.5 (`python scripts/dead_sensor.py 30001 30002 30003 30004 --sensors
     # pelvis --set gap_accel_sigma=...`); a dark person (no ranges either: scripts/dark_person.py
-    # 30001-30004) is the same to the bit at all three.
+    # 30001-30004) gives the same figures, to the printed digit, at all three.
     gap_accel_sigma: float = 0.2
     # A sensor whose IMU repeats its last reading to the bit, with zero free acceleration, while
     # its radio is silent, for dead_s or longer, is dead there (gipgraph/dead_sensors.py: a dead
