@@ -29,6 +29,7 @@ import numpy as np
 
 from gipgraph.constants import SENSOR_NAMES
 from gipgraph.errors import SessionError
+from gipgraph.geometry import true_runs
 
 PELVIS, HEAD = SENSOR_NAMES.index("pelvis"), SENSOR_NAMES.index("head")
 
@@ -42,11 +43,11 @@ class DeadSpan:
     first: int
     last: int
 
-
-def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) of each run of True in flags (N,)."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(np.int8), [0]])))
-    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
+    @property
+    def remedy(self) -> str:
+        """What `without_dead` does with it (module docstring): "drop" its person's frames (the
+        pelvis), "keep" it as it reads (the head) or "hold" it on the pelvis sensor."""
+        return {PELVIS: "drop", HEAD: "keep"}.get(self.sensor, "hold")
 
 
 def dead_spans(session, min_s: float) -> list[DeadSpan]:
@@ -65,7 +66,7 @@ def dead_spans(session, min_s: float) -> list[DeadSpan]:
             same = np.all(person.ori[1:, j] == person.ori[:-1, j], axis=1) & np.all(person.acc[1:, j] == 0.0, axis=1)
             frozen = np.concatenate([[False], same])  # frame n repeats frame n - 1
             # each run from the reading it repeats to its last frame
-            long = [(a, b) for a, b in _runs(frozen) if person.t[b] - person.t[a - 1] >= min_s]
+            long = [(a, b - 1) for a, b in true_runs(frozen) if person.t[b - 1] - person.t[a - 1] >= min_s]
             if not long:
                 continue
             heard = np.sort(times[np.isin(ends, np.flatnonzero((columns.owner == p) & (columns.index == j)))])
@@ -103,11 +104,11 @@ def without_dead(session, spans: list[DeadSpan]):
         keep = np.ones(len(person.t), dtype=bool)
         ori, acc = person.ori, person.acc
         for span in mine:
-            if span.sensor == PELVIS:
+            if span.remedy == "drop":
                 keep[span.first:span.last + 1] = False
-            elif span.sensor != HEAD:
+            elif span.remedy == "hold":
                 ori, acc = _held(ori, acc, span)
-        if keep.sum() < 2:
+        if not keep.all() and keep.sum() < 2:
             raise SessionError(f"/people/{person.id}/ori", "its pelvis sensor is dead all through the recording "
                                "(it repeats one reading and its radio is silent)")
         if mine:

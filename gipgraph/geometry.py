@@ -50,6 +50,12 @@ def off_unit(q: np.ndarray) -> np.ndarray:
     return ~(np.abs(np.linalg.norm(q, axis=-1) - 1.0) <= UNIT_QUATERNION_TOL)
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in mask (N,), stop exclusive."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask).astype(np.int8), [0]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
 def nearest_index(t: np.ndarray, times: np.ndarray, later_on_tie: bool = False) -> np.ndarray:
     """Index of the sample of the sorted clock t nearest each of `times` (on a tie the earlier,
     or with `later_on_tie` the later)."""

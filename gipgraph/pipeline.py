@@ -190,7 +190,7 @@ def _without_dead(session, min_s: float, name: str):
         t = session.person(s.person).t
         log.warning("%s: %s's %s is dead from %.2f to %.2f s (its IMU repeats itself, its radio is silent)%s", name,
                     s.person, SENSOR_NAMES[s.sensor], t[s.first - 1], t[s.last],
-                    {"pelvis": ": no prior there", "head": ""}.get(SENSOR_NAMES[s.sensor], ": held on the pelvis sensor"))
+                    {"drop": ": no prior there", "keep": "", "hold": ": held on the pelvis sensor"}[s.remedy])
     return without_dead(session, spans), len(spans)
 
 

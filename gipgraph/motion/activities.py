@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gipgraph.geometry import true_runs
 from gipgraph.motion.procedural import Behaviour, _euler, _smooth_weight
 from gipgraph.rotations import aa_to_matrix, matrix_to_aa
 
@@ -29,16 +30,10 @@ CROUCH, BEND, KICK, PUNCH, DANCE, SPIN, JUMP, FLOOR, SPRINT = (
     Behaviour.JUMP, Behaviour.FLOOR, Behaviour.SPRINT)
 
 
-def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(start, stop) of each run of True."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
-    return list(zip(edges[::2], edges[1::2]))
-
-
 def _per_segment(mask: np.ndarray, draw) -> np.ndarray:
     """(T,) signal holding draw() constant over each segment of mask (0 elsewhere)."""
     out = np.zeros(len(mask))
-    for a, b in _segments(mask):
+    for a, b in true_runs(mask):
         out[a:b] = draw()
     return out
 
@@ -46,7 +41,7 @@ def _per_segment(mask: np.ndarray, draw) -> np.ndarray:
 def _pulses(mask: np.ndarray, fps: float, rng: np.random.Generator, dur: tuple, gap: tuple) -> np.ndarray:
     """(T,) smooth bumps in [0, 1] (sin^2 over dur s), separated by gap s, inside mask."""
     out = np.zeros(len(mask))
-    for a, b in _segments(mask):
+    for a, b in true_runs(mask):
         t = a + int(rng.uniform(0.1, 0.5) * fps)
         while t < b:
             n = int(rng.uniform(*dur) * fps)
@@ -157,7 +152,7 @@ def _floor(pose: np.ndarray, mask: np.ndarray, w: np.ndarray, speed: np.ndarray,
     n = len(pose)
     zero = np.zeros(n)
     style = np.zeros(n)  # 0 face up, 1 face down, 2 hands and knees (always, where the path moves)
-    for a, b in _segments(mask):
+    for a, b in true_runs(mask):
         style[a:b] = 2.0 if speed[a:b].mean() > 0.05 else float(rng.integers(3))
     pitch = np.where(style == 0, -np.pi / 2, np.pi / 2) * w  # + tips the body's up axis forwards
     tilt = matrix_to_aa(aa_to_matrix(pose[:, 0]) @ aa_to_matrix(np.stack([pitch, zero, zero], 1)))
