@@ -18,6 +18,10 @@ What `without_dead` does with one:
 - **The head** is left as it reads. Held on the pelvis it did worse than frozen on 3 of 4
   development seeds (19.43 against 17.38 cm: README "A sensor that dies").
 Its ranges need nothing: a silent radio has none.
+
+Live (`net/live.LivePriors`), `DeadWatch` makes the same test as the frames come: a sensor is
+dead from the frame that completes `min_s` of its run (the run's earlier frames have gone
+through as they read), and the same remedies follow from there.
 """
 
 from __future__ import annotations
@@ -45,9 +49,20 @@ class DeadSpan:
 
     @property
     def remedy(self) -> str:
-        """What `without_dead` does with it (module docstring): "drop" its person's frames (the
-        pelvis), "keep" it as it reads (the head) or "hold" it on the pelvis sensor."""
-        return {PELVIS: "drop", HEAD: "keep"}.get(self.sensor, "hold")
+        """`remedy` of its sensor."""
+        return remedy(self.sensor)
+
+
+def remedy(sensor: int) -> str:
+    """What is done with a dead sensor (module docstring): "drop" its person's frames (the
+    pelvis), "keep" it as it reads (the head) or "hold" it on the pelvis sensor."""
+    return {PELVIS: "drop", HEAD: "keep"}.get(sensor, "hold")
+
+
+def repeats(ori_before: np.ndarray, ori: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """(..., 6) True where a sensor's frame repeats the frame before it as a dead unit does: the
+    same quaternion to the bit and zero free acceleration (ori (..., 6, 4), acc (..., 6, 3))."""
+    return np.all(ori == ori_before, axis=-1) & np.all(acc == 0.0, axis=-1)
 
 
 def dead_spans(session, min_s: float) -> list[DeadSpan]:
@@ -62,9 +77,9 @@ def dead_spans(session, min_s: float) -> list[DeadSpan]:
     for p, person in enumerate(session.people):
         if len(person.t) < 2:
             continue
+        same = repeats(person.ori[:-1], person.ori[1:], person.acc[1:])
         for j in range(len(SENSOR_NAMES)):
-            same = np.all(person.ori[1:, j] == person.ori[:-1, j], axis=1) & np.all(person.acc[1:, j] == 0.0, axis=1)
-            frozen = np.concatenate([[False], same])  # frame n repeats frame n - 1
+            frozen = np.concatenate([[False], same[:, j]])  # frame n repeats frame n - 1
             # each run from the reading it repeats to its last frame
             long = [(a, b - 1) for a, b in true_runs(frozen) if person.t[b - 1] - person.t[a - 1] >= min_s]
             if not long:
@@ -77,6 +92,64 @@ def dead_spans(session, min_s: float) -> list[DeadSpan]:
     return out
 
 
+class DeadWatch:
+    """`dead_spans`' test for one person as their frames come (live). `push` takes each frame
+    and the person's own ranges since the last one and says which sensors are dead at it; `hold`
+    gives a frame the remedy of its dead wrists and knees (the pelvis's and the head's are the
+    caller's: `DeadSpan.remedy`)."""
+
+    def __init__(self, min_s: float) -> None:
+        self.min_s = min_s
+        self.before: tuple[np.ndarray, np.ndarray, float] | None = None  # the last frame's (ori, acc, t)
+        self.since = np.full(len(SENSOR_NAMES), np.nan)  # stamp of the reading each sensor repeats
+        self.run = np.zeros(len(SENSOR_NAMES), dtype=int)  # frames since that reading
+        self.heard = np.full(len(SENSOR_NAMES), -np.inf)  # newest range stamp of each radio
+        self.grip: list[np.ndarray | None] = [None] * len(SENSOR_NAMES)  # pelvis^T sensor at `since`
+        self.dead = np.zeros(len(SENSOR_NAMES), dtype=bool)
+
+    def push(self, t: float, ori: np.ndarray, acc: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
+        """One frame (ori (6, 4), acc (6, 3)) at t and the own-range rows (R, 4: t, sensor a,
+        sensor b, d) measured since the last -> (6,) True for the sensors dead at this frame."""
+        if rows is not None and len(rows):
+            for col in (1, 2):
+                np.maximum.at(self.heard, rows[:, col].astype(int), rows[:, 0])
+        if self.min_s <= 0:
+            return self.dead
+        if self.before is not None:
+            same = repeats(self.before[0], ori, acc)
+            for j in np.flatnonzero(same & (self.run == 0)):  # a run starts at the reading it repeats
+                self.since[j] = self.before[2]
+                self.grip[j] = _grip(self.before[0], j)
+            self.run = np.where(same, self.run + 1, 0)
+        self.since[self.run == 0] = np.nan
+        self.dead = (self.run > 0) & (t - self.since >= self.min_s) & (self.heard < self.since)
+        self.before = (ori, acc, t)
+        return self.dead
+
+    def hold(self, ori: np.ndarray, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame (ori (6, 4), acc (6, 3)) with each dead wrist and knee held on the pelvis
+        sensor as it was when the sensor died (`_held`'s remedy, one frame)."""
+        from gipgraph.rotations import matrix_to_quat, quat_to_matrix
+
+        held = [j for j in np.flatnonzero(self.dead) if remedy(j) == "hold"]
+        if not held:
+            return ori, acc
+        ori, acc = ori.copy(), acc.copy()
+        pelvis = quat_to_matrix(np.asarray(ori[PELVIS], dtype=np.float64))
+        for j in held:
+            ori[j] = matrix_to_quat(pelvis @ self.grip[j])
+            acc[j] = acc[PELVIS]
+        return ori, acc
+
+
+def _grip(ori: np.ndarray, sensor: int) -> np.ndarray:
+    """(3, 3) the sensor's orientation against the pelvis sensor's, of one frame ori (6, 4)."""
+    from gipgraph.rotations import quat_to_matrix
+
+    rot = quat_to_matrix(np.asarray(ori[[PELVIS, sensor]], dtype=np.float64))
+    return rot[0].T @ rot[1]
+
+
 def _held(ori: np.ndarray, acc: np.ndarray, span: DeadSpan) -> tuple[np.ndarray, np.ndarray]:
     """The person's ori (N, 6, 4) and acc (N, 6, 3) with the dead sensor held against the pelvis
     sensor from the frame before the span."""
@@ -84,10 +157,8 @@ def _held(ori: np.ndarray, acc: np.ndarray, span: DeadSpan) -> tuple[np.ndarray,
 
     ori, acc = ori.copy(), acc.copy()
     rows = slice(span.first, span.last + 1)
-    ref = span.first - 1
     pelvis = quat_to_matrix(ori[:, PELVIS].astype(np.float64))
-    grip = pelvis[ref].T @ quat_to_matrix(ori[ref, span.sensor].astype(np.float64))
-    ori[rows, span.sensor] = matrix_to_quat(pelvis[rows] @ grip).astype(ori.dtype)
+    ori[rows, span.sensor] = matrix_to_quat(pelvis[rows] @ _grip(ori[span.first - 1], span.sensor)).astype(ori.dtype)
     acc[rows, span.sensor] = acc[rows, PELVIS]
     return ori, acc
 

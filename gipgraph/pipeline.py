@@ -154,12 +154,13 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     session = select_people(session, people)
     steps = progress(total=2, desc="solve", unit="step")
     if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
-        priors, sol = solve_live(session, body, cfg, weights, covariance)
+        priors, sol, kept = solve_live(session, body, cfg, weights, covariance)
         network_s = sol.stats["network_s"]
         steps.update(1)
     else:
         t1 = time.perf_counter()
         session, dead = _without_dead(session, cfg.dead_s, name)
+        kept = [slice(None)] * len(session.people)
         synced, priors, fits = synchronised_priors(session, prior, seed, body, weights, cfg)
         network_s = time.perf_counter() - t1
         log.info("%s: %s priors of %d people in %.2f s", name, prior, len(priors), network_s)
@@ -174,8 +175,8 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
              ", ".join(f"{k} {v:.3g}" for k, v in sol.stats.items() if k != "graph_s"))
     result = make_result(priors, sol, method, cfg, prior, sha, network_s=network_s,
                          total_s=time.perf_counter() - t0)
-    for out, person in zip(result.people, session.people):
-        out.t = person.t  # on the person's own clock, as their IMU frames and truth are
+    for out, person, frames in zip(result.people, session.people, kept):
+        out.t = person.t[frames]  # on the person's own clock, as their IMU frames and truth are
     return result
 
 
@@ -239,24 +240,27 @@ def _anchors(session) -> np.ndarray:
 
 
 def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True,
-               hop: int = 10) -> tuple[list[PersonPrior], Solution]:
+               hop: int = 10) -> tuple[list[PersonPrior], Solution, list[np.ndarray]]:
     """The live pipeline on a recording: the network stepped as the frames arrive
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
-    tracker (graph/replay.py). Returns (the priors emitted, the tracker's Solution; its stats
-    as track_session's, with network_s, the time spent in the network, apart from graph_s)."""
+    tracker (graph/replay.py). Returns (the priors emitted, the tracker's Solution: its stats
+    as track_session's, with network_s, the time spent in the network, apart from graph_s;
+    per person a mask of the IMU frames that have a prior: not those of a dead pelvis)."""
     from gipgraph.graph.replay import replay
     from gipgraph.graph.tracker import GroupTracker
     from gipgraph.net.live import LivePriors, RecordingFeed
 
     ids = list(session.ids)
     ranges = resolve_ranges(session, ids)
-    live = LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones, clock=cfg.clock)
+    live = LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones, clock=cfg.clock,
+                      dead_s=cfg.dead_s)
     feed = RecordingFeed(session, live)
     tracker = GroupTracker(ids, cfg, _anchors(session), covariances=covariance, journal=False)  # replayed: never saved
     t_start = time.perf_counter()
     online = replay(session.people[0].t, feed, ranges, tracker)
     priors = feed.priors()
     sol = tracker.solution(priors, tracker.finish(), covariance)
-    sol.stats.update(graph_s=time.perf_counter() - t_start - feed.network_s, network_s=feed.network_s)
+    sol.stats.update(graph_s=time.perf_counter() - t_start - feed.network_s, network_s=feed.network_s,
+                     dead_sensor_spans=float(len(live.dead_found)))
     sol.online = online
-    return priors, sol
+    return priors, sol, [~np.isin(p.t, live.dropped(k)) for k, p in enumerate(session.people)]

@@ -4,9 +4,11 @@ and without (`dead_s=0`), per dead sensor, network prior, graph, gipdb noise.
 
     python scripts/dead_sensor.py 30001 30002 30003 30004
     python scripts/dead_sensor.py 30001 30002 --set gap_accel_sigma=0.2 --sensors pelvis
+    python scripts/dead_sensor.py 30001 30002 30003 30004 --sensors none,pelvis,lwrist,rknee,head --live
 
 The same sessions as `gipgraph simulate --scene 2 --duration 30 --seed S [--fault
-dead:p1:SENSOR:10:20]`, solved as `gipgraph solve --no-cov [--set dead_s=0]`. Development seeds
+dead:p1:SENSOR:10:20]`, solved as `gipgraph solve --no-cov [--set dead_s=0]` (`--live`: with
+`--method isam2 --live`). Development seeds
 only: nothing here is tuned.
 """
 
@@ -26,7 +28,7 @@ from gipgraph.synth.faults import apply_faults, parse_fault
 SENSORS = ("none", "pelvis", "head", "lwrist", "rknee")
 
 
-def main(seeds: list[int], sets: list[str], sensors: tuple[str, ...] = SENSORS) -> None:
+def main(seeds: list[int], sets: list[str], sensors: tuple[str, ...] = SENSORS, live: bool = False) -> None:
     configure_torch()
     body = load_body_model()
     configs = {"found": load_solver_config(None, sets), "ignored": load_solver_config(None, sets + ["dead_s=0"])}
@@ -39,7 +41,8 @@ def main(seeds: list[int], sets: list[str], sensors: tuple[str, ...] = SENSORS) 
             for name, cfg in configs.items():
                 if sensor == "none" and name == "ignored":
                     continue
-                result = solve_session(session, config=cfg, covariance=False, body=body)
+                result = solve_session(session, config=cfg, covariance=False, body=body,
+                                       **(dict(method="isam2", live=True) if live else {}))
                 rel = evaluate_result(result, session, body)["mean"]["rel_rmse_cm"]
                 runs.setdefault((sensor, name), []).append(rel)
                 print(f"seed {seed} dead {sensor} ({name}): rel_rmse {rel:.2f} cm", flush=True)
@@ -57,5 +60,6 @@ if __name__ == "__main__":
     ap.add_argument("seeds", type=int, nargs="+")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a solver key (repeatable)")
     ap.add_argument("--sensors", default=",".join(SENSORS), help="comma-separated: none and the sensors to kill")
+    ap.add_argument("--live", action="store_true", help="the live pipeline (--method isam2 --live) instead of graph")
     args = ap.parse_args()
-    main(args.seeds, args.set, tuple(args.sensors.split(",")))
+    main(args.seeds, args.set, tuple(args.sensors.split(",")), args.live)

@@ -250,7 +250,7 @@ class SolverConfig:
     # A sensor whose IMU repeats its last reading to the bit, with zero free acceleration, while
     # its radio is silent, for dead_s or longer, is dead there (gipgraph/dead_sensors.py: a dead
     # pelvis makes its person dark to the priors, a dead wrist or knee is held on the pelvis
-    # sensor); 0: never looked for. Offline only: the live pipeline takes frames as they come.
+    # sensor); 0: never looked for. Live (`--live`), found frame by frame once dead for dead_s.
     dead_s: float = 0.5
     convex_start: bool = True  # solve with Huber between-person ranges first, then the robust kernel
     # The Huber start uses every convex_thin-th between-person factor (staggered over pairs and

@@ -22,13 +22,15 @@ the network's rate (60 Hz); `network_priors` resamples other rates offline, this
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
 
 from gipgraph.buffers import Growing
 from gipgraph.clocks import LiveClock
-from gipgraph.constants import UNIT_QUATERNION_TOL, WORKING_FPS
+from gipgraph.constants import SENSOR_NAMES, UNIT_QUATERNION_TOL, WORKING_FPS
+from gipgraph.dead_sensors import DeadWatch
 from gipgraph.geometry import clock_rate, off_unit, runs_at
 from gipgraph.graph.config import ClockConfig
 from gipgraph.inertial import PELVIS, LiveInertial
@@ -45,11 +47,13 @@ _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalisi
 # (features.dense_distances): older rows than this before a block of frames change nothing.
 _ROW_CONTEXT_S = 2.0
 CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2 s at 60 Hz)
+log = logging.getLogger(__name__)
 
 
 class _Person:
-    def __init__(self, pid: str, clock: LiveClock | None) -> None:
+    def __init__(self, pid: str, clock: LiveClock | None, dead_s: float) -> None:
         self.pid = pid
+        self.watch = DeadWatch(dead_s)  # its dead sensors (gipgraph/dead_sensors.py)
         self.t: list[float] = []  # frame stamps on the UWB clock (as pushed where there is no clock estimate)
         self.pushed = -np.inf  # the newest stamp as pushed (the IMU clock)
         self.clock = clock
@@ -59,6 +63,8 @@ class _Person:
         self.acc: list[np.ndarray] = []  # (6, 3) world
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
+        self.pushed_t: list[float] = []  # each kept frame's stamp as pushed (the IMU clock)
+        self.dropped: list[float] = []  # the stamps as pushed of the frames not kept (a dead pelvis)
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.emitted = 0
@@ -66,17 +72,27 @@ class _Person:
         self.last: tuple[np.ndarray, NetOutput] | None = None  # the last emitted frame's orientations and outputs
         self.dark = False  # left out of the last step: no frames while the others had theirs
 
+    def keep(self, frames: slice) -> None:
+        """Keep only these of the frames held (the lists above that run along them)."""
+        self.t, self.quat, self.acc = self.t[frames], self.quat[frames], self.acc[frames]
+        self.pos, self.pushed_t = self.pos[frames], self.pushed_t[frames]
+
 
 class LivePriors:
     """Per-person S4 estimator run as the data arrive, for any number of people. A person whose
     newest frame is `dark_s` behind the newest of anybody's is dark (a sensor or an app dropped
     out): the others go on without them, and when they are back their network state starts
     again from zero and their integrated trans holds where it was (the tracker's steps across
-    the gap are blind). `clock`: the settings of each person's IMU clock estimate (the
-    `[clock]` table; None, or estimate off: the stamps as pushed)."""
+    the gap are blind). A person's sensor that is dead (`dead_s`, the solver's key: its IMU
+    repeats itself and its radio is silent) is dealt with from the frame it is found, as offline
+    (gipgraph/dead_sensors.py): a dead pelvis makes the person dark at once (their frames since
+    it died that are not yet emitted are dropped), a dead wrist or knee is held on the pelvis
+    sensor; `dead_found` lists (person id, sensor name, stamp) of each. `clock`: the settings of
+    each person's IMU clock estimate (the `[clock]` table; None, or estimate off: the stamps as
+    pushed)."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
-                 imu_bones: bool = True, clock: ClockConfig | None = ClockConfig()) -> None:
+                 imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
@@ -87,8 +103,9 @@ class LivePriors:
         # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
         estimate = clock is not None and clock.estimate
         self.shape = shape_basis(body) if estimate else None
-        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None)
+        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s)
                        for k, i in enumerate(ids)]
+        self.dead_found: list[tuple[str, str, float]] = []
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
     def push(self, person: int, t: float, ori: np.ndarray, acc: np.ndarray, ranges: np.ndarray | None = None) -> None:
@@ -107,17 +124,39 @@ class LivePriors:
             raise ValueError(f"person {p.pid!r}: ori at t={t} must be (6, 4) unit quaternions, got shape {quat.shape}"
                              + ("" if quat.shape != (6, 4) else f" with norms off 1 by more than {UNIT_QUATERNION_TOL:g}"))
         p.pushed = float(t)
-        p.t.append(float(t) if p.clock is None else p.clock.stamp(float(t), 1.0 / WORKING_FPS))
+        acc = np.asarray(acc, dtype=np.float64)
+        rows = None if ranges is None or not len(ranges) else np.asarray(ranges, dtype=np.float64).reshape(-1, 4)
+        if rows is not None:
+            p.rows.extend(row=rows)
+        was = p.watch.dead.copy()
+        dead = p.watch.push(p.pushed, quat, acc, rows)
+        for j in np.flatnonzero(dead & ~was):
+            self.dead_found.append((p.pid, SENSOR_NAMES[j], p.pushed))
+            log.warning("%s's %s is dead at %.2f s (its IMU repeats itself, its radio is silent)", p.pid,
+                        SENSOR_NAMES[j], p.pushed)
+        if dead[PELVIS]:  # dark from here: no frames until the pelvis is back
+            if not was[PELVIS]:  # its frames since it died, where not yet emitted, go too
+                drop = min(int(p.watch.run[PELVIS]) - 1, len(p.t) - p.emitted)
+                if drop > 0:
+                    p.dropped += p.pushed_t[-drop:]
+                    p.keep(slice(None, -drop))
+            p.dropped.append(p.pushed)
+            return
+        quat, acc = p.watch.hold(quat, acc)
+        p.t.append(p.pushed if p.clock is None else p.clock.stamp(p.pushed, 1.0 / WORKING_FPS))
+        p.pushed_t.append(p.pushed)
         p.quat.append(quat)
-        p.acc.append(np.asarray(acc, dtype=np.float64))
-        p.pos.append(p.imu.integrate(float(t), p.acc[-1][PELVIS]))  # over the IMU clock's own steps
-        if ranges is not None and len(ranges):
-            p.rows.extend(row=np.asarray(ranges, dtype=np.float64).reshape(-1, 4))
+        p.acc.append(acc)
+        p.pos.append(p.imu.integrate(p.pushed, acc[PELVIS]))  # over the IMU clock's own steps
         keep = 2 * self.window  # frames long emitted are dropped
         if len(p.t) > keep and p.emitted > 0:
             drop = min(len(p.t) - keep, p.emitted)
-            p.t, p.quat, p.acc, p.pos = p.t[drop:], p.quat[drop:], p.acc[drop:], p.pos[drop:]
+            p.keep(slice(drop, None))
             p.emitted -= drop
+
+    def dropped(self, person: int) -> np.ndarray:
+        """The stamps (as pushed) of the person's frames that were not kept: a dead pelvis's."""
+        return np.asarray(self.people[person].dropped)
 
     def ready(self) -> list[list[PriorFrame]]:
         """Priors of every frame that can be emitted now, one list per person (empty lists until
@@ -133,18 +172,18 @@ class LivePriors:
     def flush(self) -> list[list[PriorFrame]]:
         """At the end of a recording: `ready()`, then the last frames that did not fill a hop."""
         out = self.ready()
-        left = [len(p.t) > p.emitted for p in self.people]
-        if any(left):
+        while any(left := [len(p.t) > p.emitted for p in self.people]):  # people left with unequal counts
             hop = min(len(p.t) - p.emitted for p, on in zip(self.people, left) if on)
             for k, frames in enumerate(self._step(hop, left)):
                 out[k] += frames
         return out
 
     def _live(self) -> list[bool]:
-        """Who is stepped next: everybody but the dark (no frames yet, or `dark_s` behind)."""
+        """Who is stepped next: everybody but the dark (no frames yet, `dark_s` behind, or a dead
+        pelvis)."""
         newest = [p.t[-1] if p.t else -np.inf for p in self.people]
         top = max(newest)
-        return [t > -np.inf and t >= top - self.dark_s for t in newest]
+        return [t > -np.inf and t >= top - self.dark_s and not p.watch.dead[PELVIS] for t, p in zip(newest, self.people)]
 
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(p.t[lo:hi])

@@ -61,11 +61,12 @@ def test_live_refuses_a_bad_hop_time_going_back_and_bad_orientations(body):
     with pytest.raises(ValueError, match="norms off 1"):
         live.push(0, 2.0, 2.0 * q, np.zeros((6, 3)))
     assert len(live.people[0].t) == 1  # nothing of a refused frame was kept
-    fast = LivePriors(["b"], body)
+    # these frames repeat one reading with no ranges, as a dead unit's do: dead_s=0 keeps them all
+    fast = LivePriors(["b"], body, dead_s=0.0)
     with pytest.raises(ValueError, match=r"person 'b': IMU at 100.0 Hz"):
         for i in range(CHECK_RATE_AFTER + 10):
             fast.push(0, i / 100.0, q, np.zeros((6, 3)))
-    steady = LivePriors(["c"], body)
+    steady = LivePriors(["c"], body, dead_s=0.0)
     stamps = np.arange(CHECK_RATE_AFTER + 10) / 60.0 + np.random.default_rng(0).normal(0.0, 0.002, CHECK_RATE_AFTER + 10)
     for t in stamps:  # 60 Hz passes, its stamps jittered by 2 ms as real hosts stamp them
         steady.push(0, t, q, np.zeros((6, 3)))
@@ -117,6 +118,34 @@ def test_live_priors_go_on_without_a_dark_person(gipdb_session, body):
     before, after = np.flatnonzero(t2 < 4.0)[-1], np.flatnonzero(t2 >= 7.0)[0]
     np.testing.assert_allclose(got[1][after].trans, got[1][before].trans)  # no motion made up across the gap
     assert np.isfinite([f.sensor_offsets for f in got[1]]).all()
+
+
+def test_live_priors_go_dark_while_a_pelvis_is_dead(gipdb_session, body):
+    """Person 2's pelvis dies 4-7 s (gipgraph/dead_sensors.py): found 0.5 s in, person 2 is dark
+    from there (the frozen frames not yet emitted are dropped) and nobody waits for them; on
+    its return their priors resume."""
+    import copy
+
+    from gipgraph.synth.faults import apply_faults, parse_fault
+
+    session = apply_faults(copy.deepcopy(gipdb_session[0]), [parse_fault("dead:p2:pelvis:4:7")])
+    live = LivePriors(session.ids, body, hop=10)
+    own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
+    clock, got, lag = session.people[0].t, [[], []], []
+    for i, t in enumerate(clock):
+        for k, person in enumerate(session.people):
+            new_rows = (own[k][:, 0] > (clock[i - 1] if i else -np.inf)) & (own[k][:, 0] <= t)
+            live.push(k, t, person.ori[i], person.acc[i], own[k][new_rows])
+        for k, frames in enumerate(live.ready()):
+            got[k] += frames
+        if 4.6 <= t < 7.0:
+            lag.append(t - got[0][-1].t)
+    (found,) = live.dead_found
+    assert found[:2] == ("p2", "pelvis") and 4.5 <= found[2] < 4.52
+    assert max(lag) < 0.2  # a hop: the dead pelvis held nobody back
+    t2 = np.array([f.t for f in got[1]])
+    assert not ((t2 > found[2] - 1 / 60) & (t2 < 7.0)).any()
+    assert (t2 > 7.0).sum() >= np.sum(clock > 7.0) - 10 and np.isfinite([f.sensor_offsets for f in got[1]]).all()
 
 
 def test_clock_rate_averages_jitter_and_skips_gaps():
