@@ -11,16 +11,24 @@
   joints as offsets; the stand-in's unless GIPGRAPH_SMPL names a real SMPL file) in BVH's usual
   frame and unit: y-up, centimetres. The root carries position and rotation channels, every other
   joint rotations (ZXY Euler, BVH's common order); written through `bvhio`.
+AMASS and BVH files have a frame rate but no time stamps, so a person's frames go there evenly
+spaced: where their result has a gap (a person dark for a while, a dead pelvis sensor), the
+missing frames are filled in, the pose slerped and the trans interpolated between the gap's two
+ends, and a warning says how long (the AMASS file marks them in `filled`). Without that, every
+frame after a gap would play early by its length. TUM files keep the result's own stamps.
 Files are written beside their target and renamed into place (io/atomic.py).
 """
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from gipgraph.io.atomic import atomic_path
+
+log = logging.getLogger(__name__)
 
 FORMATS = ("amass", "tum", "bvh")
 BVH_UNIT = 100.0  # metres -> centimetres
@@ -35,14 +43,37 @@ def smplh_poses(pose: np.ndarray) -> np.ndarray:
     return out.reshape(len(pose), 156)
 
 
-def _frame_rate(t: np.ndarray) -> float:
-    return float(1.0 / np.median(np.diff(t))) if len(t) > 1 else 60.0
+def evenly_spaced(person, fmt: str = "") -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """A person's result as frames at one rate (their clock's, `clock_rate`), each gap's missing
+    frames filled (module docstring): (pose (T, 24, 3), trans (T, 3), fps, filled (T,) bool).
+    The person's own frames are kept as they are; with no gap, they are all there is."""
+    from gipgraph.constants import WORKING_FPS
+    from gipgraph.geometry import clock_rate
+    from gipgraph.rotations import resample_rotvecs
+
+    t, pose, trans = person.t, person.pose.astype(np.float64), person.trans.astype(np.float64)
+    fps = clock_rate(t, WORKING_FPS)
+    missing = np.maximum(np.rint(np.diff(t) * fps).astype(int) - 1, 0)  # frames missing after each frame
+    if not missing.any():
+        return pose, trans, fps, np.zeros(len(t), dtype=bool)
+    at = np.arange(len(t)) + np.concatenate([[0], np.cumsum(missing)])  # where each frame goes
+    filled = np.ones(at[-1] + 1, dtype=bool)
+    filled[at] = False
+    times = np.interp(np.flatnonzero(filled), at, t)
+    out_pose, out_trans = np.empty((len(filled), 24, 3)), np.empty((len(filled), 3))
+    out_pose[at], out_trans[at] = pose, trans
+    out_pose[filled] = resample_rotvecs(t, pose, times)
+    out_trans[filled] = np.stack([np.interp(times, t, trans[:, i]) for i in range(3)], axis=1)
+    log.warning("%s: %.2f s without frames in %d gap(s), filled by interpolation in the %s file", person.id,
+                filled.sum() / fps, int((missing > 0).sum()), fmt or "exported")
+    return out_pose, out_trans, fps, filled
 
 
 def _amass(person, path: Path) -> None:
+    pose, trans, fps, filled = evenly_spaced(person, "AMASS")
     with atomic_path(path) as tmp, open(tmp, "wb") as f:  # np.savez on a path would append ".npz"
-        np.savez(f, poses=smplh_poses(person.pose.astype(np.float64)), trans=person.trans.astype(np.float64),
-                 betas=np.zeros(16), gender=np.array("neutral"), mocap_framerate=np.float64(_frame_rate(person.t)))
+        np.savez(f, poses=smplh_poses(pose), trans=trans, betas=np.zeros(16), gender=np.array("neutral"),
+                 mocap_framerate=np.float64(fps), filled=filled)
 
 
 def _tum(person, path: Path) -> None:
@@ -63,10 +94,11 @@ def _bvh(person, path: Path, rest: np.ndarray) -> None:
     from gipgraph.constants import SMPL_JOINT_NAMES, SMPL_PARENTS
     from gipgraph.rotations import Y_UP_TO_Z_UP, aa_to_matrix, matrix_to_quat
 
-    local = aa_to_matrix(person.pose.astype(np.float64))  # (T, 24, 3, 3)
+    pose, trans, fps, _ = evenly_spaced(person, "BVH")
+    local = aa_to_matrix(pose)  # (T, 24, 3, 3)
     local[:, 0] = Y_UP_TO_Z_UP.T @ local[:, 0]
     quats = matrix_to_quat(local)  # (T, 24, 4) w, x, y, z
-    root = (person.trans + rest[0]) @ Y_UP_TO_Z_UP * BVH_UNIT  # (T, 3): the pelvis joint, y-up
+    root = (trans + rest[0]) @ Y_UP_TO_Z_UP * BVH_UNIT  # (T, 3): the pelvis joint, y-up
     joints = []
     for j, parent in enumerate(SMPL_PARENTS):
         offset = (rest[j] - rest[parent]) * BVH_UNIT if parent >= 0 else np.zeros(3)
@@ -81,7 +113,7 @@ def _bvh(person, path: Path, rest: np.ndarray) -> None:
     for j in range(len(joints)):
         if not joints[j].Children:  # an end site half the joint's own offset on, along its bone
             joints[j].EndSite = joints[j].Offset * 0.5
-    container = bvhio.BvhContainer(joints[0], len(person.t), 1.0 / _frame_rate(person.t))
+    container = bvhio.BvhContainer(joints[0], len(pose), 1.0 / fps)
     with atomic_path(path) as tmp:
         bvhio.writeBvh(str(tmp), container, percision=6)
 

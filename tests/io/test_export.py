@@ -35,6 +35,32 @@ def test_amass_export_loads_back_as_a_motion(tmp_path, rng):
     np.testing.assert_allclose(motion.trans, result.people[1].trans, atol=1e-12)
 
 
+def test_a_gap_is_filled_in_the_files_that_have_only_a_frame_rate(tmp_path, rng, caplog, body):
+    """alice has no frames for 1 s (frames 30-89 of 150 missing): her AMASS and BVH files hold
+    150 evenly spaced frames, her own where they were and the gap slerped between its ends;
+    TUM keeps her 90 stamps. bob, without a gap, is written as he is."""
+    import bvhio
+    from scipy.spatial.transform import Rotation
+
+    result = _result(rng, n=150)
+    gapped = result.people[0]
+    keep = np.r_[0:30, 90:150]
+    gapped.t, gapped.pose, gapped.trans = gapped.t[keep], gapped.pose[keep], gapped.trans[keep]
+    (alice, bob) = export_result(result, "amass", tmp_path)
+    assert "alice: 1.00 s without frames in 1 gap(s), filled by interpolation in the AMASS file" in caplog.text
+    data = np.load(alice)
+    assert data["poses"].shape == (150, 156) and float(data["mocap_framerate"]) == pytest.approx(60.0)
+    assert np.array_equal(np.flatnonzero(data["filled"]), np.arange(30, 90)) and not np.load(bob)["filled"].any()
+    np.testing.assert_allclose(data["poses"][keep, :66], gapped.pose[:, :22].reshape(-1, 66))
+    w = 31 / 61  # frame 60 lies 31 of the 61 steps from the gap's first end (frame 29) to its last (90)
+    np.testing.assert_allclose(data["trans"][60], gapped.trans[29] + w * (gapped.trans[30] - gapped.trans[29]))
+    ends = Rotation.from_rotvec(gapped.pose[[29, 30], 0])
+    between = Rotation.from_rotvec(data["poses"][60, :3])
+    assert (ends[0].inv() * between).magnitude() == pytest.approx(w * (ends[0].inv() * ends[1]).magnitude())
+    assert len(np.loadtxt(export_result(result, "tum", tmp_path)[0])) == 90
+    assert len(bvhio.readAsHierarchy(str(export_result(result, "bvh", tmp_path, body=body)[0])).layout()[0][0].Keyframes) == 150
+
+
 def test_tum_export_is_time_position_quaternion(tmp_path, rng):
     from scipy.spatial.transform import Rotation
 
