@@ -154,13 +154,14 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     session = select_people(session, people)
     steps = progress(total=2, desc="solve", unit="step")
     if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
-        priors, sol, kept = solve_live(session, body, cfg, weights, covariance)
+        priors, sol, kept, frozen = solve_live(session, body, cfg, weights, covariance)
         network_s = sol.stats["network_s"]
         steps.update(1)
     else:
         t1 = time.perf_counter()
         session, dead = _without_dead(session, cfg.dead_s, name)
-        kept = [slice(None)] * len(session.people)
+        kept = [np.ones(len(p.t), dtype=bool) for p in session.people]
+        frozen = [~k for k in kept]
         synced, priors, fits = synchronised_priors(session, prior, seed, body, weights, cfg)
         network_s = time.perf_counter() - t1
         log.info("%s: %s priors of %d people in %.2f s", name, prior, len(priors), network_s)
@@ -175,8 +176,9 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
              ", ".join(f"{k} {v:.3g}" for k, v in sol.stats.items() if k != "graph_s"))
     result = make_result(priors, sol, method, cfg, prior, sha, network_s=network_s,
                          total_s=time.perf_counter() - t0)
-    for out, person, frames in zip(result.people, session.people, kept):
-        out.t = person.t[frames]  # on the person's own clock, as their IMU frames and truth are
+    for k, (out, person) in enumerate(zip(result.people, session.people)):
+        out.t = person.t[kept[k]]  # on the person's own clock, as their IMU frames and truth are
+        result.people[k] = out.cut(~frozen[k][kept[k]])
     return result
 
 
@@ -240,12 +242,14 @@ def _anchors(session) -> np.ndarray:
 
 
 def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True,
-               hop: int = 10) -> tuple[list[PersonPrior], Solution, list[np.ndarray]]:
+               hop: int = 10) -> tuple[list[PersonPrior], Solution, list[np.ndarray], list[np.ndarray]]:
     """The live pipeline on a recording: the network stepped as the frames arrive
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
     tracker (graph/replay.py). Returns (the priors emitted, the tracker's Solution: its stats
     as track_session's, with network_s, the time spent in the network, apart from graph_s;
-    per person a mask of the IMU frames that have a prior: not those of a dead pelvis)."""
+    per person a mask of the IMU frames that have a prior, none where the pelvis was dead; per
+    person a mask of the IMU frames from a dead pelvis's death to where it was found, which
+    went through as they read and are left out of the result, as the batch leaves them out)."""
     from gipgraph.graph.replay import replay
     from gipgraph.graph.tracker import GroupTracker
     from gipgraph.net.live import LivePriors, RecordingFeed
@@ -263,4 +267,9 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     sol.stats.update(graph_s=time.perf_counter() - t_start - feed.network_s, network_s=feed.network_s,
                      dead_sensor_spans=float(len(live.dead_found)))
     sol.online = online
-    return priors, sol, [~np.isin(p.t, live.dropped(k)) for k, p in enumerate(session.people)]
+    frozen = [np.zeros(len(p.t), dtype=bool) for p in session.people]
+    for pid, sensor, died, found in live.dead_found:
+        if sensor == "pelvis":
+            t = session.person(pid).t
+            frozen[ids.index(pid)] |= (t > died) & (t < found)
+    return priors, sol, [~np.isin(p.t, live.dropped(k)) for k, p in enumerate(session.people)], frozen

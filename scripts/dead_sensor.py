@@ -1,6 +1,8 @@
 """One sensor of person p1 dies for 10-20 s of a 30 s two-person scene (its IMU lies still, its
 radio is silent): rel_rmse with the dead sensors found and dealt with (gipgraph/dead_sensors.py)
-and without (`dead_s=0`), per dead sensor, network prior, graph, gipdb noise.
+and without (`dead_s=0`), per dead sensor, network prior, graph, gipdb noise. A dead pelvis's
+result has no frames in its dead span, so the last column scores the result without on the
+frames of the one with (`on_frames_of`).
 
     python scripts/dead_sensor.py 30001 30002 30003 30004
     python scripts/dead_sensor.py 30001 30002 --set gap_accel_sigma=0.2 --sensors pelvis
@@ -13,6 +15,7 @@ only: nothing here is tuned.
 """
 
 import copy
+import dataclasses
 
 import numpy as np
 
@@ -26,6 +29,13 @@ from gipgraph.synth import load_noise, simulate_session
 from gipgraph.synth.faults import apply_faults, parse_fault
 
 SENSORS = ("none", "pelvis", "head", "lwrist", "rknee")
+
+
+def on_frames_of(result, other):
+    """The result with each person's frames cut to those that `other` has (a dead pelvis's
+    result has none in its dead span), so that both are scored on the same frames."""
+    people = [person.cut(np.isin(person.t, ref.t)) for person, ref in zip(result.people, other.people)]
+    return dataclasses.replace(result, people=people)
 
 
 def main(seeds: list[int], sets: list[str], sensors: tuple[str, ...] = SENSORS, live: bool = False) -> None:
@@ -46,11 +56,18 @@ def main(seeds: list[int], sets: list[str], sensors: tuple[str, ...] = SENSORS, 
                 rel = evaluate_result(result, session, body)["mean"]["rel_rmse_cm"]
                 runs.setdefault((sensor, name), []).append(rel)
                 print(f"seed {seed} dead {sensor} ({name}): rel_rmse {rel:.2f} cm", flush=True)
-    print("dead sensor   found          ignored")
+                if name == "found":
+                    found = result
+                elif name == "ignored":
+                    same = evaluate_result(on_frames_of(result, found), session, body)["mean"]["rel_rmse_cm"]
+                    runs.setdefault((sensor, "ignored, found's frames"), []).append(same)
+                    print(f"seed {seed} dead {sensor} (ignored, scored on found's frames): rel_rmse {same:.2f} cm")
+    names = list(configs) + ["ignored, found's frames"]
+    print("dead sensor   " + "   ".join(f"{n:14s}" for n in names))
     for sensor in sensors:
         cells = [f"{np.mean(v):6.2f} +- {np.std(v):5.2f}" if (v := runs.get((sensor, name))) else "      -       "
-                 for name in configs]
-        print(f"{sensor:10s} {cells[0]}  {cells[1]}")
+                 for name in names]
+        print(f"{sensor:10s} " + "  ".join(cells))
 
 
 if __name__ == "__main__":

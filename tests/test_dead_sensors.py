@@ -129,8 +129,9 @@ def test_a_dead_head_is_left_as_it_reads(gipdb_session):
 
 
 def test_the_live_pipeline_finds_a_dead_pelvis_and_writes_the_frames_it_has(gipdb_session, body):
-    """Live, the person goes dark where their pelvis is found dead (0.5 s in): the result holds
-    their frames outside that span, each with its pose and trans, and the others' frames all."""
+    """Live, the person goes dark where their pelvis is found dead (0.5 s in); the result holds
+    their frames outside the span, as the batch's does (the 0.5 s before it was found left out
+    too), each with its pose and trans, and the others' frames all."""
     from gipgraph.evaluation import evaluate_result
     from gipgraph.pipeline import solve_session
 
@@ -138,7 +139,8 @@ def test_the_live_pipeline_finds_a_dead_pelvis_and_writes_the_frames_it_has(gipd
     result = solve_session(session, method="isam2", live=True, covariance=False, body=body)
     assert result.timings["dead_sensor_spans"] == 1.0
     p1, p2 = result.people
-    assert len(p1.t) == len(p1.pose) == len(p1.trans) and not ((p1.t > 3.52) & (p1.t < 8.0)).any()
+    assert len(p1.t) == len(p1.pose) == len(p1.trans) and not ((p1.t > 3.0 + 1e-6) & (p1.t < 8.0)).any()
+    assert (p1.t <= 3.0 + 1e-6).sum() == (session.people[0].t <= 3.0 + 1e-6).sum()
     assert (p1.t > 8.0).sum() == (session.people[0].t > 8.0).sum()  # back at once
     assert np.array_equal(p2.t, session.people[1].t) and len(p2.pose) == len(p2.t)
     assert evaluate_result(result, session, body)["mean"]["rel_rmse_cm"] < 50.0

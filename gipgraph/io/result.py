@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -27,6 +28,11 @@ class PersonResult:
     prior_trans: np.ndarray  # (N, 3) per-person estimate before fusion, starting at 0
     prior_sensors: np.ndarray  # (N, 6, 3)
     trans_cov: np.ndarray | None = None  # (N, 3, 3)
+
+    def cut(self, frames: np.ndarray) -> "PersonResult":
+        """The person on these of their frames only (a mask or indices)."""
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[frames] for f in dataclasses.fields(self)
+                                            if f.name != "id" and getattr(self, f.name) is not None})
 
 
 @dataclass

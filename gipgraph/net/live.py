@@ -87,7 +87,8 @@ class LivePriors:
     repeats itself and its radio is silent) is dealt with from the frame it is found, as offline
     (gipgraph/dead_sensors.py): a dead pelvis makes the person dark at once (their frames since
     it died that are not yet emitted are dropped), a dead wrist or knee is held on the pelvis
-    sensor; `dead_found` lists (person id, sensor name, stamp) of each. `clock`: the settings of
+    sensor; `dead_found` lists (person id, sensor name, stamp of the reading it repeats, stamp
+    where it was found; as pushed) of each. `clock`: the settings of
     each person's IMU clock estimate (the `[clock]` table; None, or estimate off: the stamps as
     pushed)."""
 
@@ -105,7 +106,7 @@ class LivePriors:
         self.shape = shape_basis(body) if estimate else None
         self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s)
                        for k, i in enumerate(ids)]
-        self.dead_found: list[tuple[str, str, float]] = []
+        self.dead_found: list[tuple[str, str, float, float]] = []
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
     def push(self, person: int, t: float, ori: np.ndarray, acc: np.ndarray, ranges: np.ndarray | None = None) -> None:
@@ -131,7 +132,7 @@ class LivePriors:
         was = p.watch.dead.copy()
         dead = p.watch.push(p.pushed, quat, acc, rows)
         for j in np.flatnonzero(dead & ~was):
-            self.dead_found.append((p.pid, SENSOR_NAMES[j], p.pushed))
+            self.dead_found.append((p.pid, SENSOR_NAMES[j], float(p.watch.since[j]), p.pushed))
             log.warning("%s's %s is dead at %.2f s (its IMU repeats itself, its radio is silent)", p.pid,
                         SENSOR_NAMES[j], p.pushed)
         if dead[PELVIS]:  # dark from here: no frames until the pelvis is back

@@ -140,11 +140,11 @@ def test_live_priors_go_dark_while_a_pelvis_is_dead(gipdb_session, body):
             got[k] += frames
         if 4.6 <= t < 7.0:
             lag.append(t - got[0][-1].t)
-    (found,) = live.dead_found
-    assert found[:2] == ("p2", "pelvis") and 4.5 <= found[2] < 4.52
+    ((pid, sensor, died, found),) = live.dead_found
+    assert (pid, sensor) == ("p2", "pelvis") and 3.98 < died <= 4.0 and 4.5 <= found < 4.52
     assert max(lag) < 0.2  # a hop: the dead pelvis held nobody back
     t2 = np.array([f.t for f in got[1]])
-    assert not ((t2 > found[2] - 1 / 60) & (t2 < 7.0)).any()
+    assert not ((t2 > found - 1 / 60) & (t2 < 7.0)).any()
     assert (t2 > 7.0).sum() >= np.sum(clock > 7.0) - 10 and np.isfinite([f.sensor_offsets for f in got[1]]).all()
 
 
