@@ -64,7 +64,8 @@ class _Person:
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
         self.pushed_t: list[float] = []  # each kept frame's stamp as pushed (the IMU clock)
-        self.dropped: list[float] = []  # the stamps as pushed of the frames not kept (a dead pelvis)
+        self.hidden: list[bool] = []  # each kept frame: stepped through but not emitted (a dead pelvis)
+        self.dropped: list[float] = []  # the stamps as pushed of the frames not emitted
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.emitted = 0
@@ -75,7 +76,7 @@ class _Person:
     def keep(self, frames: slice) -> None:
         """Keep only these of the frames held (the lists above that run along them)."""
         self.t, self.quat, self.acc = self.t[frames], self.quat[frames], self.acc[frames]
-        self.pos, self.pushed_t = self.pos[frames], self.pushed_t[frames]
+        self.pos, self.pushed_t, self.hidden = self.pos[frames], self.pushed_t[frames], self.hidden[frames]
 
 
 class LivePriors:
@@ -85,9 +86,11 @@ class LivePriors:
     again from zero and their integrated trans holds where it was (the tracker's steps across
     the gap are blind). A person's sensor that is dead (`dead_s`, the solver's key: its IMU
     repeats itself and its radio is silent) is dealt with from the frame it is found, as offline
-    (gipgraph/dead_sensors.py): a dead pelvis makes the person dark at once (their frames since
-    it died that are not yet emitted are dropped), a dead wrist or knee is held on the pelvis
-    sensor; `dead_found` lists (person id, sensor name, stamp of the reading it repeats, stamp
+    (gipgraph/dead_sensors.py): while the pelvis is dead the network still steps through the
+    person's frames (so that it need not start afresh when the pelvis is back: starting afresh
+    cost 8.60 cm against 6.96 on development seeds) but none is emitted, from where it died as far
+    as those are not yet out, so the tracker sees a gap; a dead wrist or knee is held on the
+    pelvis sensor; `dead_found` lists (person id, sensor name, stamp of the reading it repeats, stamp
     where it was found; as pushed) of each. `clock`: the settings of
     each person's IMU clock estimate (the `[clock]` table; None, or estimate off: the stamps as
     pushed)."""
@@ -135,17 +138,17 @@ class LivePriors:
             self.dead_found.append((p.pid, SENSOR_NAMES[j], float(p.watch.since[j]), p.pushed))
             log.warning("%s's %s is dead at %.2f s (its IMU repeats itself, its radio is silent)", p.pid,
                         SENSOR_NAMES[j], p.pushed)
-        if dead[PELVIS]:  # dark from here: no frames until the pelvis is back
-            if not was[PELVIS]:  # its frames since it died, where not yet emitted, go too
-                drop = min(int(p.watch.run[PELVIS]) - 1, len(p.t) - p.emitted)
-                if drop > 0:
-                    p.dropped += p.pushed_t[-drop:]
-                    p.keep(slice(None, -drop))
+        if dead[PELVIS]:  # stepped through, but not emitted, until the pelvis is back
+            if not was[PELVIS]:  # its frames since it died, where not yet emitted, too
+                hide = min(int(p.watch.run[PELVIS]) - 1, len(p.t) - p.emitted)
+                if hide > 0:
+                    p.dropped += p.pushed_t[-hide:]
+                    p.hidden[-hide:] = [True] * hide
             p.dropped.append(p.pushed)
-            return
         quat, acc = p.watch.hold(quat, acc)
         p.t.append(p.pushed if p.clock is None else p.clock.stamp(p.pushed, 1.0 / WORKING_FPS))
         p.pushed_t.append(p.pushed)
+        p.hidden.append(bool(dead[PELVIS]))
         p.quat.append(quat)
         p.acc.append(acc)
         p.pos.append(p.imu.integrate(p.pushed, acc[PELVIS]))  # over the IMU clock's own steps
@@ -180,11 +183,10 @@ class LivePriors:
         return out
 
     def _live(self) -> list[bool]:
-        """Who is stepped next: everybody but the dark (no frames yet, `dark_s` behind, or a dead
-        pelvis)."""
+        """Who is stepped next: everybody but the dark (no frames yet, or `dark_s` behind)."""
         newest = [p.t[-1] if p.t else -np.inf for p in self.people]
         top = max(newest)
-        return [t > -np.inf and t >= top - self.dark_s and not p.watch.dead[PELVIS] for t, p in zip(newest, self.people)]
+        return [t > -np.inf and t >= top - self.dark_s for t in newest]
 
     def _features(self, p: _Person, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(p.t[lo:hi])
@@ -256,7 +258,7 @@ class LivePriors:
                 p.clock.refit(p.rows.view("row"))
             p.emitted = hi
             p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
-            emitted[k] = frames
+            emitted[k] = [f for i, f in zip(range(hi - len(frames), hi), frames) if not p.hidden[i]]
         return emitted
 
 
