@@ -161,7 +161,7 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
         t1 = time.perf_counter()
         session, dead = _without_dead(session, cfg.dead_s, name)
         kept = [np.ones(len(p.t), dtype=bool) for p in session.people]
-        frozen = [~k for k in kept]
+        frozen = [np.zeros_like(k) for k in kept]  # the batch's dead spans are out of its priors already
         synced, priors, fits = synchronised_priors(session, prior, seed, body, weights, cfg)
         network_s = time.perf_counter() - t1
         log.info("%s: %s priors of %d people in %.2f s", name, prior, len(priors), network_s)
@@ -247,9 +247,9 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
     tracker (graph/replay.py). Returns (the priors emitted, the tracker's Solution: its stats
     as track_session's, with network_s, the time spent in the network, apart from graph_s;
-    per person a mask of the IMU frames that have a prior, none where the pelvis was dead; per
-    person a mask of the IMU frames from a dead pelvis's death to where it was found, which
-    went through as they read and are left out of the result, as the batch leaves them out)."""
+    per person a mask of the IMU frames that have a prior: none where the pelvis was found dead;
+    per person a mask of the IMU frames from a dead pelvis's death to where it was found, which
+    went out as they read and are left out of the result, as the batch leaves the span out)."""
     from gipgraph.graph.replay import replay
     from gipgraph.graph.tracker import GroupTracker
     from gipgraph.net.live import LivePriors, RecordingFeed

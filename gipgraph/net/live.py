@@ -63,9 +63,9 @@ class _Person:
         self.acc: list[np.ndarray] = []  # (6, 3) world
         self.imu = LiveInertial()  # the pelvis acceleration integrated twice, frame by frame
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
-        self.pushed_t: list[float] = []  # each kept frame's stamp as pushed (the IMU clock)
-        self.hidden: list[bool] = []  # each kept frame: stepped through but not emitted (a dead pelvis)
-        self.dropped: list[float] = []  # the stamps as pushed of the frames not emitted
+        self.pushed_t: list[float] = []  # each frame's stamp as pushed (the IMU clock)
+        self.hidden: list[bool] = []  # each frame: stepped through but not to be emitted (a dead pelvis)
+        self.dropped: list[float] = []  # the stamps as pushed of every frame not emitted
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.emitted = 0
@@ -87,13 +87,12 @@ class LivePriors:
     the gap are blind). A person's sensor that is dead (`dead_s`, the solver's key: its IMU
     repeats itself and its radio is silent) is dealt with from the frame it is found, as offline
     (gipgraph/dead_sensors.py): while the pelvis is dead the network still steps through the
-    person's frames (so that it need not start afresh when the pelvis is back: starting afresh
-    cost 8.60 cm against 6.96 on development seeds) but none is emitted, from where it died as far
-    as those are not yet out, so the tracker sees a gap; a dead wrist or knee is held on the
-    pelvis sensor; `dead_found` lists (person id, sensor name, stamp of the reading it repeats, stamp
-    where it was found; as pushed) of each. `clock`: the settings of
-    each person's IMU clock estimate (the `[clock]` table; None, or estimate off: the stamps as
-    pushed)."""
+    person's frames, so that it need not start afresh when the pelvis is back (README "A sensor
+    that dies"), but none is emitted, from its death on as far as those are not yet out, so the
+    tracker sees a gap; a dead wrist or knee is held on the pelvis sensor. `dead_found` lists
+    (person id, sensor name, stamp of the reading it repeats, stamp where it was found; as
+    pushed) of each. `clock`: the settings of each person's IMU clock estimate (the `[clock]`
+    table; None, or estimate off: the stamps as pushed)."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
                  imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5) -> None:
@@ -159,7 +158,7 @@ class LivePriors:
             p.emitted -= drop
 
     def dropped(self, person: int) -> np.ndarray:
-        """The stamps (as pushed) of the person's frames that were not kept: a dead pelvis's."""
+        """The stamps (as pushed) of the person's frames not emitted: a dead pelvis's."""
         return np.asarray(self.people[person].dropped)
 
     def ready(self) -> list[list[PriorFrame]]:
