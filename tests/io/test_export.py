@@ -1,3 +1,4 @@
+import logging
 import subprocess
 import sys
 
@@ -46,7 +47,8 @@ def test_a_gap_is_filled_in_the_files_that_have_only_a_frame_rate(tmp_path, rng,
     gapped = result.people[0]
     keep = np.r_[0:30, 90:150]
     gapped.t, gapped.pose, gapped.trans = gapped.t[keep], gapped.pose[keep], gapped.trans[keep]
-    (alice, bob) = export_result(result, "amass", tmp_path)
+    with caplog.at_level(logging.WARNING, logger="gipgraph.io.export"):  # a CLI test before may have set ERROR
+        (alice, bob) = export_result(result, "amass", tmp_path)
     assert "alice: 1.00 s without frames in 1 gap(s), filled by interpolation in the AMASS file" in caplog.text
     data = np.load(alice)
     assert data["poses"].shape == (150, 156) and float(data["mocap_framerate"]) == pytest.approx(60.0)
