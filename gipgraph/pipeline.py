@@ -154,14 +154,13 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
     session = select_people(session, people)
     steps = progress(total=2, desc="solve", unit="step")
     if live:  # network and tracker interleaved, frame by frame: the network's time is measured inside
-        priors, sol, kept, frozen = solve_live(session, body, cfg, weights, covariance)
+        priors, sol, stamps, written = solve_live(session, body, cfg, weights, covariance)
         network_s = sol.stats["network_s"]
         steps.update(1)
     else:
         t1 = time.perf_counter()
         session, dead = _without_dead(session, cfg.dead_s, name)
-        kept = [np.ones(len(p.t), dtype=bool) for p in session.people]
-        frozen = [np.zeros_like(k) for k in kept]  # the batch's dead spans are out of its priors already
+        stamps, written = [p.t for p in session.people], None  # the dead spans are out of the priors already
         synced, priors, fits = synchronised_priors(session, prior, seed, body, weights, cfg)
         network_s = time.perf_counter() - t1
         log.info("%s: %s priors of %d people in %.2f s", name, prior, len(priors), network_s)
@@ -176,9 +175,10 @@ def solve_session(session, people: int | None = None, prior: str = "network", me
              ", ".join(f"{k} {v:.3g}" for k, v in sol.stats.items() if k != "graph_s"))
     result = make_result(priors, sol, method, cfg, prior, sha, network_s=network_s,
                          total_s=time.perf_counter() - t0)
-    for k, (out, person) in enumerate(zip(result.people, session.people)):
-        out.t = person.t[kept[k]]  # on the person's own clock, as their IMU frames and truth are
-        result.people[k] = out.cut(~frozen[k][kept[k]])
+    for k, out in enumerate(result.people):
+        out.t = stamps[k]  # on the person's own clock, as their IMU frames and truth are
+        if written is not None:
+            result.people[k] = out.cut(written[k])
     return result
 
 
@@ -247,9 +247,10 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
     tracker (graph/replay.py). Returns (the priors emitted, the tracker's Solution: its stats
     as track_session's, with network_s, the time spent in the network, apart from graph_s;
-    per person a mask of the IMU frames that have a prior: none where the pelvis was found dead;
-    per person a mask of the IMU frames from a dead pelvis's death to where it was found, which
-    went out as they read and are left out of the result, as the batch leaves the span out)."""
+    per person the IMU stamps of the priors' frames (none where the pelvis was found dead); per
+    person a mask of the priors' frames to write: not those from a dead pelvis's death to where
+    it was found, which went out as they read, so that the result leaves the whole span out, as
+    the batch's does)."""
     from gipgraph.graph.replay import replay
     from gipgraph.graph.tracker import GroupTracker
     from gipgraph.net.live import LivePriors, RecordingFeed
@@ -267,9 +268,10 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     sol.stats.update(graph_s=time.perf_counter() - t_start - feed.network_s, network_s=feed.network_s,
                      dead_sensor_spans=float(len(live.dead_found)))
     sol.online = online
-    frozen = [np.zeros(len(p.t), dtype=bool) for p in session.people]
+    stamps = [p.t[~np.isin(p.t, live.dropped(k))] for k, p in enumerate(session.people)]
+    written = [np.ones(len(t), dtype=bool) for t in stamps]
     for pid, sensor, died, found in live.dead_found:
         if sensor == "pelvis":
-            t = session.person(pid).t
-            frozen[ids.index(pid)] |= (t > died) & (t < found)
-    return priors, sol, [~np.isin(p.t, live.dropped(k)) for k, p in enumerate(session.people)], frozen
+            k = ids.index(pid)
+            written[k] &= (stamps[k] <= died) | (stamps[k] >= found)
+    return priors, sol, stamps, written

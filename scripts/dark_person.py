@@ -13,7 +13,6 @@ solved as `gipgraph solve --prior oracle [--method isam2]` (with --network: `gip
 """
 
 import copy
-import sys
 
 import numpy as np
 
@@ -80,7 +79,11 @@ def main(seeds: list[int], prior: str = "oracle", sets: list[str] = ()) -> None:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    sets = [args[i + 1] for i, a in enumerate(args) if a == "--set"]
-    seeds = [int(a) for i, a in enumerate(args) if a not in ("--network", "--set") and (i == 0 or args[i - 1] != "--set")]
-    main(seeds, "network" if "--network" in args else "oracle", sets)
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("seeds", type=int, nargs="+")
+    ap.add_argument("--network", action="store_true", help="network prior: isam2 offline and --live")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a solver key (repeatable)")
+    args = ap.parse_args()
+    main(args.seeds, "network" if args.network else "oracle", args.set)
