@@ -245,20 +245,25 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
                hop: int = 10) -> tuple[list[PersonPrior], Solution, list[np.ndarray], list[np.ndarray]]:
     """The live pipeline on a recording: the network stepped as the frames arrive
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
-    tracker (graph/replay.py). Returns (the priors emitted, the tracker's Solution: its stats
+    tracker (graph/replay.py); IMUs at another rate than the network's are put on its clock as
+    their frames come (`LivePriors(resample=True)`: the priors, and the result, at 60 Hz).
+    Returns (the priors emitted, the tracker's Solution: its stats
     as track_session's, with network_s, the time spent in the network, apart from graph_s;
     per person the IMU stamps of the priors' frames (none where the pelvis was found dead); per
     person a mask of the priors' frames to write: not those from a dead pelvis's death to where
     it was found, which went out as they read, so that the result leaves the whole span out, as
     the batch's does)."""
+    from gipgraph.constants import WORKING_FPS
+    from gipgraph.geometry import runs_at
     from gipgraph.graph.replay import replay
     from gipgraph.graph.tracker import GroupTracker
     from gipgraph.net.live import LivePriors, RecordingFeed
 
     ids = list(session.ids)
     ranges = resolve_ranges(session, ids)
+    other_rate = not all(runs_at(p.t, WORKING_FPS) for p in session.people)  # put on the network's clock as they come
     live = LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones, clock=cfg.clock,
-                      dead_s=cfg.dead_s)
+                      dead_s=cfg.dead_s, resample=other_rate, gap_s=cfg.gap_s)
     feed = RecordingFeed(session, live)
     tracker = GroupTracker(ids, cfg, _anchors(session), covariances=covariance, journal=False)  # replayed: never saved
     t_start = time.perf_counter()
@@ -268,7 +273,7 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     sol.stats.update(graph_s=time.perf_counter() - t_start - feed.network_s, network_s=feed.network_s,
                      dead_sensor_spans=float(len(live.dead_found)))
     sol.online = online
-    stamps = [p.t[~np.isin(p.t, live.dropped(k))] for k, p in enumerate(session.people)]
+    stamps = [live.stamps(k) for k in range(len(ids))]
     written = [np.ones(len(t), dtype=bool) for t in stamps]
     for pid, sensor, died, found in live.dead_found:
         if sensor == "pelvis":

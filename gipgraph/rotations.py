@@ -69,3 +69,19 @@ def resample_rotvecs(t_src: np.ndarray, aa: np.ndarray, t_dst: np.ndarray) -> np
     for j in range(aa.shape[1]):
         out[:, j] = Slerp(t_src, Rotation.from_rotvec(aa[:, j]))(t_dst).as_rotvec()
     return out
+
+
+def slerp_quat(q0: np.ndarray, q1: np.ndarray, w: float) -> np.ndarray:
+    """(..., 4) unit quaternions the fraction w of the way from q0 to q1 along the shorter arc;
+    q0 itself, to the bit, where the two are equal (a repeated reading stays one)."""
+    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(dot < 0.0, -q1, q1)
+    theta = np.arccos(np.clip(np.abs(dot), 0.0, 1.0))
+    sin = np.sin(theta)
+    near = sin < 1e-9  # nearly the same rotation: straight along the chord
+    safe = np.where(near, 1.0, sin)
+    a = np.where(near, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(near, w, np.sin(w * theta) / safe)
+    q = a * q0 + b * q1
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(np.all(q0 == q1, axis=-1, keepdims=True), q0, q)

@@ -50,7 +50,10 @@ def test_solve_live_runs_network_and_tracker_together(tmp_path, session_file, ca
         main(["solve", str(session_file), "--live", "-o", str(res)])  # --live needs --method isam2
 
 
-def test_solve_live_names_an_imu_rate_it_cannot_run(tmp_path, session_file, capsys):
+def test_solve_live_takes_another_imu_rate(tmp_path, session_file, capsys):
+    """A 100 Hz recording: --live puts its frames on the network's 60 Hz clock as they come, and
+    the result follows that clock."""
+    from gipgraph.io.result import read_result
     from gipgraph.io.session import read_session, write_session
     from gipgraph.net.infer import _at_rate
 
@@ -58,12 +61,13 @@ def test_solve_live_names_an_imu_rate_it_cannot_run(tmp_path, session_file, caps
     for person in session.people:
         stream = _at_rate(person, 100.0)
         person.t, person.ori, person.acc = stream.t, stream.ori.astype(np.float32), stream.acc.astype(np.float32)
-        person.truth = None
-    fast = tmp_path / "fast.h5"
+    fast, res = tmp_path / "fast.h5", tmp_path / "r.h5"
     write_session(session, fast)
-    assert main(["solve", str(fast), "--method", "isam2", "--live", "-o", str(tmp_path / "r.h5")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and f"{fast}: /people/p1/imu/t: 100.0 Hz" in err
+    assert main(["solve", str(fast), "--method", "isam2", "--live", "-o", str(res)]) == 0
+    t = read_result(res).people[0].t
+    np.testing.assert_allclose(np.diff(t), 1 / 60, atol=1e-9)
+    assert abs(len(t) - 60 * (session.people[0].t[-1] - session.people[0].t[0])) < 2
+    assert main(["eval", str(res), "--truth", str(fast)]) == 0
 
 
 def read_session_times(path):

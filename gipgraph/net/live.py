@@ -16,8 +16,10 @@ settings; offline: `clocks.estimate_offsets` over the whole recording). Frames a
 UWB stamps; their jitter is not taken out (offline: `clocks.regular_stamps`).
 
 Feed its output to `GroupTracker.update`: together they are the live pipeline
-(`gipgraph.pipeline.solve_live` replays a recording through both). Frames must come at
-the network's rate (60 Hz); `network_priors` resamples other rates offline, this class refuses them.
+(`gipgraph.pipeline.solve_live` replays a recording through both). The network runs at its
+training rate (60 Hz). IMUs at another rate need `resample=True`: each person's frames are then
+put on a 60 Hz clock as they come (`Regrid`, one frame of latency; `network_priors` resamples
+offline), and the priors come at 60 Hz.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
 from gipgraph.pose_fit import imu_bone_sensors, shape_basis
 from gipgraph.priors import PriorFrame
-from gipgraph.rotations import quat_to_matrix
+from gipgraph.rotations import quat_to_matrix, slerp_quat
 
 _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalising median uses them)
 # A frame's distance interpolates the rows around it and needs one within 0.5 s
@@ -50,12 +52,42 @@ CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2
 log = logging.getLogger(__name__)
 
 
+class Regrid:
+    """One person's IMU frames, at whatever rate they come, made frames on the network's clock
+    t0 + k / WORKING_FPS as they come: each grid stamp between two frames takes their
+    orientations slerped and their accelerations interpolated linearly (as `infer._at_rate` does
+    offline). A step longer than `gap_s` is a gap: nothing is made up across it, and the grid
+    starts again at the frame after it. A reading repeated (a dead unit's) stays the same to the
+    bit, so that `DeadWatch` still sees it."""
+
+    def __init__(self, gap_s: float) -> None:
+        self.gap_s = gap_s
+        self.last: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, quat (6, 4), acc (6, 3)) the newest frame
+        self.t0, self.k = 0.0, 0  # the grid, and the step of it to make next
+
+    def push(self, t: float, quat: np.ndarray, acc: np.ndarray) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """The grid frames (stamp, quat, acc) up to the frame at t (none, one or several)."""
+        last, self.last = self.last, (t, quat, acc)
+        if last is None or t - last[0] > self.gap_s:
+            self.t0, self.k = t, 1
+            return [(t, quat, acc)]
+        out = []
+        while (stamp := self.t0 + self.k / WORKING_FPS) <= t:
+            w = (stamp - last[0]) / (t - last[0])
+            out.append((stamp, slerp_quat(last[1], quat, w), last[2] + w * (acc - last[2])))
+            self.k += 1
+        return out
+
+
 class _Person:
-    def __init__(self, pid: str, clock: LiveClock | None, dead_s: float) -> None:
+    def __init__(self, pid: str, clock: LiveClock | None, dead_s: float, regrid: Regrid | None) -> None:
         self.pid = pid
         self.watch = DeadWatch(dead_s)  # its dead sensors (gipgraph/dead_sensors.py)
+        self.regrid = regrid  # its frames put on the network's clock (None: they come at its rate)
+        self.waiting: list[np.ndarray] = []  # same-person range rows pushed since the last frame the network takes
         self.t: list[float] = []  # frame stamps on the UWB clock (as pushed where there is no clock estimate)
-        self.pushed = -np.inf  # the newest stamp as pushed (the IMU clock)
+        self.raw = -np.inf  # the newest stamp pushed
+        self.pushed = -np.inf  # the newest stamp of a frame the network takes (the IMU clock; `raw` unless regridded)
         self.clock = clock
         # (6, 4) quaternions (w, x, y, z) sensor to world: made matrices a block at a time, in
         # `_features` (one scipy conversion per frame was most of what `push` cost at 8 people)
@@ -65,7 +97,7 @@ class _Person:
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
         self.pushed_t: list[float] = []  # each frame's stamp as pushed (the IMU clock)
         self.hidden: list[bool] = []  # each frame: stepped through but not to be emitted (a dead pelvis)
-        self.dropped: list[float] = []  # the stamps as pushed of every frame not emitted
+        self.sent: list[float] = []  # the stamps as pushed (the IMU clock) of every frame emitted
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.emitted = 0
@@ -92,22 +124,25 @@ class LivePriors:
     tracker sees a gap; a dead wrist or knee is held on the pelvis sensor. `dead_found` lists
     (person id, sensor name, stamp of the reading it repeats, stamp where it was found; as
     pushed) of each. `clock`: the settings of each person's IMU clock estimate (the `[clock]`
-    table; None, or estimate off: the stamps as pushed)."""
+    table; None, or estimate off: the stamps as pushed). `resample`: IMU frames may come at any
+    rate and are put on the network's (`Regrid`; steps over `gap_s` are gaps); without it,
+    frames at another rate than 60 Hz are refused."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
-                 imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5) -> None:
+                 imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5,
+                 resample: bool = False, gap_s: float = 0.25) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
         if not 0 < hop <= self.window // 2:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
-        self.hop, self.body, self.dark_s = hop, body, dark_s
+        self.hop, self.body, self.dark_s, self.resample = hop, body, dark_s, resample
         self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
         # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
         estimate = clock is not None and clock.estimate
         self.shape = shape_basis(body) if estimate else None
-        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s)
-                       for k, i in enumerate(ids)]
+        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s,
+                               Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
         self.dead_found: list[tuple[str, str, float, float]] = []
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
@@ -116,21 +151,32 @@ class LivePriors:
         (6, 3) free acceleration in the world frame; ranges (R, 4) rows (t, sensor a, sensor b, d)
         of that person's own sensors measured since their last push."""
         p = self.people[person]
-        if t <= p.pushed:
-            raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.pushed}")
+        if t <= p.raw:
+            raise ValueError(f"person {p.pid!r}: IMU time {t} is not after {p.raw}")
         # checked once CHECK_RATE_AFTER steps have come, so that stamp jitter has averaged out
-        if len(p.t) == CHECK_RATE_AFTER and not runs_at(np.append(p.t, t), WORKING_FPS):
+        if p.regrid is None and len(p.t) == CHECK_RATE_AFTER and not runs_at(np.append(p.t, t), WORKING_FPS):
             raise ValueError(f"person {p.pid!r}: IMU at {clock_rate(np.append(p.t, t), WORKING_FPS):.1f} Hz; "
-                             f"LivePriors runs the network at its training rate, {WORKING_FPS:g} Hz: resample before pushing")
+                             f"LivePriors runs the network at its training rate, {WORKING_FPS:g} Hz: "
+                             f"pass resample=True (or resample before pushing)")
         quat = np.asarray(ori, dtype=np.float64)
         if quat.shape != (6, 4) or off_unit(quat).any():
             raise ValueError(f"person {p.pid!r}: ori at t={t} must be (6, 4) unit quaternions, got shape {quat.shape}"
                              + ("" if quat.shape != (6, 4) else f" with norms off 1 by more than {UNIT_QUATERNION_TOL:g}"))
-        p.pushed = float(t)
+        p.raw = float(t)
         acc = np.asarray(acc, dtype=np.float64)
-        rows = None if ranges is None or not len(ranges) else np.asarray(ranges, dtype=np.float64).reshape(-1, 4)
-        if rows is not None:
+        if ranges is not None and len(ranges):
+            rows = np.asarray(ranges, dtype=np.float64).reshape(-1, 4)
             p.rows.extend(row=rows)
+            p.waiting.append(rows)
+        for stamp, q, a in [(p.raw, quat, acc)] if p.regrid is None else p.regrid.push(p.raw, quat, acc):
+            rows = np.concatenate(p.waiting) if p.waiting else None
+            p.waiting = []
+            self._take(p, stamp, q, a, rows)
+
+    def _take(self, p: _Person, t: float, quat: np.ndarray, acc: np.ndarray, rows: np.ndarray | None) -> None:
+        """One frame at the network's rate into the person's buffers, the range rows since the
+        one before it with it."""
+        p.pushed = t
         was = p.watch.dead.copy()
         dead = p.watch.push(p.pushed, quat, acc, rows)
         for j in np.flatnonzero(dead & ~was):
@@ -141,9 +187,7 @@ class LivePriors:
             if not was[PELVIS]:  # its frames since it died, where not yet emitted, too
                 hide = min(int(p.watch.run[PELVIS]) - 1, len(p.t) - p.emitted)
                 if hide > 0:
-                    p.dropped += p.pushed_t[-hide:]
                     p.hidden[-hide:] = [True] * hide
-            p.dropped.append(p.pushed)
         quat, acc = p.watch.hold(quat, acc)
         p.t.append(p.pushed if p.clock is None else p.clock.stamp(p.pushed, 1.0 / WORKING_FPS))
         p.pushed_t.append(p.pushed)
@@ -157,9 +201,10 @@ class LivePriors:
             p.keep(slice(drop, None))
             p.emitted -= drop
 
-    def dropped(self, person: int) -> np.ndarray:
-        """The stamps (as pushed) of the person's frames not emitted: a dead pelvis's."""
-        return np.asarray(self.people[person].dropped)
+    def stamps(self, person: int) -> np.ndarray:
+        """The stamps as pushed (the IMU clock; on the 60 Hz grid where resampled) of the
+        person's frames emitted so far: not those of a dead pelvis."""
+        return np.asarray(self.people[person].sent)
 
     def ready(self) -> list[list[PriorFrame]]:
         """Priors of every frame that can be emitted now, one list per person (empty lists until
@@ -257,7 +302,9 @@ class LivePriors:
                 p.clock.refit(p.rows.view("row"))
             p.emitted = hi
             p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
-            emitted[k] = [f for i, f in zip(range(hi - len(frames), hi), frames) if not p.hidden[i]]
+            shown = [i for i in range(hi - len(frames), hi) if not p.hidden[i]]
+            emitted[k] = [frames[i - hi + len(frames)] for i in shown]
+            p.sent += [p.pushed_t[i] for i in shown]
         return emitted
 
 
@@ -271,10 +318,10 @@ class RecordingFeed:
         from gipgraph.errors import SessionError
 
         for person in session.people:
-            if not runs_at(person.t, WORKING_FPS):
+            if not live.resample and not runs_at(person.t, WORKING_FPS):
                 raise SessionError(f"/people/{person.id}/imu/t",
                                    f"{clock_rate(person.t, WORKING_FPS):.1f} Hz: the live network runs at "
-                                   f"{WORKING_FPS:g} Hz only (offline, other rates are resampled)")
+                                   f"{WORKING_FPS:g} Hz (LivePriors(resample=True) takes other rates)")
         self.session, self.live = session, live
         self.own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
         self.fed, self.own_fed = [0] * len(session.people), [0] * len(session.people)

@@ -5,7 +5,7 @@ from gipgraph.graph.config import load_solver_config
 from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.graph.tracker import GroupTracker
 from gipgraph.net.infer import network_priors
-from gipgraph.net.live import CHECK_RATE_AFTER, LivePriors
+from gipgraph.net.live import CHECK_RATE_AFTER, LivePriors, Regrid
 
 
 def test_live_network_and_tracker_end_to_end(gipdb_session, body):
@@ -91,6 +91,56 @@ def test_network_priors_at_another_imu_rate(gipdb_session, body):
         assert np.abs(off - f.sensor_offsets.reshape(len(f.t), -1)).mean() < 0.002
         moved = lambda p: p.trans[-1] - p.trans[0]
         assert np.linalg.norm(moved(s) - moved(f)) < 0.1
+
+
+def test_regrid_puts_frames_on_the_network_clock():
+    """A 100 Hz stream turning at a steady rate about z, its acceleration linear in time: the
+    grid frames (60 Hz) are the motion at their stamps; a repeated reading stays the same to the
+    bit; across a gap nothing is made up and the grid starts again after it."""
+    from gipgraph.rotations import matrix_to_quat, rot_z
+
+    def frame(t):
+        q = matrix_to_quat(rot_z(np.full(6, 2.0 * t + 0.3 * np.arange(6))))  # six sensors, 2 rad/s
+        return q, np.tile([[t, 2.0 * t, -1.0]], (6, 1))
+
+    regrid, got = Regrid(gap_s=0.25), []
+    for t in 1.0 + np.arange(101) / 100.0:
+        got += regrid.push(t, *frame(t))
+    stamps = np.array([g[0] for g in got])
+    np.testing.assert_allclose(stamps, 1.0 + np.arange(61) / 60.0)
+    for t, q, acc in got:
+        want_q, want_acc = frame(t)
+        np.testing.assert_allclose(np.abs(np.sum(q * want_q, axis=1)), 1.0, atol=1e-12)
+        np.testing.assert_allclose(acc, want_acc, atol=1e-12)
+    q, acc = frame(3.0)
+    held = [g for i in range(1, 11) for g in regrid.push(3.0 + i / 100.0, q, acc)]  # a reading repeated, after a gap
+    np.testing.assert_allclose([g[0] for g in held], 3.01 + np.arange(6) / 60.0)  # the grid starts after the gap
+    assert all(np.array_equal(q1, q) and np.array_equal(a1, acc) for _, q1, a1 in held)
+
+
+def test_live_priors_resample_another_imu_rate(gipdb_session, body):
+    """A 100 Hz recording pushed with resample=True gives the priors of the same recording
+    resampled to 60 Hz beforehand (offline, `_at_rate`) and pushed as it is."""
+    from gipgraph.net.infer import _at_rate
+
+    session, _ = gipdb_session
+    person = session.people[0]
+    fast = _at_rate(person, 100.0)
+    slow = _at_rate(fast, 60.0)
+    own = np.stack(session.own_ranges()[0], axis=1)
+    got = []
+    for stream, resample in ((fast, True), (slow, False)):
+        live, frames, r0 = LivePriors([person.id], body, resample=resample), [], 0
+        for t, ori, acc in zip(stream.t, stream.ori, stream.acc):
+            r1 = int(np.searchsorted(own[:, 0], t, side="right"))
+            live.push(0, t, ori, acc, own[r0:r1])
+            r0 = r1
+            frames += live.ready()[0]
+        got.append(frames + live.flush()[0])
+    (a, b), n = got, min(len(g) for g in got)
+    assert abs(len(a) - len(b)) <= 1 and n > 0.95 * len(slow.t)
+    np.testing.assert_allclose([f.t for f in a[:n]], [f.t for f in b[:n]], atol=1e-9)
+    np.testing.assert_allclose([f.sensor_offsets for f in a[:n]], [f.sensor_offsets for f in b[:n]], atol=1e-4)
 
 
 def test_live_priors_go_on_without_a_dark_person(gipdb_session, body):
