@@ -76,14 +76,20 @@ def make_priors(session, kind: str, seed: int, body, weights: str | None = None,
     return raw if kind == "oracle" else fitted_priors(raw, session, body, pose or PoseFitConfig())
 
 
-def source_priors(session, kind: str, seed: int, body, weights: str | None = None) -> list[PersonPrior]:
-    """The priors as their source gives them, before any pose fit (`make_priors`)."""
+def source_priors(session, kind: str, seed: int, body, weights: str | None = None,
+                  gap_s: float = SolverConfig.gap_s) -> list[PersonPrior]:
+    """The priors as their source gives them, before any pose fit (`make_priors`); `gap_s`: the
+    steps in an IMU stream that are gaps (the network's resampling does not cross them)."""
     if kind == "oracle":
         return oracle_priors(session, PriorNoise(), seed, body)
-    if kind in ("network", "mean"):
-        from gipgraph.net.infer import mean_pose_priors, network_priors
+    if kind == "network":
+        from gipgraph.net.infer import network_priors
 
-        return (network_priors if kind == "network" else mean_pose_priors)(session, body, weights)
+        return network_priors(session, body, weights, gap_s)
+    if kind == "mean":
+        from gipgraph.net.infer import mean_pose_priors
+
+        return mean_pose_priors(session, body, weights)
     raise ValueError(f"prior {kind!r}: expected oracle, network or mean")
 
 
@@ -101,7 +107,7 @@ def synchronised_priors(session, kind: str, seed: int, body, weights: str | None
 
     if cfg.clock.regular_stamps:
         session = regularised(session)
-    raw = source_priors(session, kind, seed, body, weights)
+    raw = source_priors(session, kind, seed, body, weights, cfg.gap_s)
     fits = {p.id: ClockFit() for p in session.people}
     if not cfg.clock.estimate:
         return session, make_priors(session, kind, seed, body, weights, cfg.pose, raw), fits
@@ -114,7 +120,7 @@ def synchronised_priors(session, kind: str, seed: int, body, weights: str | None
             break
         session = synchronised(session, found)
         fits = {pid: fits[pid] + fit for pid, fit in found.items()}
-        raw = source_priors(session, kind, seed, body, weights)  # the network reads the ranges with the IMUs
+        raw = source_priors(session, kind, seed, body, weights, cfg.gap_s)  # the network reads the ranges with the IMUs
     for pid, fit in fits.items():
         if fit.windows:
             log.info("%s: IMU clock %+.1f ms against UWB (drift %+.0f ppm, %d windows)", pid,

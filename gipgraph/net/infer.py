@@ -15,6 +15,7 @@ import numpy as np
 
 from gipgraph.constants import FOOT_JOINTS, WORKING_FPS
 from gipgraph.geometry import floor_height, runs_at
+from gipgraph.graph.config import SolverConfig
 from gipgraph.inertial import with_imu
 from gipgraph.net.output import NetOutput
 from gipgraph.pose_fit import bone_to_imu, with_imu_bones
@@ -162,10 +163,12 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
                        drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=NETWORK_VEL_BIAS * misread)
 
 
-def _at_rate(person, fps: float):
+def _at_rate(person, fps: float, gap_s: float = SolverConfig.gap_s):
     """The person (a session's PersonData) with its IMU stream on a uniform clock at `fps`
     (orientations by slerp, accelerations linearly), or the person itself when its clock already
-    runs at `fps` (`geometry.runs_at`)."""
+    runs at `fps` (`geometry.runs_at`). Each run of frames between gaps (steps over `gap_s`, the
+    solver's) gets a clock of its own, so that nothing is made up across a gap (a 60 Hz stream
+    reaches the network with its gaps closed up, and so does this one)."""
     import dataclasses
 
     from scipy.spatial.transform import Rotation
@@ -175,7 +178,9 @@ def _at_rate(person, fps: float):
     t = person.t
     if runs_at(t, fps):
         return person
-    grid = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * fps)) + 1) / fps
+    cuts = np.flatnonzero(np.diff(t) > gap_s) + 1
+    grid = np.concatenate([t[a] + np.arange(int(np.floor((t[b - 1] - t[a]) * fps)) + 1) / fps
+                           for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)])])
     rotvec = Rotation.from_matrix(quat_to_matrix(person.ori.astype(np.float64)).reshape(-1, 3, 3)).as_rotvec()
     mats = Rotation.from_rotvec(resample_rotvecs(t, rotvec.reshape(len(t), 6, 3), grid).reshape(-1, 3)).as_matrix()
     acc = np.stack([np.interp(grid, t, col) for col in person.acc.reshape(len(t), -1).T], axis=1)
@@ -190,16 +195,16 @@ def _to_clock(out: NetOutput, t_from: np.ndarray, t_to: np.ndarray) -> NetOutput
     return out.map(lambda v: np.stack([np.interp(t_to, t_from, col) for col in v.T], axis=1))
 
 
-def network_priors(session, body, weights: str | None = None) -> list[PersonPrior]:
+def network_priors(session, body, weights: str | None = None, gap_s: float = SolverConfig.gap_s) -> list[PersonPrior]:
     """Priors of every person of the session, with their pelvis IMU's root motion (`imu_trans`).
     IMU streams at another rate than the network's (WORKING_FPS, 60 Hz) are resampled to it for
-    the network and its outputs interpolated back to the person's own clock (GIP-DB records at
-    104 Hz)."""
+    the network (`_at_rate`, not across steps over `gap_s`) and its outputs interpolated back to
+    the person's own clock (GIP-DB records at 104 Hz)."""
     from gipgraph.net.data import person_features
     from gipgraph.rotations import quat_to_matrix
 
     model, ck = load_estimator(weights)
-    streams = [_at_rate(person, WORKING_FPS) for person in session.people]
+    streams = [_at_rate(person, WORKING_FPS, gap_s) for person in session.people]
     feats = [person_features(stream, own)[0] for stream, own in zip(streams, session.own_ranges())]
     n = max(len(x) for x in feats)
     # One batch for everybody: zero-padding at the end changes nothing before it (causal model).

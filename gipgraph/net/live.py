@@ -34,7 +34,7 @@ from gipgraph.clocks import LiveClock
 from gipgraph.constants import SENSOR_NAMES, UNIT_QUATERNION_TOL, WORKING_FPS
 from gipgraph.dead_sensors import DeadWatch
 from gipgraph.geometry import clock_rate, off_unit, runs_at
-from gipgraph.graph.config import ClockConfig
+from gipgraph.graph.config import ClockConfig, SolverConfig
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
@@ -130,7 +130,7 @@ class LivePriors:
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
                  imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5,
-                 resample: bool = False, gap_s: float = 0.25) -> None:
+                 resample: bool = False, gap_s: float = SolverConfig.gap_s) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)

@@ -93,6 +93,23 @@ def test_network_priors_at_another_imu_rate(gipdb_session, body):
         assert np.linalg.norm(moved(s) - moved(f)) < 0.1
 
 
+def test_resampling_makes_up_no_frames_across_a_gap(gipdb_session):
+    """A 100 Hz stream with 2 s missing: the 60 Hz clock it is resampled to has no stamp in the
+    gap, starts again at the first frame after it, and runs at 60 Hz on both sides."""
+    import dataclasses
+
+    from gipgraph.net.infer import _at_rate
+
+    fast = _at_rate(gipdb_session[0].people[0], 100.0)
+    keep = (fast.t < fast.t[0] + 4.0) | (fast.t >= fast.t[0] + 6.0)
+    holed = dataclasses.replace(fast, t=fast.t[keep], ori=fast.ori[keep], acc=fast.acc[keep])
+    grid = _at_rate(holed, 60.0).t
+    after = holed.t[np.flatnonzero(np.diff(holed.t) > 1.0)[0] + 1]
+    assert not ((grid > fast.t[0] + 4.0) & (grid < after)).any() and after in grid
+    steps = np.diff(grid)
+    np.testing.assert_allclose(steps[steps < 1.0], 1 / 60, atol=1e-9)
+
+
 def test_regrid_puts_frames_on_the_network_clock():
     """A 100 Hz stream turning at a steady rate about z, its acceleration linear in time: the
     grid frames (60 Hz) are the motion at their stamps; a repeated reading stays the same to the
