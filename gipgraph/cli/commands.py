@@ -173,6 +173,16 @@ def solve_file(session_path: str, out: str, people: int | None, prior: str, meth
     return solve_summary(out, result)
 
 
+def info(session_path: str, config: str | None, overrides: list[str]) -> list:
+    """`gipgraph info`: the session's summary tables (gipgraph/summary.py)."""
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.io.session import read_session
+    from gipgraph.summary import summarise, summary_tables
+
+    cfg = load_solver_config(config, overrides)
+    return summary_tables(summarise(read_session(session_path), cfg.gap_s, cfg.dead_s), session_path)
+
+
 def solver_settings(config: str | None, overrides: list[str]) -> str:
     """`gipgraph config`: the resolved solver settings as TOML (what a result file stores)."""
     from gipgraph.config import to_toml

@@ -143,6 +143,13 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--truth", required=True, help="session file with truth, or the folder of sessions")
     e.add_argument("--json", default=None, metavar="FILE", help="also write the metrics as JSON")
 
+    i = command("info", "what a session holds: each person's IMU rate, gaps and dead sensors, the ranges per pair")
+    i.add_argument("session", help="session file (.h5)")
+    i.add_argument("--config", default=None, help="solver TOML (its gap_s and dead_s find the gaps and dead sensors)")
+    i.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                   help="override one solver key (repeatable)")
+    i.add_argument("--json", default=None, metavar="FILE", help="also write the tables as JSON")
+
     m = command("import", "a released dataset -> one session file per sequence")
     m.add_argument("dataset", choices=["gipdb", "dip"],
                    help="gipdb: the GIP paper's real two-person capture (release layout); dip: DIP-IMU-style "
@@ -221,6 +228,8 @@ def _run(args: argparse.Namespace):
         if Path(args.result).is_dir():
             return commands.evaluate_folders(args.result, args.truth, args.json)
         return commands.evaluate_files(args.result, args.truth, args.json)
+    if args.command == "info":
+        return commands.info(args.session, args.config, args.overrides)
     if args.command == "import":
         return commands.import_dataset(args.dataset, args.path, args.output, split=args.split, noise=args.noise,
                                        seed=args.seed, people=args.people, places=args.place)
@@ -284,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         output, code = _run(args), 0
         if isinstance(output, tuple):
             output, code = output
-        _print(output, getattr(args, "json", None) if args.command in ("bench", "study") else None)
+        _print(output, getattr(args, "json", None) if args.command in ("bench", "study", "info") else None)
     except input_errors() as exc:
         print(f"gipgraph {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
