@@ -281,6 +281,14 @@ class SolverConfig:
     # puts the person where those ranges say, where that explains them better than the tracker's
     # own guess (the position before the gap plus the prior's motion). 0: no search.
     online_replace_s: float = 1.0
+    # online: ranges that come late (over their own radio link, behind the IMU frames) are waited
+    # for: a keyframe is built once a range row stamped after its window has come, or once the
+    # frames are this many seconds past the window (a UWB outage holds the tracker back no more).
+    # Ranges delivered 0.25 / 0.5 / 1 s after the frames, 2 people x 20 s, network prior, isam2
+    # (development seeds 30001-30006, scripts/range_latency.py): without the wait online rel_rmse
+    # 14.66 / 30.68 / 98.61 cm against 7.99 on time, smoothed 8.63 / 24.29 / 83.20 against 5.09
+    # (their rows were taken by later keyframes). 0: no wait.
+    online_range_wait_s: float = 1.0
     # online: keyframes older than this many seconds leave the graph (gtsam's
     # IncrementalFixedLagSmoother marginalises them, half a lag at a time), keeping their last
     # estimate and covariance as data, so an update costs the same at any session length; 0 keeps
@@ -299,8 +307,8 @@ class SolverConfig:
             raise ValueError("keyframe_hz must be > 0")
         if self.isam2_relinearize_threshold <= 0 or self.isam2_relinearize_skip < 1:
             raise ValueError("isam2_relinearize_threshold must be > 0 and isam2_relinearize_skip >= 1")
-        if self.online_dark_s < 0 or self.online_replace_s < 0:
-            raise ValueError("online_dark_s and online_replace_s must be >= 0")
+        if self.online_dark_s < 0 or self.online_replace_s < 0 or self.online_range_wait_s < 0:
+            raise ValueError("online_dark_s, online_replace_s and online_range_wait_s must be >= 0")
         if self.online_lag_s < 0 or 0 < self.online_lag_s < self.warmup_s:
             raise ValueError("online_lag_s must be 0 (every keyframe stays in the graph) or at least warmup_s")
         if min(self.gap_s, self.gap_speed, self.gap_offset_sigma, self.gap_accel_sigma) <= 0:

@@ -222,6 +222,7 @@ class GroupTracker:
         self._pending: _Keyframe | None = None
         self._unread: int | None = None
         self._retry_at = 0.0  # seconds after the start before which the warm-up is not tried again
+        self._range_t = -np.inf  # the stamp of the newest range row given so far
 
     # -- public -------------------------------------------------------------------------
     def update(self, frames: Sequence[Sequence[PriorFrame]], ranges: Ranges | None = None) -> np.ndarray:
@@ -240,16 +241,18 @@ class GroupTracker:
             if len(given):
                 self._ranges_given.extend(**{name: getattr(given, name) for name in RANGE_FIELDS})
         self.rows.add(given)
+        if len(given):
+            self._range_t = max(self._range_t, float(np.max(given.t)))
         if all(s.n for s in self.streams):
             if self.isam is None:
-                now = min(s.frames.last("t") for s in self.streams)
+                now = self._with_ranges(min(s.frames.last("t") for s in self.streams))
                 if now - self._t0() >= max(self.cfg.warmup_s, self._retry_at):
                     try:
                         self._initialise(now)
                     except UnplacedPersonError:  # somebody has no ranges to anyone yet: keep buffering, retry in 1 s
                         self._retry_at = now - self._t0() + 1.0
             else:
-                self._advance(self._now())
+                self._advance(self._with_ranges(self._now()))
         out = self.current()
         self.update_ms.append(1000.0 * (time.perf_counter() - start))
         return out
@@ -367,6 +370,17 @@ class GroupTracker:
         newest = np.array([s.frames.last("t") for s in self.streams])
         dark = self.cfg.online_dark_s
         return float(newest[newest >= newest.max() - dark].min()) if dark > 0 else float(newest.min())
+
+    def _with_ranges(self, now: float) -> float:
+        """The time up to which the ranges are in as well as the frames (which are in up to
+        `now`). Rows come in stamp order; where the newest is more than half a keyframe step
+        behind the frames, they come late over their own link, and are in up to its stamp:
+        waited for at most online_range_wait_s (0: not at all). Closer than that they are on
+        time (rows are stamped at their own instants, or in ranging rounds)."""
+        wait = self.cfg.online_range_wait_s
+        if wait <= 0 or now - self._range_t <= self._half():
+            return now
+        return max(self._range_t, now - wait)
 
     def _back_at(self, p: int, k: int) -> float | None:
         """When person p came back from a gap in their frames, if keyframe k is their first

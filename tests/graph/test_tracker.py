@@ -329,3 +329,31 @@ def test_a_tracker_without_a_journal_answers_the_same_and_refuses_to_save(tmp_pa
     with pytest.raises(RuntimeError, match="keeps no journal"):
         bare.save(tmp_path / "t.h5")
     assert not (tmp_path / "t.h5").exists()
+
+
+def test_ranges_that_come_late_are_waited_for(gipdb_session, body):
+    """Every range row handed over 0.5 s after the frames of its time (a UWB link of its own):
+    the keyframes wait for them, so the smoothed trajectories are those of ranges on time; without
+    the wait (online_range_wait_s 0) later keyframes take the rows and the trajectories differ
+    (with this oracle prior by a little; with the network's, 5.09 -> 24.29 cm, README)."""
+    import dataclasses
+
+    from gipgraph.graph.replay import PriorFeed, replay
+
+    class Late(PriorFeed):
+        def until(self, t, last):
+            frames, upto = super().until(t, last)
+            return frames, upto if last else upto - 0.5
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
+    cfg = load_solver_config()
+    runs = {}
+    for name, feed, wait in (("on time", PriorFeed, 1.0), ("late", Late, 1.0), ("late, no wait", Late, 0.0)):
+        tracker = GroupTracker(session.ids, dataclasses.replace(cfg, online_range_wait_s=wait))
+        replay(priors[0].t, feed(priors), ranges, tracker)
+        runs[name] = tracker.finish()
+    for a, b in zip(runs["on time"], runs["late"]):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    assert max(np.abs(a - b).max() for a, b in zip(runs["on time"], runs["late, no wait"])) > 0.005
