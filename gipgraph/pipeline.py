@@ -248,11 +248,12 @@ def _anchors(session) -> np.ndarray:
 
 
 def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True,
-               hop: int = 10) -> tuple[list[PersonPrior], Solution, list[np.ndarray], list[np.ndarray]]:
+               hop: int = 10, range_lag_s: float = 0.0) -> tuple[list[PersonPrior], Solution, list[np.ndarray], list[np.ndarray]]:
     """The live pipeline on a recording: the network stepped as the frames arrive
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
     tracker (graph/replay.py); IMUs at another rate than the network's are put on its clock as
-    their frames come (`LivePriors(resample=True)`: the priors, and the result, at 60 Hz).
+    their frames come (`LivePriors(resample=True)`: the priors, and the result, at 60 Hz);
+    `range_lag_s`: every range handed over that long after the frames of its time (studies).
     Returns (the priors emitted, the tracker's Solution: its stats
     as track_session's, with network_s, the time spent in the network, apart from graph_s;
     per person the IMU stamps of the priors' frames (none where the pelvis was found dead); per
@@ -269,8 +270,8 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     ranges = resolve_ranges(session, ids)
     other_rate = not all(runs_at(p.t, WORKING_FPS) for p in session.people)  # put on the network's clock as they come
     live = LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones, clock=cfg.clock,
-                      dead_s=cfg.dead_s, resample=other_rate, gap_s=cfg.gap_s)
-    feed = RecordingFeed(session, live)
+                      dead_s=cfg.dead_s, resample=other_rate, gap_s=cfg.gap_s, range_wait_s=cfg.online_range_wait_s)
+    feed = RecordingFeed(session, live, range_lag_s)
     tracker = GroupTracker(ids, cfg, _anchors(session), covariances=covariance, journal=False)  # replayed: never saved
     t_start = time.perf_counter()
     online = replay(session.people[0].t, feed, ranges, tracker)

@@ -5,6 +5,11 @@ live and of its smoothed result, 2 people x 20 s, gipdb noise.
 
     python scripts/range_latency.py 30001 30002 30003 30004 30005 30006 --lags 0,0.1,0.25,0.5,1
     python scripts/range_latency.py 30001 30002 30003 30004 30005 30006 --set online_range_wait_s=0
+    python scripts/range_latency.py 30001 30002 30003 30004 --lags 0,0.25,0.5 --live
+
+`--live`: the live pipeline (`solve --method isam2 --live`: the network stepped as the frames
+come, its same-person ranges as late as the others), its smoothed rel_rmse and the mean angle
+error of its priors' pose against the truth.
 
 Development seeds only: nothing here is tuned on the evaluation seeds.
 """
@@ -43,10 +48,13 @@ def main() -> None:
     ap.add_argument("seeds", type=int, nargs="+")
     ap.add_argument("--lags", default="0,0.1,0.25,0.5,1", help="comma-separated seconds")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
+    ap.add_argument("--live", action="store_true", help="the live pipeline (network and tracker)")
     args = ap.parse_args()
     configure_torch()
     body, cfg = load_body_model(), load_solver_config(None, args.overrides)
     lags = [float(x) for x in args.lags.split(",")]
+    if args.live:
+        return live(args.seeds, lags, body, cfg)
     online: dict[float, list[float]] = {lag: [] for lag in lags}
     smoothed: dict[float, list[float]] = {lag: [] for lag in lags}
     for seed in args.seeds:
@@ -67,6 +75,31 @@ def main() -> None:
     for lag in lags:
         print(f"{lag:6g}  {np.mean(online[lag]):8.2f} +- {np.std(online[lag]):5.2f}  "
               f"{np.mean(smoothed[lag]):10.2f} +- {np.std(smoothed[lag]):5.2f}")
+
+
+def live(seeds: list[int], lags: list[float], body, cfg) -> None:
+    from gipgraph.metrics import on_clock
+    from gipgraph.pipeline import solve_live
+    from gipgraph.rotations import aa_to_matrix, geodesic_deg
+
+    rel: dict[float, list[float]] = {lag: [] for lag in lags}
+    angle: dict[float, list[float]] = {lag: [] for lag in lags}
+    for seed in seeds:
+        session, _ = simulate_session(generate_scene(2, 20.0, seed, body=body), load_noise("gipdb"), seed, body=body)
+        truth = truth_tracks(session)
+        line = []
+        for lag in lags:
+            priors, sol, stamps, _ = solve_live(session, body, cfg, covariance=False, range_lag_s=lag)
+            pred = {p.id: Track(t, p.pose, tr) for p, t, tr in zip(priors, stamps, sol.trans)}
+            rel[lag].append(evaluate(pred, truth, None, 0.0, with_pose=False)["mean"]["rel_rmse_cm"])
+            # the priors' global root and limb rotations against the truth's, all joints alike
+            angle[lag].append(float(np.mean([geodesic_deg(aa_to_matrix(p.pose), aa_to_matrix(on_clock(truth[p.id], t).pose)).mean()
+                                             for p, t in zip(priors, stamps)])))
+            line.append(f"lag {lag:g} s: rel_rmse {rel[lag][-1]:.2f} joint angle {angle[lag][-1]:.2f}")
+        print(seed, " | ".join(line), flush=True)
+    print(f"\n{'lag s':>6s}  {'rel_rmse cm':>14s}  {'joint angle deg':>15s}")
+    for lag in lags:
+        print(f"{lag:6g}  {np.mean(rel[lag]):6.2f} +- {np.std(rel[lag]):5.2f}  {np.mean(angle[lag]):7.2f} +- {np.std(angle[lag]):5.2f}")
 
 
 if __name__ == "__main__":

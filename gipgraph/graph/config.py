@@ -287,7 +287,8 @@ class SolverConfig:
     # Ranges delivered 0.25 / 0.5 / 1 s after the frames, 2 people x 20 s, network prior, isam2
     # (development seeds 30001-30006, scripts/range_latency.py): without the wait online rel_rmse
     # 14.66 / 30.68 / 98.61 cm against 7.99 on time, smoothed 8.63 / 24.29 / 83.20 against 5.09
-    # (their rows were taken by later keyframes). 0: no wait.
+    # (their rows were taken by later keyframes); with the wait the smoothed figure is 5.09 at
+    # every lag. Live, LivePriors waits for each person's same-person ranges the same way. 0: no wait.
     online_range_wait_s: float = 1.0
     # online: keyframes older than this many seconds leave the graph (gtsam's
     # IncrementalFixedLagSmoother marginalises them, half a lag at a time), keeping their last

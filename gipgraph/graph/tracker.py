@@ -376,9 +376,10 @@ class GroupTracker:
         `now`). Rows come in stamp order; where the newest is more than half a keyframe step
         behind the frames, they come late over their own link, and are in up to its stamp:
         waited for at most online_range_wait_s (0: not at all). Closer than that they are on
-        time (rows are stamped at their own instants, or in ranging rounds)."""
+        time (rows are stamped at their own instants, or in ranging rounds); before any row
+        has come there is nothing to wait for."""
         wait = self.cfg.online_range_wait_s
-        if wait <= 0 or now - self._range_t <= self._half():
+        if wait <= 0 or not np.isfinite(self._range_t) or now - self._range_t <= self._half():
             return now
         return max(self._range_t, now - wait)
 

@@ -49,6 +49,10 @@ _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalisi
 # (features.dense_distances): older rows than this before a block of frames change nothing.
 _ROW_CONTEXT_S = 2.0
 CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2 s at 60 Hz)
+# Same-person ranges whose newest row is this close behind the person's newest frame are on
+# time (the online tracker's half keyframe step); further behind, they come late over their own
+# link and the frames wait for them (`LivePriors(range_wait_s=...)`).
+RANGES_ON_TIME_S = 0.1
 log = logging.getLogger(__name__)
 
 
@@ -100,6 +104,8 @@ class _Person:
         self.sent: list[float] = []  # the stamps as pushed (the IMU clock) of every frame emitted
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
+        self.newest_row = -np.inf  # the stamp of the newest same-person range pushed
+        self.first = np.inf  # the stamp of the person's first frame
         self.emitted = 0
         self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
         self.last: tuple[np.ndarray, NetOutput] | None = None  # the last emitted frame's orientations and outputs
@@ -126,17 +132,21 @@ class LivePriors:
     pushed) of each. `clock`: the settings of each person's IMU clock estimate (the `[clock]`
     table; None, or estimate off: the stamps as pushed). `resample`: IMU frames may come at any
     rate and are put on the network's (`Regrid`; steps over `gap_s` are gaps); without it,
-    frames at another rate than 60 Hz are refused."""
+    frames at another rate than 60 Hz are refused. `range_wait_s`: same-person ranges that come
+    late (their newest row more than RANGES_ON_TIME_S behind the frames) are waited for, at most
+    this long, before the frames they belong to are stepped (their distances would be stale)."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
                  imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5,
-                 resample: bool = False, gap_s: float = SolverConfig.gap_s) -> None:
+                 resample: bool = False, gap_s: float = SolverConfig.gap_s,
+                 range_wait_s: float = SolverConfig.online_range_wait_s) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
         if not 0 < hop <= self.window // 2:
             raise ValueError(f"hop must be in 1..{self.window // 2} (half the network's window)")
         self.hop, self.body, self.dark_s, self.resample = hop, body, dark_s, resample
+        self.range_wait_s = range_wait_s
         self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
         # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
         estimate = clock is not None and clock.estimate
@@ -168,6 +178,7 @@ class LivePriors:
             rows = np.asarray(ranges, dtype=np.float64).reshape(-1, 4)
             p.rows.extend(row=rows)
             p.waiting.append(rows)
+            p.newest_row = max(p.newest_row, float(rows[:, 0].max()))
         for stamp, q, a in [(p.raw, quat, acc)] if p.regrid is None else p.regrid.push(p.raw, quat, acc):
             rows = np.concatenate(p.waiting) if p.waiting else None
             p.waiting = []
@@ -190,6 +201,7 @@ class LivePriors:
                     p.hidden[-hide:] = [True] * hide
         quat, acc = p.watch.hold(quat, acc)
         p.t.append(p.pushed if p.clock is None else p.clock.stamp(p.pushed, 1.0 / WORKING_FPS))
+        p.first = min(p.first, p.t[-1])
         p.pushed_t.append(p.pushed)
         p.hidden.append(bool(dead[PELVIS]))
         p.quat.append(quat)
@@ -212,7 +224,7 @@ class LivePriors:
         out: list[list[PriorFrame]] = [[] for _ in self.people]
         while True:
             live = self._live()
-            if not any(live) or any(on and len(p.t) - p.emitted < self.hop for p, on in zip(self.people, live)):
+            if not any(live) or any(on and self._in(p) - p.emitted < self.hop for p, on in zip(self.people, live)):
                 return out
             for k, frames in enumerate(self._step(self.hop, live)):
                 out[k] += frames
@@ -225,6 +237,18 @@ class LivePriors:
             for k, frames in enumerate(self._step(hop, left)):
                 out[k] += frames
         return out
+
+    def _in(self, p: _Person) -> int:
+        """How many of the frames held are in with their same-person ranges: all, unless the
+        ranges come late (RANGES_ON_TIME_S), then those up to the newest row, or up to
+        range_wait_s behind the newest frame. A person with no same-person range range_wait_s
+        after their first frame has none to wait for."""
+        wait = self.range_wait_s
+        if not p.t or wait <= 0 or p.t[-1] - p.newest_row <= RANGES_ON_TIME_S:
+            return len(p.t)
+        if not np.isfinite(p.newest_row) and p.t[-1] - p.first > wait:
+            return len(p.t)
+        return int(np.searchsorted(p.t, max(p.newest_row, p.t[-1] - wait), side="right"))
 
     def _live(self) -> list[bool]:
         """Who is stepped next: everybody but the dark (no frames yet, or `dark_s` behind)."""
@@ -311,10 +335,11 @@ class LivePriors:
 class RecordingFeed:
     """A recording's IMU frames and same-person ranges pushed into LivePriors as the replay clock
     reaches them (graph/replay.Feed): each tick hands over the priors emitted, and ranges go up
-    to the newest frame that everybody has. `network_s`: the time spent in the network so far;
-    `priors()`: everything emitted, one PersonPrior per person."""
+    to the newest frame that everybody has (`range_lag_s` behind that: ranges that reach the
+    host late over their own link, for studies). `network_s`: the time spent in the network so
+    far; `priors()`: everything emitted, one PersonPrior per person."""
 
-    def __init__(self, session, live: LivePriors) -> None:
+    def __init__(self, session, live: LivePriors, range_lag_s: float = 0.0) -> None:
         from gipgraph.errors import SessionError
 
         for person in session.people:
@@ -322,7 +347,7 @@ class RecordingFeed:
                 raise SessionError(f"/people/{person.id}/imu/t",
                                    f"{clock_rate(person.t, WORKING_FPS):.1f} Hz: the live network runs at "
                                    f"{WORKING_FPS:g} Hz (LivePriors(resample=True) takes other rates)")
-        self.session, self.live = session, live
+        self.session, self.live, self.range_lag_s = session, live, range_lag_s
         self.own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
         self.fed, self.own_fed = [0] * len(session.people), [0] * len(session.people)
         self.emitted: list[list[PriorFrame]] = [[] for _ in session.people]
@@ -332,7 +357,9 @@ class RecordingFeed:
         for k, person in enumerate(self.session.people):
             hi = len(person.t) if last else int(np.searchsorted(person.t, t, side="right"))
             for j in range(self.fed[k], hi):
-                r_hi = int(np.searchsorted(self.own[k][:, 0], person.t[j], side="right"))
+                end = len(self.own[k]) if last and j == hi - 1 else int(
+                    np.searchsorted(self.own[k][:, 0], person.t[j] - self.range_lag_s, side="right"))
+                r_hi = max(self.own_fed[k], end)
                 self.live.push(k, person.t[j], person.ori[j], person.acc[j], self.own[k][self.own_fed[k]:r_hi])
                 self.own_fed[k] = r_hi
             self.fed[k] = hi
@@ -341,7 +368,8 @@ class RecordingFeed:
         self.network_s += time.perf_counter() - start
         for k, new in enumerate(frames):
             self.emitted[k] += new
-        return frames, min((f[-1].t for f in frames if f), default=-np.inf)
+        upto = min((f[-1].t for f in frames if f), default=-np.inf)
+        return frames, upto if last else upto - self.range_lag_s
 
     def priors(self) -> list:
         """Every frame emitted so far as one PersonPrior per person (priors.stack_frames)."""

@@ -278,3 +278,23 @@ def test_live_priors_line_up_a_late_imu_clock(body):
     assert late.refits >= 1 and 0.005 < late.lag < 0.085, (late.lag, late.refits)
     t = np.array([f.t for f in feed.emitted[1]])
     assert np.all(np.diff(t) > 0) and np.all(t <= on_imu) and abs((on_imu - t)[-1] - late.lag) < 1e-9
+
+
+def test_live_priors_wait_for_same_person_ranges_that_come_late(gipdb_session, body):
+    """Every same-person range pushed 0.25 s after the frames of its time: the frames wait for
+    their ranges, so the priors are those of ranges on time; without the wait the distances the
+    network reads for the newest frames are stale and the priors differ."""
+    from gipgraph.net.live import RecordingFeed
+
+    session, _ = gipdb_session
+    got = {}
+    for lag, wait in ((0.0, 1.0), (0.25, 1.0), (0.25, 0.0)):
+        feed = RecordingFeed(session, LivePriors(session.ids, body, range_wait_s=wait), range_lag_s=lag)
+        clock = session.people[0].t
+        for i, t in enumerate(clock):
+            feed.until(t, i == len(clock) - 1)
+        got[lag, wait] = feed.priors()
+    for on_time, late, stale in zip(got[0.0, 1.0], got[0.25, 1.0], got[0.25, 0.0]):
+        np.testing.assert_array_equal(on_time.t, late.t)
+        np.testing.assert_allclose(on_time.sensor_offsets, late.sensor_offsets, atol=1e-9)
+        assert np.abs(on_time.sensor_offsets - stale.sensor_offsets).max() > 0.01
