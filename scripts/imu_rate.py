@@ -23,6 +23,7 @@ from gipgraph.pipeline import solve_session
 from gipgraph.runtime import configure_torch
 from gipgraph.synth import load_noise, simulate_session
 from gipgraph.synth.faults import apply_faults, parse_fault
+from gipgraph.tables import Table
 
 
 def main() -> None:
@@ -57,9 +58,8 @@ def main() -> None:
             line.append(f"{name} {mean['rel_rmse_cm']:.2f} cm {mean['angle_err_deg']:.2f} deg "
                         f"({time.perf_counter() - start:.1f} s)")
         print(seed, " | ".join(line), flush=True)
-    print(f"\n{'run':16s}  {'rel_rmse cm':>14s}  {'angle err deg':>14s}")
-    for n in names:
-        print(f"{n:16s}  {np.mean(rel[n]):6.2f} +- {np.std(rel[n]):4.2f}  {np.mean(angle[n]):6.2f} +- {np.std(angle[n]):4.2f}")
+    print("\n" + Table(["run", "rel_rmse cm", "angle err deg"],
+                       [[n, (np.mean(rel[n]), np.std(rel[n])), (np.mean(angle[n]), np.std(angle[n]))] for n in names]).text())
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ live and of its smoothed result, 2 people x 20 s, gipdb noise.
 
 `--live`: the live pipeline (`solve --method isam2 --live`: the network stepped as the frames
 come, its same-person ranges as late as the others), its smoothed rel_rmse and the mean angle
-error of its priors' pose against the truth.
+error (every joint's local rotation) of its priors' pose against the truth.
 
 Development seeds only: nothing here is tuned on the evaluation seeds.
 """
@@ -30,6 +30,11 @@ from gipgraph.pipeline import _anchors, synchronised_priors
 from gipgraph.priors import still_across_gaps
 from gipgraph.runtime import configure_torch
 from gipgraph.synth import load_noise, simulate_session
+from gipgraph.tables import Table
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    return float(np.mean(values)), float(np.std(values))
 
 
 class LateRanges:
@@ -71,10 +76,8 @@ def main() -> None:
             online[lag].append(online_rel_rmse_cm(answers, session))
             line.append(f"lag {lag:g} s: online {online[lag][-1]:.2f} smoothed {smoothed[lag][-1]:.2f}")
         print(seed, " | ".join(line), flush=True)
-    print(f"\n{'lag s':>6s}  {'online rel_rmse cm':>18s}  {'smoothed rel_rmse cm':>20s}")
-    for lag in lags:
-        print(f"{lag:6g}  {np.mean(online[lag]):8.2f} +- {np.std(online[lag]):5.2f}  "
-              f"{np.mean(smoothed[lag]):10.2f} +- {np.std(smoothed[lag]):5.2f}")
+    print("\n" + Table(["lag s", "online rel_rmse cm", "smoothed rel_rmse cm"],
+                       [[f"{lag:g}", _mean_std(online[lag]), _mean_std(smoothed[lag])] for lag in lags]).text())
 
 
 def live(seeds: list[int], lags: list[float], body, cfg) -> None:
@@ -92,14 +95,13 @@ def live(seeds: list[int], lags: list[float], body, cfg) -> None:
             priors, sol, stamps, _ = solve_live(session, body, cfg, covariance=False, range_lag_s=lag)
             pred = {p.id: Track(t, p.pose, tr) for p, t, tr in zip(priors, stamps, sol.trans)}
             rel[lag].append(evaluate(pred, truth, None, 0.0, with_pose=False)["mean"]["rel_rmse_cm"])
-            # the priors' global root and limb rotations against the truth's, all joints alike
+            # every joint's local rotation in the priors' pose against the truth's
             angle[lag].append(float(np.mean([geodesic_deg(aa_to_matrix(p.pose), aa_to_matrix(on_clock(truth[p.id], t).pose)).mean()
                                              for p, t in zip(priors, stamps)])))
             line.append(f"lag {lag:g} s: rel_rmse {rel[lag][-1]:.2f} joint angle {angle[lag][-1]:.2f}")
         print(seed, " | ".join(line), flush=True)
-    print(f"\n{'lag s':>6s}  {'rel_rmse cm':>14s}  {'joint angle deg':>15s}")
-    for lag in lags:
-        print(f"{lag:6g}  {np.mean(rel[lag]):6.2f} +- {np.std(rel[lag]):5.2f}  {np.mean(angle[lag]):7.2f} +- {np.std(angle[lag]):5.2f}")
+    print("\n" + Table(["lag s", "rel_rmse cm", "local joint angle err deg"],
+                       [[f"{lag:g}", _mean_std(rel[lag]), _mean_std(angle[lag])] for lag in lags]).text())
 
 
 if __name__ == "__main__":
