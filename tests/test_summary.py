@@ -65,3 +65,15 @@ def test_info_prints_a_row_per_person_and_writes_json(tmp_path, faulty, capsys):
     tables = json.loads(js.read_text())
     assert [r[0] for r in tables[0]["rows"]] == ["p1", "p2", "p3"] and len(tables[1]["rows"]) == 3
     assert main(["info", str(tmp_path / "missing.h5")]) == 2
+
+
+def test_summary_counts_the_ranges_to_anchors(gipdb_session, body):
+    """Two anchors, each ranged to every sensor at 10 Hz: each person's row to the anchors has
+    both anchors' 6 x 2 sensor pairs and 120 ranges a second."""
+    from tests.io.test_columns import _with_anchors
+
+    s = summarise(_with_anchors(gipdb_session[0], body), gap_s=0.25, dead_s=0.5)
+    anchored = [p for p in s.pairs if p.b == "anchors"]
+    assert s.anchors == 2 and [p.a for p in anchored] == ["p1", "p2"]
+    assert all(p.sensor_pairs == 12 and abs(p.rate_hz - 120) < 2 for p in anchored)
+    assert sum(p.rows for p in s.pairs) + sum(p.own_rows for p in s.people) == s.range_rows
