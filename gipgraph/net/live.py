@@ -101,7 +101,7 @@ class _Person:
         self.pos: list[np.ndarray] = []  # (3,) that double integral at each kept frame
         self.pushed_t: list[float] = []  # each frame's stamp as pushed (the IMU clock)
         self.hidden: list[bool] = []  # each frame: stepped through but not to be emitted (a dead pelvis)
-        self.sent: list[float] = []  # the stamps as pushed (the IMU clock) of every frame emitted
+        self.sent = Growing({"t": np.float64})  # the stamps as pushed (the IMU clock) of every frame emitted
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.newest_row = -np.inf  # the stamp of the newest same-person range pushed
@@ -216,7 +216,8 @@ class LivePriors:
     def stamps(self, person: int) -> np.ndarray:
         """The stamps as pushed (the IMU clock; on the 60 Hz grid where resampled) of the
         person's frames emitted so far: not those of a dead pelvis."""
-        return np.asarray(self.people[person].sent)
+        sent = self.people[person].sent
+        return sent.view("t").copy() if len(sent) else np.zeros(0)
 
     def ready(self) -> list[list[PriorFrame]]:
         """Priors of every frame that can be emitted now, one list per person (empty lists until
@@ -328,7 +329,7 @@ class LivePriors:
             p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
             shown = [i for i in range(hi - len(frames), hi) if not p.hidden[i]]
             emitted[k] = [frames[i - hi + len(frames)] for i in shown]
-            p.sent += [p.pushed_t[i] for i in shown]
+            p.sent.extend(t=np.array([p.pushed_t[i] for i in shown], dtype=np.float64))
         return emitted
 
 
