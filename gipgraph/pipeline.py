@@ -248,7 +248,8 @@ def _anchors(session) -> np.ndarray:
 
 
 def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, covariance: bool = True,
-               hop: int = 10, range_lag_s: float = 0.0) -> tuple[list[PersonPrior], Solution, list[np.ndarray], list[np.ndarray]]:
+               hop: int = 10, range_lag_s: float = 0.0
+               ) -> tuple[list[PersonPrior], Solution, list[np.ndarray], list[np.ndarray]]:
     """The live pipeline on a recording: the network stepped as the frames arrive
     (gipgraph.net.live.LivePriors, fed by RecordingFeed), its priors straight into the online
     tracker (graph/replay.py); IMUs at another rate than the network's are put on its clock as

@@ -25,6 +25,7 @@ class PersonSummary:
     start_s: float
     end_s: float
     imu_hz: float  # `geometry.clock_rate`: the mean of the steps that are not gaps
+    resampled: bool  # not at the network's rate (`geometry.runs_at`): resampled to it
     gaps: list[tuple[float, float]]  # (from, to) s of each step longer than gap_s
     dead: list[tuple[str, float, float]]  # (sensor, from, to) s of each dead span
     own_rows: int  # same-person ranges
@@ -70,36 +71,38 @@ def _person(p, own, gap_s: float, dead) -> PersonSummary:
     ranged = {tuple(sorted(ab)) for ab in zip(own[1].tolist(), own[2].tolist())}
     missing = [f"{SENSOR_NAMES[i]}-{SENSOR_NAMES[j]}" for i, j in itertools.combinations(range(len(SENSOR_NAMES)), 2)
                if (i, j) not in ranged]
-    return PersonSummary(p.id, len(t), float(t[0]), float(t[-1]), clock_rate(t, WORKING_FPS), gaps,
+    return PersonSummary(p.id, len(t), float(t[0]), float(t[-1]), clock_rate(t, WORKING_FPS),
+                         not runs_at(t, WORKING_FPS), gaps,
                          [(SENSOR_NAMES[s.sensor], float(t[s.first - 1]), float(t[s.last])) for s in dead],
                          len(own[0]), missing, p.truth is not None)
 
 
 def _pairs(session, people: list[PersonSummary]) -> list[PairSummary]:
-    """Every pair of people with ranges between them, then each person's ranges to anchors."""
+    """Every pair of people with ranges between them, then each person's ranges to anchors: the
+    table's rows grouped by pair in one sort, not scanned once per pair (16 people: 136 pairs)."""
     oa, ja, ob, jb = session.columns().rows(session.uwb)
-    d = np.asarray(session.uwb.d, dtype=np.float64)
+    n = len(people)
+    lo, hi = np.minimum(oa, ob), np.maximum(oa, ob)
+    a = np.where(lo == ANCHOR, hi, lo)  # the person of each row, the first of two
+    b = np.where(lo == ANCHOR, n, hi)  # the other person, or n for an anchor
+    between = np.flatnonzero((a >= 0) & (a != b))
+    a, b = a[between], b[between]
+    mine = np.where(oa[between] == a, ja[between], jb[between])  # a's sensor of each row, the other end's
+    theirs = np.where(oa[between] == a, jb[between], ja[between])
+    d = np.asarray(session.uwb.d, dtype=np.float64)[between]
+    key = a * (n + 1) + b
+    order = np.argsort(key, kind="stable")
+    keys, starts = np.unique(key[order], return_index=True)
     out = []
-    for (k, a), (m, b) in itertools.combinations(enumerate(people), 2):
-        rows = ((oa == k) & (ob == m)) | ((oa == m) & (ob == k))
-        if rows.any():
-            span = min(a.end_s, b.end_s) - max(a.start_s, b.start_s)
-            out.append(_pair(a.id, b.id, rows, span, oa == k, ja, jb, d))
-    for k, a in enumerate(people):
-        rows = ((oa == k) & (ob == ANCHOR)) | ((oa == ANCHOR) & (ob == k))
-        if rows.any():
-            out.append(_pair(a.id, "anchors", rows, a.end_s - a.start_s, oa == k, ja, jb, d))
-    return out
-
-
-def _pair(a: str, b: str, rows: np.ndarray, span_s: float, a_first: np.ndarray, ja: np.ndarray, jb: np.ndarray,
-          d: np.ndarray) -> PairSummary:
-    """One pair's summary from its rows (K,) of the range table; a_first: rows whose first end is a's."""
-    mine = np.where(a_first, ja, jb)[rows]  # a's sensor of each row, the other end's
-    theirs = np.where(a_first, jb, ja)[rows]
-    n = int(rows.sum())
-    return PairSummary(a, b, n, n / span_s if span_s > 0 else 0.0, len(set(zip(mine.tolist(), theirs.tolist()))),
-                       float(np.median(d[rows])))
+    for k, rows in zip(keys.tolist(), np.split(order, starts[1:])):
+        p, q = divmod(k, n + 1)
+        one = people[p]
+        span = one.end_s - one.start_s if q == n else (min(one.end_s, people[q].end_s)
+                                                        - max(one.start_s, people[q].start_s))
+        pairs = np.unique(np.stack([mine[rows], theirs[rows]]), axis=1).shape[1]  # distinct (a's, other's) sensors
+        out.append(PairSummary(one.id, "anchors" if q == n else people[q].id, len(rows),
+                               len(rows) / span if span > 0 else 0.0, pairs, float(np.median(d[rows]))))
+    return sorted(out, key=lambda s: s.b == "anchors")  # people's pairs first (a stable sort)
 
 
 def _notes(session, people: list[PersonSummary], pairs: list[PairSummary]) -> list[str]:
@@ -107,7 +110,7 @@ def _notes(session, people: list[PersonSummary], pairs: list[PairSummary]) -> li
     notes = []
     placed = {p.a for p in pairs} | {p.b for p in pairs}
     for p in people:
-        if not runs_at(np.asarray(session.person(p.id).t), WORKING_FPS):
+        if p.resampled:
             notes.append(f"{p.id}: IMU at {p.imu_hz:.1f} Hz, resampled to the network's {WORKING_FPS:g} Hz")
         if p.id not in placed:
             notes.append(f"{p.id}: no ranges to another person or an anchor: solve cannot place them")

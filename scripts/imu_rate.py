@@ -14,10 +14,9 @@ the sensors are simulated, so the two rates have their own noise draws. Nothing 
 import argparse
 import time
 
-import numpy as np
-
 from gipgraph.body import load_body_model
 from gipgraph.evaluation import evaluate_result
+from gipgraph.metrics import mean_std
 from gipgraph.motion import generate_scene, resample
 from gipgraph.pipeline import solve_session
 from gipgraph.runtime import configure_torch
@@ -59,7 +58,7 @@ def main() -> None:
                         f"({time.perf_counter() - start:.1f} s)")
         print(seed, " | ".join(line), flush=True)
     print("\n" + Table(["run", "rel_rmse cm", "angle err deg"],
-                       [[n, (np.mean(rel[n]), np.std(rel[n])), (np.mean(angle[n]), np.std(angle[n]))] for n in names]).text())
+                       [[n, mean_std(rel[n]), mean_std(angle[n])] for n in names]).text())
 
 
 if __name__ == "__main__":

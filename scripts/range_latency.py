@@ -24,28 +24,13 @@ from gipgraph.graph.config import load_solver_config
 from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.graph.replay import PriorFeed, replay
 from gipgraph.graph.tracker import GroupTracker
-from gipgraph.metrics import Track, evaluate, truth_tracks
+from gipgraph.metrics import Track, evaluate, mean_std, truth_tracks
 from gipgraph.motion import generate_scene
 from gipgraph.pipeline import _anchors, synchronised_priors
 from gipgraph.priors import still_across_gaps
 from gipgraph.runtime import configure_torch
 from gipgraph.synth import load_noise, simulate_session
 from gipgraph.tables import Table
-
-
-def _mean_std(values: list[float]) -> tuple[float, float]:
-    return float(np.mean(values)), float(np.std(values))
-
-
-class LateRanges:
-    """A replay feed whose ranges go `lag` seconds behind its frames (all of them at the end)."""
-
-    def __init__(self, feed: PriorFeed, lag: float) -> None:
-        self.feed, self.lag = feed, lag
-
-    def until(self, t: float, last: bool):
-        frames, upto = self.feed.until(t, last)
-        return frames, upto if last else upto - self.lag
 
 
 def main() -> None:
@@ -70,14 +55,14 @@ def main() -> None:
         line = []
         for lag in lags:
             tracker = GroupTracker([p.id for p in priors], cfg, _anchors(synced), covariances=False, journal=False)
-            answers = replay(priors[0].t, LateRanges(PriorFeed(priors), lag), ranges, tracker)
+            answers = replay(priors[0].t, PriorFeed(priors, lag), ranges, tracker)
             pred = {p.id: Track(p.t, np.zeros((len(p.t), 24, 3)), tr) for p, tr in zip(priors, tracker.finish())}
             smoothed[lag].append(evaluate(pred, truth_tracks(session), None, 0.0, with_pose=False)["mean"]["rel_rmse_cm"])
             online[lag].append(online_rel_rmse_cm(answers, session))
             line.append(f"lag {lag:g} s: online {online[lag][-1]:.2f} smoothed {smoothed[lag][-1]:.2f}")
         print(seed, " | ".join(line), flush=True)
     print("\n" + Table(["lag s", "online rel_rmse cm", "smoothed rel_rmse cm"],
-                       [[f"{lag:g}", _mean_std(online[lag]), _mean_std(smoothed[lag])] for lag in lags]).text())
+                       [[f"{lag:g}", mean_std(online[lag]), mean_std(smoothed[lag])] for lag in lags]).text())
 
 
 def live(seeds: list[int], lags: list[float], body, cfg) -> None:
@@ -101,7 +86,7 @@ def live(seeds: list[int], lags: list[float], body, cfg) -> None:
             line.append(f"lag {lag:g} s: rel_rmse {rel[lag][-1]:.2f} joint angle {angle[lag][-1]:.2f}")
         print(seed, " | ".join(line), flush=True)
     print("\n" + Table(["lag s", "rel_rmse cm", "local joint angle err deg"],
-                       [[f"{lag:g}", _mean_std(rel[lag]), _mean_std(angle[lag])] for lag in lags]).text())
+                       [[f"{lag:g}", mean_std(rel[lag]), mean_std(angle[lag])] for lag in lags]).text())
 
 
 if __name__ == "__main__":

@@ -15,6 +15,18 @@ from gipgraph.runtime import thread_map
 RANGE_FIELDS = ("t", "pa", "ja", "pb", "jb", "d")  # Ranges' columns, in order
 
 
+def ranges_reach(now: float, newest: float, wait_s: float, on_time_s: float) -> float:
+    """The time up to which data that are in up to `now` have their range rows too, the newest
+    row given being stamped `newest`. Rows come in stamp order: where the newest is more than
+    on_time_s behind `now`, they come late over their own link and are in up to its stamp,
+    waited for at most wait_s (0: not at all); closer than that they are on time (rows are
+    stamped at their own instants, or in ranging rounds). The online tracker's keyframes and
+    the live network's frames both wait so (`online_range_wait_s`)."""
+    if wait_s <= 0 or now - newest <= on_time_s:
+        return now
+    return max(newest, now - wait_s)
+
+
 @dataclass
 class Ranges:
     """Range rows with both ends resolved: person index (ANCHOR for anchors) and sensor/anchor index."""

@@ -26,10 +26,11 @@ class Feed(Protocol):
 
 
 class PriorFeed:
-    """Frames of priors computed beforehand; ranges go up to the tick's time (all at the end)."""
+    """Frames of priors computed beforehand; ranges go up to the tick's time (all at the end),
+    or `range_lag_s` behind it: ranges that reach the host late over their own link (studies)."""
 
-    def __init__(self, priors: Sequence[PersonPrior]) -> None:
-        self.priors, self.fed = list(priors), [0] * len(priors)
+    def __init__(self, priors: Sequence[PersonPrior], range_lag_s: float = 0.0) -> None:
+        self.priors, self.fed, self.range_lag_s = list(priors), [0] * len(priors), range_lag_s
 
     def until(self, t: float, last: bool) -> tuple[list[list[PriorFrame]], float]:
         frames = []
@@ -37,7 +38,7 @@ class PriorFeed:
             hi = len(pr.t) if last else int(np.searchsorted(pr.t, t, side="right"))
             frames.append([PriorFrame.of(pr, j) for j in range(self.fed[p], hi)])
             self.fed[p] = hi
-        return frames, np.inf if last else t
+        return frames, np.inf if last else t - self.range_lag_s
 
 
 def replay(clock: np.ndarray, feed: Feed, ranges: Ranges, tracker,

@@ -40,7 +40,7 @@ from gipgraph.buffers import Growing
 from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.offsets import UnplacedPersonError
 from gipgraph.graph.problem import Keyframes, ReducedRanges, active_at, keyframe_factors, keyframe_rows, to_frames
-from gipgraph.graph.ranges import RANGE_FIELDS, Ranges
+from gipgraph.graph.ranges import RANGE_FIELDS, Ranges, ranges_reach
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
 
@@ -373,15 +373,11 @@ class GroupTracker:
 
     def _with_ranges(self, now: float) -> float:
         """The time up to which the ranges are in as well as the frames (which are in up to
-        `now`). Rows come in stamp order; where the newest is more than half a keyframe step
-        behind the frames, they come late over their own link, and are in up to its stamp:
-        waited for at most online_range_wait_s (0: not at all). Closer than that they are on
-        time (rows are stamped at their own instants, or in ranging rounds); before any row
-        has come there is nothing to wait for."""
-        wait = self.cfg.online_range_wait_s
-        if wait <= 0 or not np.isfinite(self._range_t) or now - self._range_t <= self._half():
+        `now`): `ranges_reach`, rows within half a keyframe step of the frames being on time;
+        before any row has come there is nothing to wait for."""
+        if not np.isfinite(self._range_t):
             return now
-        return max(self._range_t, now - wait)
+        return ranges_reach(now, self._range_t, self.cfg.online_range_wait_s, self._half())
 
     def _back_at(self, p: int, k: int) -> float | None:
         """When person p came back from a gap in their frames, if keyframe k is their first

@@ -35,6 +35,7 @@ from gipgraph.constants import SENSOR_NAMES, UNIT_QUATERNION_TOL, WORKING_FPS
 from gipgraph.dead_sensors import DeadWatch
 from gipgraph.geometry import clock_rate, off_unit, runs_at
 from gipgraph.graph.config import ClockConfig, SolverConfig
+from gipgraph.graph.ranges import ranges_reach
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
@@ -240,16 +241,14 @@ class LivePriors:
         return out
 
     def _in(self, p: _Person) -> int:
-        """How many of the frames held are in with their same-person ranges: all, unless the
-        ranges come late (RANGES_ON_TIME_S), then those up to the newest row, or up to
-        range_wait_s behind the newest frame. A person with no same-person range range_wait_s
-        after their first frame has none to wait for."""
-        wait = self.range_wait_s
-        if not p.t or wait <= 0 or p.t[-1] - p.newest_row <= RANGES_ON_TIME_S:
+        """How many of the frames held are in with their same-person ranges
+        (`graph.ranges.ranges_reach`, rows within RANGES_ON_TIME_S of the newest frame being on
+        time). A person with no same-person range range_wait_s after their first frame has none
+        to wait for."""
+        if not p.t or (not np.isfinite(p.newest_row) and p.t[-1] - p.first > self.range_wait_s):
             return len(p.t)
-        if not np.isfinite(p.newest_row) and p.t[-1] - p.first > wait:
-            return len(p.t)
-        return int(np.searchsorted(p.t, max(p.newest_row, p.t[-1] - wait), side="right"))
+        reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
+        return len(p.t) if reach >= p.t[-1] else int(np.searchsorted(p.t, reach, side="right"))
 
     def _live(self) -> list[bool]:
         """Who is stepped next: everybody but the dark (no frames yet, or `dark_s` behind)."""

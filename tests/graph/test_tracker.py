@@ -340,19 +340,14 @@ def test_ranges_that_come_late_are_waited_for(gipdb_session, body):
 
     from gipgraph.graph.replay import PriorFeed, replay
 
-    class Late(PriorFeed):
-        def until(self, t, last):
-            frames, upto = super().until(t, last)
-            return frames, upto if last else upto - 0.5
-
     session, _ = gipdb_session
     priors = make_priors(session, "oracle", 0, body)
     ranges = resolve_ranges(session, session.ids)
     cfg = load_solver_config()
     runs = {}
-    for name, feed, wait in (("on time", PriorFeed, 1.0), ("late", Late, 1.0), ("late, no wait", Late, 0.0)):
+    for name, lag, wait in (("on time", 0.0, 1.0), ("late", 0.5, 1.0), ("late, no wait", 0.5, 0.0)):
         tracker = GroupTracker(session.ids, dataclasses.replace(cfg, online_range_wait_s=wait))
-        replay(priors[0].t, feed(priors), ranges, tracker)
+        replay(priors[0].t, PriorFeed(priors, lag), ranges, tracker)
         runs[name] = tracker.finish()
     for a, b in zip(runs["on time"], runs["late"]):
         np.testing.assert_allclose(a, b, atol=1e-6)
