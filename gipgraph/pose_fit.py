@@ -48,6 +48,7 @@ from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINT
 from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
+from gipgraph.runtime import one_blas_thread
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 # The hinge below each fitted joint (knees, elbows: SMPL 4, 5, 18, 19) and its axis in the joint's
@@ -164,18 +165,22 @@ def to_local(glob: np.ndarray) -> np.ndarray:
 
 
 def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: PoseFitConfig,
-               betas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               betas: np.ndarray | None = None, walk_from: tuple[np.ndarray, float] | None = None,
+               iterations: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,), each
     sensor's shift off its model point (N, 6, 3), world frame) to the same-person ranges (t,
     sensor a, sensor b, d) (step 2 of the module docstring); glob the rotations to start from,
     t (N,) the frames' times; `betas` given: that shape, held fixed. The shifts are zero unless
-    `cfg.shift_fit_sigma_m`."""
+    `cfg.shift_fit_sigma_m`. `walk_from`: (the corrections d (F, 3) of the frame before these,
+    its time): the random walk starts from it, and so does the search (`fitted_corrections`
+    gives a fit's; the frames that follow a fit are fitted on from it). `iterations`: L-BFGS's
+    (default cfg.iterations)."""
     import torch
     from smplx.lbs import batch_rodrigues
 
     rt, ra, rb, rd = ranges
     n, fk, nb = len(glob), len(FIT_JOINTS), len(shape.dc)
-    if n < 2:
+    if n < (1 if walk_from is not None else 2):
         return glob, np.zeros(nb) if betas is None else betas, np.zeros((n, len(SENSOR_ORIENTATION_JOINTS), 3))
     T = lambda x: torch.as_tensor(x, dtype=torch.float64)  # noqa: E731
     frame = torch.as_tensor(nearest_index(t, rt))
@@ -184,8 +189,15 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     g = T(glob[:, fit])  # (N, F, 3, 3)
     # sensors minus J_0 = base(beta) + sum_k (Exp(d_k) - I) lever_k(beta), both linear in beta
     G, c, dc = T(glob), T(shape.c), T(shape.dc)
-    base = torch.einsum("nkab,skb->nsa", G, c)  # (N, 6, 3)
-    lever = torch.einsum("nkab,skb->nksa", g, c[:, fit])  # (N, F, 6, 3)
+    # Sums over joints k of G_k x_sk as matmuls: torch.einsum costs ~0.3 ms a call on small
+    # tensors. Coefficients x (6, K, 3) go in as (K, 3, 6); a sum over all K as one product of
+    # G (N, 3, 3K) and x (3K, 6).
+    along = lambda x: x.permute(1, 2, 0)  # noqa: E731
+    shaped = lambda b, d: (b @ d.reshape(nb, -1)).reshape(d.shape[1:])  # noqa: E731  sum_i beta_i d_i
+    rows = G.permute(0, 2, 1, 3).reshape(n, 3, -1)  # (N, 3, 3K)
+    over = lambda x: rows @ along(x).reshape(-1, x.shape[0])  # noqa: E731  (N, 3, 6)
+    base = over(c)
+    lever = g @ along(c[:, fit])  # (N, F, 3, 6)
     # What the shape adds to both, G_k sum_i beta_i dc_ik, is formed from the shape's sum (6, K, 3)
     # each call, not read from the sensors and levers of every shape direction (B, N, F, 6, 3):
     # 10 MB a chunk, read twice a call, had been most of the fit's time.
@@ -193,11 +205,15 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     eye = torch.eye(3, dtype=torch.float64)
     # hinge axis of each child as its own bone holds it (u) and as the fitted joint does (w): the
     # child's local rotation R_k^T G_child keeps its axis iff Exp(d)^T u = w
-    u = T(np.einsum("nkab,kb->nka", glob[:, list(HINGES)], HINGE_AXES))  # (N, F, 3)
-    w = T(np.einsum("nkab,kb->nka", glob[:, fit], HINGE_AXES))  # (N, F, 3)
+    u = T(np.einsum("nkab,kb->nka", glob[:, list(HINGES)], HINGE_AXES))[..., None]  # (N, F, 3, 1)
+    w = T(np.einsum("nkab,kb->nka", glob[:, fit], HINGE_AXES))[..., None]  # (N, F, 3, 1)
     dt = T(np.maximum(np.diff(t), 1e-3))[:, None, None]  # (N-1, 1, 1)
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
-    delta = torch.zeros(n, fk, 3, dtype=torch.float64, requires_grad=True)
+    delta = torch.zeros(n, fk, 3, dtype=torch.float64)
+    if walk_from is not None:
+        before, dt0 = T(walk_from[0]), T(max(float(t[0] - walk_from[1]), 1e-3))
+        delta[:] = before
+    delta.requires_grad_(True)
     free_shape = cfg.fit_shape and betas is None
     betas = torch.zeros(nb, dtype=torch.float64) if betas is None else T(betas)
     betas.requires_grad_(free_shape)
@@ -207,25 +223,34 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     shifted = cfg.shift_fit_sigma_m > 0
     shift = torch.zeros(len(SENSOR_ORIENTATION_JOINTS), 3, dtype=torch.float64)
     Gs = G[:, list(SENSOR_ORIENTATION_JOINTS)]  # (N, 6, 3, 3)
-    opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=cfg.iterations,
+    opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=iterations or cfg.iterations,
                             line_search_fn="strong_wolfe")
+
+    def sensors_and_levers():
+        """(the sensors at zero corrections (N, 3, 6), the levers (N, F, 3, 6)) at the shape betas."""
+        return base + over(shaped(betas, dc)), lever + g @ along(shaped(betas, dc_fit))
+
+    held = None if free_shape else sensors_and_levers()  # a held shape: formed once
 
     def cost():
         for v in (delta, betas, shift):
             v.grad = None
         rot = batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3)  # (N, F, 3, 3)
-        lev = lever + torch.einsum("nkab,skb->nksa", g, torch.einsum("i,iskb->skb", betas, dc_fit))
-        s = (base + torch.einsum("nkab,skb->nsa", G, torch.einsum("i,iskb->skb", betas, dc))
-             + torch.einsum("nkab,nksb->nsa", rot - eye, lev))
+        at_zero, lev = held or sensors_and_levers()
+        turned = (rot - eye).permute(0, 2, 1, 3).reshape(n, 3, -1) @ lev.reshape(n, -1, lev.shape[-1])  # sum over F
+        s = (at_zero + turned).transpose(-1, -2)  # (N, 6, 3)
         prior_shift = 0.0
         if shifted:
-            s = s + torch.einsum("nsab,sb->nsa", Gs, shift)
+            s = s + (Gs @ shift[..., None])[..., 0]
             prior_shift = (shift**2).sum() / (2 * cfg.shift_fit_sigma_m**2)
         r = (torch.linalg.norm(s[frame, ra] - s[frame, rb], dim=-1) - rd) / cfg.range_sigma  # (M,)
         a = r.abs()
         huber = torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)).sum()
-        walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum() / (2 * smooth**2)
-        bent = ((torch.einsum("nkba,nkb->nka", rot, u) - w) ** 2).sum() / (2 * hinge**2)
+        walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum()
+        if walk_from is not None:
+            walk = walk + ((delta[0] - before) ** 2).sum() / dt0
+        walk = walk / (2 * smooth**2)
+        bent = ((rot.transpose(-1, -2) @ u - w) ** 2).sum() / (2 * hinge**2)
         total = (huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
                  + prior_shift)
         total.backward()
@@ -245,8 +270,114 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     out = glob.copy()
     with torch.no_grad():
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
-        shifts = torch.einsum("nsab,sb->nsa", Gs, shift).numpy()
+        shifts = (Gs @ shift[..., None])[..., 0].numpy()
     return out, betas.detach().numpy(), shifts
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) the cross-product matrices [v]x of vectors v (..., 3)."""
+    out = np.zeros(v.shape + (3,))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    return out - np.swapaxes(out, -1, -2)
+
+
+def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis, cfg: PoseFitConfig,
+               betas: np.ndarray, walk_from: list, iterations: int = 3) -> np.ndarray:
+    """`fit_joints`' cost at held shapes, for P people's blocks of N frames side by side,
+    minimised by Gauss-Newton in numpy (the Huber term by reweighting; a person's step halved
+    while it raises their cost): their global rotations (P, N, 24, 3, 3) with FIT_JOINTS fitted.
+    glob (P, N, 24, 3, 3) the rotations to start from, t (P, N) the frames' times, per person
+    their same-person ranges (t, sensor a, sensor b, d), shape betas (P, B) and walk_from
+    (`fit_joints`; None: the walk starts at the block). For the live fit's blocks of a few
+    frames, where torch's L-BFGS spent ~50 ms a person and block on autograd's overhead
+    (tests/test_pose_fit.py checks that both find the same minimum). A correction turns as
+    E <- Exp(e) E: a sensor point s = s_0 + sum_k (E_k - I) l_k moves by e_k x (E_k l_k), and a
+    hinge residual E^T u - w by E^T [u]x e."""
+    people, n = t.shape
+    fk, m = len(FIT_JOINTS), 3 * len(FIT_JOINTS)  # the fitted joints, a frame's variables
+    fit = list(FIT_JOINTS)
+    coeff = shape.c + np.einsum("pi,isja->psja", betas, shape.dc)  # (P, 6, 24, 3)
+    g = glob[:, :, fit]
+    at_zero = np.einsum("pnkab,pskb->pnsa", glob, coeff).reshape(people * n, -1, 3)  # (PN, 6, 3)
+    lever = np.einsum("pnkab,pskb->pnksa", g, coeff[:, :, fit]).reshape(people * n, fk, -1, 3)  # (PN, F, 6, 3)
+    u = np.einsum("pnkab,kb->pnka", glob[:, :, list(HINGES)], HINGE_AXES)  # (P, N, F, 3)
+    w = np.einsum("pnkab,kb->pnka", g, HINGE_AXES)
+    # each range's frame among all P N, its person, its ends and distance
+    frame = np.concatenate([p * n + nearest_index(t[p], np.asarray(r[0])) for p, r in enumerate(ranges)]).astype(np.int64)
+    ra, rb, rd = (np.concatenate([np.asarray(r[c]) for r in ranges]) for c in (1, 2, 3))
+    ra, rb = ra.astype(np.int64), rb.astype(np.int64)
+    owner = frame // n
+    angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
+    # the random walk: link_n |d_n - d_(n-1)|^2 / 2, d_(-1) walk_from's (link 0 without one)
+    before = np.stack([np.zeros((fk, 3)) if wf is None else np.asarray(wf[0], dtype=np.float64) for wf in walk_from])
+    start = np.array([np.nan if wf is None else wf[1] for wf in walk_from])
+    link = np.nan_to_num(1.0 / (np.maximum(np.diff(t, axis=1, prepend=start[:, None]), 1e-3) * smooth**2))  # (P, N)
+    d = np.repeat(before[:, None], n, axis=1)  # (P, N, F, 3)
+    E = aa_to_matrix(d)
+
+    def residuals(E, d):
+        """(cost per person (P,), each range's unit vector and whitened residual, the walk's
+        steps (P, N, F, 3), the hinges' residuals (P, N, F, 3))."""
+        s = at_zero + np.einsum("nkab,nksb->nsa", E.reshape(-1, fk, 3, 3) - np.eye(3), lever)
+        diff = s[frame, ra] - s[frame, rb]
+        dist = np.linalg.norm(diff, axis=-1)
+        r = (dist - rd) / cfg.range_sigma
+        a = np.abs(r)
+        huber = np.bincount(owner, np.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)), people)
+        step = np.diff(d, axis=1, prepend=before[:, None])
+        bent = np.einsum("pnkba,pnkb->pnka", E, u) - w
+        total = huber + ((d**2).sum((1, 2, 3)) / (2 * angle**2) + 0.5 * (link[..., None, None] * step**2).sum((1, 2, 3))
+                         + (bent**2).sum((1, 2, 3)) / (2 * hinge**2))
+        return total, diff / np.maximum(dist, 1e-12)[:, None], r, step, bent
+
+    cost, unit, r, step, bent = residuals(E, d)
+    onehot = (frame[:, None] == np.arange(people * n)).astype(np.float64)  # (M, PN)
+    # the prior and the walk: the same information at every step
+    walk = np.zeros((people, n, n))
+    walk[:, np.arange(n), np.arange(n)] = link + np.pad(link[:, 1:], ((0, 0), (0, 1)))
+    walk[:, np.arange(1, n), np.arange(n - 1)] = walk[:, np.arange(n - 1), np.arange(1, n)] = -link[:, 1:]
+    fixed = np.einsum("pij,ab->piajb", walk, np.eye(m)).reshape(people, n * m, n * m) + np.eye(n * m) / angle**2
+    for _ in range(iterations):
+        # ranges: de_i/de_k = ((E_k l_ka - E_k l_kb) x u_i) / range_sigma, weight min(1, huber_k / |r|)
+        moved = np.einsum("nkab,nksb->nksa", E.reshape(-1, fk, 3, 3), lever)  # (PN, F, 6, 3)
+        jac = (np.cross(moved[frame, :, ra] - moved[frame, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
+        wj = np.minimum(1.0, cfg.huber_k / np.maximum(np.abs(r), 1e-12))[:, None] * jac
+        blocks = (onehot.T @ (wj[:, :, None] * jac[:, None, :]).reshape(len(r), m * m)).reshape(people, n, fk, 3, fk, 3)
+        grad = (onehot.T @ (wj * r[:, None])).reshape(people, n, fk, 3)
+        # the hinges: de/de_k = E_k^T [u_k]x
+        hj = np.swapaxes(E, -1, -2) @ _skew(u)  # (P, N, F, 3, 3)
+        for k in range(fk):
+            blocks[:, :, k, :, k, :] += np.swapaxes(hj[:, :, k], -1, -2) @ hj[:, :, k] / hinge**2
+        grad += np.einsum("pnkba,pnkb->pnka", hj, bent) / hinge**2 + d / angle**2 + link[..., None, None] * step
+        grad[:, :-1] -= link[:, 1:, None, None] * step[:, 1:]
+        big = fixed.copy()
+        for i in range(n):
+            big[:, i * m:(i + 1) * m, i * m:(i + 1) * m] += blocks[:, i].reshape(people, m, m)
+        delta = -np.linalg.solve(big, grad.reshape(people, -1, 1)).reshape(people, n, fk, 3)
+        better = np.zeros(people, dtype=bool)
+        for _ in range(4):  # a person's step halved while it raises their cost
+            E_try = aa_to_matrix(delta) @ E
+            d_try = matrix_to_aa(E_try)
+            lower = residuals(E_try, d_try)[0] <= cost
+            E[lower & ~better], d[lower & ~better] = E_try[lower & ~better], d_try[lower & ~better]
+            better |= lower
+            if better.all():
+                break
+            delta[better] = 0.0
+            delta /= 2
+        if not better.any():
+            break
+        cost, unit, r, step, bent = residuals(E, d)
+    out = glob.copy()
+    out[:, :, fit] = E @ g
+    return out
+
+
+def fitted_corrections(guess: np.ndarray, fitted: np.ndarray) -> np.ndarray:
+    """(F, 3) the corrections d_k (module docstring, G_k = Exp(d_k) G_k^guess) that took one
+    frame's global rotations guess (24, 3, 3) to fitted ones."""
+    fit = list(FIT_JOINTS)
+    return matrix_to_aa(fitted[fit] @ np.swapaxes(guess[fit], -1, -2))
 
 
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
@@ -266,13 +397,68 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
         frame = nearest_index(t, np.asarray(ranges[0]))
         # In chunks of FIT_CHUNK frames, so that memory stays flat over a long recording (the
         # L-BFGS history holds 100 copies of the variables); the shape comes from the first.
+        # Each chunk's random walk starts from the last frame of the one before.
+        walk_from = None
         for lo in range(0, len(t), FIT_CHUNK):
-            rows = (frame >= lo) & (frame < lo + FIT_CHUNK)
-            glob[lo:lo + FIT_CHUNK], betas, shifts[lo:lo + FIT_CHUNK] = fit_joints(
-                glob[lo:lo + FIT_CHUNK], t[lo:lo + FIT_CHUNK], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg,
-                betas)
+            hi = min(lo + FIT_CHUNK, len(t))
+            rows = (frame >= lo) & (frame < hi)
+            guess = glob[lo:hi].copy()
+            glob[lo:hi], betas, shifts[lo:hi] = fit_joints(
+                guess, t[lo:hi], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas, walk_from)
+            walk_from = (fitted_corrections(guess[-1], glob[hi - 1]), float(t[hi - 1]))
         local = to_local(glob)
     return matrix_to_aa(local), betas, shifts
+
+
+SHAPE_FIRST_S = 2.0  # s of a person's frames before the live fit's first shape
+SHAPE_FRAMES, SHAPE_ITERATIONS = 60, 20  # a live shape fit's frames at most, and its L-BFGS iterations (~0.1 s)
+
+
+class LivePoseFit:
+    """Step 2 for a group as their frames come (`net.live.LivePriors`), a hop at a time for
+    everybody stepped: each person's hop is fitted on from their hop before (the random walk and
+    the search start there), at their body shape, held (`fit_blocks`: Gauss-Newton, the people
+    side by side). A person's shape is fitted with the pose (`fit_joints`, L-BFGS) to all their
+    frames so far once those span SHAPE_FIRST_S, twice that, and so on up to cfg.live_shape_s,
+    and held from then on (before the first: the mean shape); offline it comes from the first
+    minute. The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live."""
+
+    def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
+        self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0)
+        self.betas = np.zeros((people, len(shape.dc)))
+        self.walk_from: list[tuple[np.ndarray, float] | None] = [None] * people
+        first = min(SHAPE_FIRST_S, cfg.live_shape_s) if cfg.fit_shape else np.inf
+        self.shape_at = [first] * people  # the span of a person's frames at their next shape fit
+        self.seen: list[list[tuple]] = [[] for _ in range(people)]  # their hops (t, rotations, rows) until it is held
+
+    def fit(self, who: list[int], t: np.ndarray, glob: np.ndarray, ranges: list) -> np.ndarray:
+        """(P, N, 24, 3, 3) the global rotations glob (P, N, 24, 3, 3) of persons `who`'s next N
+        frames, at t (P, N), with FIT_JOINTS fitted to their same-person ranges (per person:
+        t, sensor a, sensor b, d)."""
+        for k, p in enumerate(who):
+            if np.isfinite(self.shape_at[p]):
+                self.seen[p].append((t[k], glob[k], ranges[k]))
+                if t[k, -1] - self.seen[p][0][0][0] >= self.shape_at[p]:
+                    self.betas[p] = self._shape(self.seen[p])
+                    done = self.shape_at[p] >= self.cfg.live_shape_s
+                    self.shape_at[p] = np.inf if done else min(2 * self.shape_at[p], self.cfg.live_shape_s)
+                    self.seen[p] = [] if done else self.seen[p]
+        with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
+            fitted = fit_blocks(glob, t, ranges, self.shape, self.cfg, self.betas[who],
+                                [self.walk_from[p] for p in who], self.cfg.live_iterations)
+        for k, p in enumerate(who):
+            self.walk_from[p] = (fitted_corrections(glob[k, -1], fitted[k, -1]), float(t[k, -1]))
+        return fitted
+
+    def _shape(self, seen: list[tuple]) -> np.ndarray:
+        """The shape fitted with the pose to the hops seen, at most SHAPE_FRAMES of their frames
+        evenly spread (and the rows nearest those), so that a fit stays short."""
+        t = np.concatenate([s[0] for s in seen])
+        rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
+        every = -(-len(t) // SHAPE_FRAMES)
+        kept = nearest_index(t, rows[0]) % every == 0
+        return fit_joints(np.concatenate([s[1] for s in seen])[::every], t[::every], tuple(x[kept] for x in rows),
+                          self.shape, self.cfg, iterations=SHAPE_ITERATIONS)[1]
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
