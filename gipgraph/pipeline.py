@@ -271,7 +271,8 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     ranges = resolve_ranges(session, ids)
     other_rate = not all(runs_at(p.t, WORKING_FPS) for p in session.people)  # put on the network's clock as they come
     live = LivePriors(ids, body, weights, hop, imu_bones=cfg.pose.enabled and cfg.pose.imu_bones, clock=cfg.clock,
-                      dead_s=cfg.dead_s, resample=other_rate, gap_s=cfg.gap_s, range_wait_s=cfg.online_range_wait_s)
+                      dead_s=cfg.dead_s, resample=other_rate, gap_s=cfg.gap_s, range_wait_s=cfg.online_range_wait_s,
+                      pose_fit=cfg.pose)
     feed = RecordingFeed(session, live, range_lag_s)
     tracker = GroupTracker(ids, cfg, _anchors(session), covariances=covariance, journal=False)  # replayed: never saved
     t_start = time.perf_counter()

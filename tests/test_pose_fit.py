@@ -6,7 +6,7 @@ import pytest
 
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
-from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_joints, fit_pose, fitted_priors,
+from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors,
                                shape_basis, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
 
@@ -103,6 +103,35 @@ def test_sensors_that_sit_off_their_model_points_are_found(scene, body, rng):
     plain, found = placed(PoseFitConfig(shift_fit_sigma_m=0.0)), placed(PoseFitConfig(shift_fit_sigma_m=0.02))
     err = lambda p: np.linalg.norm(p - truth, axis=-1)[:, :5].mean()  # noqa: E731
     assert err(found) < 0.8 * err(plain)  # 2.0 -> 1.4 cm here
+
+
+def test_gauss_newton_blocks_find_the_minimum_of_lbfgs(scene, body, rng):
+    """`fit_blocks` (the live fit: Gauss-Newton, people side by side, each block walking on from
+    the frame before it) and `fit_joints` (L-BFGS, one person) minimise the same cost: from hips
+    and shoulders turned 20 deg, at each person's true shape, with noisy ranges, their fits agree
+    to under a degree (Gauss-Newton takes the walk's gradient in the rotation vector), and undo
+    most of the turn."""
+    n, shape, cfg = 11, shape_basis(body), PoseFitConfig()
+    globs, ts, rows, betas, walks, truths = [], [], [], [], [], []
+    for person in range(2):
+        pose, true_betas, ori, sensors = _truth(scene, body, person, frames=n)
+        t = np.arange(n) / 60.0
+        t_, a, b, d = _exact_ranges(sensors, t)
+        globs.append(global_rotations(with_imu_bones(aa_to_matrix(_turned(pose, rng, 20.0)), ori), SMPL_PARENTS))
+        ts.append(t)
+        rows.append((t_, a, b, d + rng.normal(0.0, 0.02, len(d))))
+        betas.append(true_betas)
+        walks.append((rng.normal(0.0, 0.05, (len(FIT_JOINTS), 3)), -1 / 60.0))
+        truths.append(global_rotations(aa_to_matrix(pose), SMPL_PARENTS))
+    fit = list(FIT_JOINTS)
+    for walk_from in (walks, [None, None]):  # on from a frame before each block, and from nothing
+        together = fit_blocks(np.stack(globs), np.stack(ts), rows, shape, cfg, np.stack(betas), walk_from, iterations=10)
+        for k in range(2):
+            alone, _, _ = fit_joints(globs[k], ts[k], rows[k], shape, cfg, betas[k], walk_from[k], iterations=200)
+            assert geodesic_deg(together[k][:, fit], alone[:, fit]).max() < 1.0  # 0.13-0.52 here
+            if walk_from[k] is None:  # (a frame before holds the block near its own correction)
+                before = geodesic_deg(globs[k][:, fit], truths[k][:, fit]).mean()
+                assert geodesic_deg(together[k][:, fit], truths[k][:, fit]).mean() < before / 3
 
 
 def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):

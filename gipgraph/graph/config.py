@@ -132,8 +132,16 @@ class PoseFitConfig:
     # 12.19 -> 14.02 cm on the mean, four people 8.31 -> 10.53, offsets inside 1 sigma 0.72 ->
     # 0.66. Set it (0.015) for straps that sit off the model's points on familiar motion.
     shift_fit_sigma_m: float = 0.0
+    # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit): each hop of frames is fitted on
+    # from the hop before with this many Gauss-Newton iterations (pose_fit.fit_blocks), and the
+    # body shape is taken from the first live_shape_s of a person's frames (refitted at 2, 4, 8,
+    # ... s until then; the mean shape before the first), then held.
+    live_iterations: int = 3
+    live_shape_s: float = 16.0
 
     def __post_init__(self) -> None:
+        if self.live_iterations < 1 or self.live_shape_s <= 0:
+            raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
         if min(self.mount_sigma_deg, self.shift_fit_sigma_m) < 0:
             raise ValueError("mount_sigma_deg and shift_fit_sigma_m must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,

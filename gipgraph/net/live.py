@@ -6,9 +6,10 @@ restarting as the offline windows do, everybody in one batch) and emits their pr
 emitted frame thus has what the offline pass gives it, between half a training window and one of
 context (the network's regime: see `infer.predict`), at two recurrent passes over the hop
 instead of a window's convolution per hop. The latency is at most `hop` frames (hop 10 at 60 Hz: 0.17 s).
-The sensor bones take their IMU's rotation as offline (gipgraph/pose_fit.py, step 1); the
-offline fit of the hips, shoulders and shape to the same-person ranges (step 2) is not run live.
-Three more things differ from the offline prior, all causal versions of it: distances are
+The sensor bones take their IMU's rotation as offline (gipgraph/pose_fit.py, step 1), and with
+`pose_fit` the hips, shoulders and shape are fitted to the same-person ranges (step 2) a hop at
+a time for everybody stepped (`pose_fit.LivePoseFit`: each hop on from the one before, the shape
+from a person's first seconds). Three more things differ from the offline prior, all causal versions of it: distances are
 normalised by the median of the ranges seen so far (offline: of the whole recording), a pair's
 distance after its newest range holds that range's value, and each person's IMU clock is put
 on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the `[clock]`
@@ -31,19 +32,19 @@ import numpy as np
 
 from gipgraph.buffers import Growing
 from gipgraph.clocks import LiveClock
-from gipgraph.constants import SENSOR_NAMES, UNIT_QUATERNION_TOL, WORKING_FPS
+from gipgraph.constants import SENSOR_NAMES, SMPL_PARENTS, UNIT_QUATERNION_TOL, WORKING_FPS
 from gipgraph.dead_sensors import DeadWatch
 from gipgraph.geometry import clock_rate, off_unit, runs_at
-from gipgraph.graph.config import ClockConfig, SolverConfig
+from gipgraph.graph.config import ClockConfig, PoseFitConfig, SolverConfig
 from gipgraph.graph.ranges import ranges_reach
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
-from gipgraph.pose_fit import imu_bone_sensors, shape_basis
+from gipgraph.pose_fit import LivePoseFit, imu_bone_sensors, shape_basis, to_local, with_pose
 from gipgraph.priors import PriorFrame
-from gipgraph.rotations import quat_to_matrix, slerp_quat
+from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa, quat_to_matrix, slerp_quat
 
 _RANGE_MEMORY = 20_000  # newest same-person rows kept per person (the normalising median uses them)
 # A frame's distance interpolates the rows around it and needs one within 0.5 s
@@ -87,6 +88,7 @@ class Regrid:
 class _Person:
     def __init__(self, pid: str, clock: LiveClock | None, dead_s: float, regrid: Regrid | None) -> None:
         self.pid = pid
+        self.fitted_upto = -np.inf  # the same-person rows up to this stamp have gone into the fit
         self.watch = DeadWatch(dead_s)  # its dead sensors (gipgraph/dead_sensors.py)
         self.regrid = regrid  # its frames put on the network's clock (None: they come at its rate)
         self.waiting: list[np.ndarray] = []  # same-person range rows pushed since the last frame the network takes
@@ -135,12 +137,15 @@ class LivePriors:
     rate and are put on the network's (`Regrid`; steps over `gap_s` are gaps); without it,
     frames at another rate than 60 Hz are refused. `range_wait_s`: same-person ranges that come
     late (their newest row more than RANGES_ON_TIME_S behind the frames) are waited for, at most
-    this long, before the frames they belong to are stepped (their distances would be stale)."""
+    this long, before the frames they belong to are stepped (their distances would be stale).
+    `pose_fit`: the settings of step 2 of the pose fit (the solver's `[pose]` table, default its
+    defaults; None, or `fit` off: step 1 alone)."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
                  imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5,
                  resample: bool = False, gap_s: float = SolverConfig.gap_s,
-                 range_wait_s: float = SolverConfig.online_range_wait_s) -> None:
+                 range_wait_s: float = SolverConfig.online_range_wait_s,
+                 pose_fit: PoseFitConfig | None = PoseFitConfig()) -> None:
         self.model, self.ck = load_estimator(weights)
         self.window = context_window(self.ck) or 200
         self.mirror = mirror_averaged(self.ck)
@@ -150,10 +155,12 @@ class LivePriors:
         self.range_wait_s = range_wait_s
         self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
         # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
-        estimate = clock is not None and clock.estimate
-        self.shape = shape_basis(body) if estimate else None
+        self.estimate = estimate = clock is not None and clock.estimate
+        self.fit = pose_fit if pose_fit is not None and pose_fit.enabled and pose_fit.fit else None
+        self.shape = shape_basis(body) if estimate or self.fit else None
         self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s,
                                Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
+        self.fitter = LivePoseFit(len(ids), self.shape, self.fit) if self.fit else None  # step 2, a hop at a time
         self.dead_found: list[tuple[str, str, float, float]] = []
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
@@ -305,15 +312,16 @@ class LivePriors:
             together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
                                 starts=bounds[:-1], imu_bones=self.imu_bones)
             # where the IMUs put the sensors in the poses emitted, for the clocks (as offline)
-            where = None if self.shape is None else imu_bone_sensors(together.pose, ori_all, self.shape)
+            where = None if not self.estimate else imu_bone_sensors(together.pose, ori_all, self.shape)
         emitted = [[] for _ in self.people]
+        priors = [together.cut(int(bounds[n]), int(bounds[n + 1])) for n in range(len(stepped))]
+        fitted = self._fitted(stepped, priors, hop) if self.fitter is not None else priors
         for n, k in enumerate(stepped):
-            p, ori, t = self.people[k], oris[n], times[n]
+            p, ori, t, prior = self.people[k], oris[n], times[n], fitted[n]
             hi = p.emitted + hop
-            prior = together.cut(int(bounds[n]), int(bounds[n + 1]))
             first = len(t) - hop  # index of the first new frame: 1, or 0 at the very start
             rot = ori[:, PELVIS]
-            p.imu.fit(rot[first:], prior.sensor_offsets[first:, PELVIS])
+            p.imu.fit(rot[first:], priors[n].sensor_offsets[first:, PELVIS])  # the network's offsets, as offline
             frames = []
             for i in range(first, len(t)):
                 f = PriorFrame.of(prior, i)
@@ -330,6 +338,37 @@ class LivePriors:
             emitted[k] = [frames[i - hi + len(frames)] for i in shown]
             p.sent.extend(t=np.array([p.pushed_t[i] for i in shown], dtype=np.float64))
         return emitted
+
+    def _fitted(self, stepped: list[int], priors: list, hop: int) -> list:
+        """The priors of persons `stepped` (their last `hop` frames new) with step 2 of the pose
+        fit on the new frames, everybody's at once: each fitted to their same-person rows after
+        the hop before, up to their last frame (those the network has read; a row just after it
+        goes to the next hop's first frame), their sensor offsets those of the fitted pose and
+        shape (with `sensor_offsets` "fitted", at `fitted_offset_sigma`), as
+        `pose_fit.fitted_priors` does offline."""
+        t = np.stack([prior.t[-hop:] for prior in priors])
+        glob = global_rotations(aa_to_matrix(np.concatenate([prior.pose[-hop:] for prior in priors])),
+                                SMPL_PARENTS).reshape(len(priors), hop, 24, 3, 3)
+        rows = []
+        for k, stamps in zip(stepped, t):
+            p = self.people[k]
+            seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
+            new = seen[(seen[:, 0] > p.fitted_upto) & (seen[:, 0] <= stamps[-1])]
+            p.fitted_upto = stamps[-1]
+            rows.append((new[:, 0], new[:, 1].astype(np.int64), new[:, 2].astype(np.int64), new[:, 3]))
+        glob = self.fitter.fit(stepped, t, glob, rows)
+        out = []
+        for n, (k, prior) in enumerate(zip(stepped, priors)):
+            pose = prior.pose.copy()
+            pose[-hop:] = matrix_to_aa(to_local(glob[n]))
+            extra = {}
+            if self.fit.sensor_offsets == "fitted":
+                extra["sensor_offsets"] = prior.sensor_offsets.copy()
+                extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[n], self.fitter.betas[k])
+                extra["offset_sigma"] = prior.offset_sigma.copy()
+                extra["offset_sigma"][-hop:] *= self.fit.fitted_offset_sigma
+            out.append(with_pose(prior, pose, self.body, **extra))
+        return out
 
 
 class RecordingFeed:

@@ -11,7 +11,7 @@ from gipgraph.net.live import CHECK_RATE_AFTER, LivePriors, Regrid
 def test_live_network_and_tracker_end_to_end(gipdb_session, body):
     session, _ = gipdb_session
     offline = network_priors(session, body)
-    live = LivePriors(session.ids, body, hop=10)
+    live = LivePriors(session.ids, body, hop=10, pose_fit=None)  # step 1 alone, as network_priors
     tracker = GroupTracker(session.ids, load_solver_config())
     ranges = resolve_ranges(session, session.ids)
     own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
@@ -147,7 +147,8 @@ def test_live_priors_resample_another_imu_rate(gipdb_session, body):
     own = np.stack(session.own_ranges()[0], axis=1)
     got = []
     for stream, resample in ((fast, True), (slow, False)):
-        live, frames, r0 = LivePriors([person.id], body, resample=resample), [], 0
+        # step 1 alone: the live fit takes the rows in by the hop, which the two streams push at other frames
+        live, frames, r0 = LivePriors([person.id], body, resample=resample, pose_fit=None), [], 0
         for t, ori, acc in zip(stream.t, stream.ori, stream.acc):
             r1 = int(np.searchsorted(own[:, 0], t, side="right"))
             live.push(0, t, ori, acc, own[r0:r1])
@@ -298,3 +299,31 @@ def test_live_priors_wait_for_same_person_ranges_that_come_late(gipdb_session, b
         np.testing.assert_array_equal(on_time.t, late.t)
         np.testing.assert_allclose(on_time.sensor_offsets, late.sensor_offsets, atol=1e-9)
         assert np.abs(on_time.sensor_offsets - stale.sensor_offsets).max() > 0.01
+
+
+def test_live_pose_fit_places_the_sensors_as_the_offline_fit_does(gipdb_session, body):
+    """Step 2 of the pose fit live (`LivePriors(pose_fit=...)`: a hop at a time, each on from
+    the one before, the shape from the first seconds) places the sensors against the pelvis
+    sensor about as well as the offline fit does, and better than step 1 alone."""
+    from gipgraph.geometry import nearest_index
+    from gipgraph.graph.config import PoseFitConfig
+    from gipgraph.net.live import RecordingFeed
+    from gipgraph.pipeline import make_priors
+
+    session, _ = gipdb_session
+    clock = session.people[0].t
+
+    def live(pose_fit):
+        feed = RecordingFeed(session, LivePriors(session.ids, body, pose_fit=pose_fit))
+        for i, t in enumerate(clock):
+            feed.until(t, i == len(clock) - 1)
+        return feed.priors()
+
+    def error(prior, truth):  # cm, mean over the frames and the five other sensors
+        on_pelvis = lambda s: s[:, :5] - s[:, 5:]  # noqa: E731
+        true = body.forward_np(truth.pose, None, truth.betas, mesh=False).sensors[nearest_index(truth.t, prior.t)]
+        return 100 * np.linalg.norm(on_pelvis(prior.sensor_offsets) - on_pelvis(true), axis=-1).mean()
+
+    got = [live(None), live(PoseFitConfig()), make_priors(session, "network", 0, body)]
+    step1, fitted, offline = (np.mean([error(priors[k], p.truth) for k, p in enumerate(session.people)]) for priors in got)
+    assert fitted < 0.85 * step1 and fitted < 1.2 * offline  # 4.69, 3.68 and 3.30 cm here
