@@ -281,6 +281,27 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return out - np.swapaxes(out, -1, -2)
 
 
+def _exp(v: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) Exp of rotation vectors v (..., 3) by Rodrigues' formula: scipy's Rotation
+    costs ~0.4 ms a call, most of a small block's Gauss-Newton step."""
+    theta = np.linalg.norm(v, axis=-1)[..., None, None]
+    k = _skew(v)
+    tiny = theta < 1e-8
+    safe = np.where(tiny, 1.0, theta)
+    a, b = np.where(tiny, 1.0, np.sin(safe) / safe), np.where(tiny, 0.5, (1.0 - np.cos(safe)) / safe**2)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def _log(r: np.ndarray) -> np.ndarray:
+    """(..., 3) Log of rotations r (..., 3, 3); `matrix_to_aa` where a turn is near 180 deg."""
+    cos = np.clip((np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    if (cos < -0.999).any():
+        return matrix_to_aa(r)
+    theta = np.arccos(cos)
+    sin_axis = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1) / 2
+    return sin_axis * np.where(theta < 1e-8, 1.0, theta / np.where(theta < 1e-8, 1.0, np.sin(theta)))[..., None]
+
+
 def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis, cfg: PoseFitConfig,
                betas: np.ndarray, walk_from: list, iterations: int = 3) -> np.ndarray:
     """`fit_joints`' cost at held shapes, for P people's blocks of N frames side by side,
@@ -296,10 +317,12 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     people, n = t.shape
     fk, m = len(FIT_JOINTS), 3 * len(FIT_JOINTS)  # the fitted joints, a frame's variables
     fit = list(FIT_JOINTS)
-    coeff = shape.c + np.einsum("pi,isja->psja", betas, shape.dc)  # (P, 6, 24, 3)
+    coeff = (shape.c + np.einsum("pi,isja->psja", betas, shape.dc)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
     g = glob[:, :, fit]
-    at_zero = np.einsum("pnkab,pskb->pnsa", glob, coeff).reshape(people * n, -1, 3)  # (PN, 6, 3)
-    lever = np.einsum("pnkab,pskb->pnksa", g, coeff[:, :, fit]).reshape(people * n, fk, -1, 3)  # (PN, F, 6, 3)
+    # sums over joints as matmuls (numpy's einsum runs these without BLAS): the sensors at zero
+    # corrections (PN, 3, 6) and the fitted joints' levers (PN, F, 3, 6)
+    at_zero = (glob.transpose(0, 1, 3, 2, 4).reshape(people, n, 3, -1) @ coeff.reshape(people, 1, -1, 6)).reshape(-1, 3, 6)
+    lever = (g @ coeff[:, None, fit]).reshape(people * n, fk, 3, 6)
     u = np.einsum("pnkab,kb->pnka", glob[:, :, list(HINGES)], HINGE_AXES)  # (P, N, F, 3)
     w = np.einsum("pnkab,kb->pnka", g, HINGE_AXES)
     # each range's frame among all P N, its person, its ends and distance
@@ -313,13 +336,13 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     start = np.array([np.nan if wf is None else wf[1] for wf in walk_from])
     link = np.nan_to_num(1.0 / (np.maximum(np.diff(t, axis=1, prepend=start[:, None]), 1e-3) * smooth**2))  # (P, N)
     d = np.repeat(before[:, None], n, axis=1)  # (P, N, F, 3)
-    E = aa_to_matrix(d)
+    E = _exp(d)
 
     def residuals(E, d):
         """(cost per person (P,), each range's unit vector and whitened residual, the walk's
         steps (P, N, F, 3), the hinges' residuals (P, N, F, 3))."""
-        s = at_zero + np.einsum("nkab,nksb->nsa", E.reshape(-1, fk, 3, 3) - np.eye(3), lever)
-        diff = s[frame, ra] - s[frame, rb]
+        s = at_zero + (E.reshape(-1, fk, 3, 3) - np.eye(3)).transpose(0, 2, 1, 3).reshape(-1, 3, m) @ lever.reshape(-1, m, 6)
+        diff = s[frame, :, ra] - s[frame, :, rb]  # (M, 3)
         dist = np.linalg.norm(diff, axis=-1)
         r = (dist - rd) / cfg.range_sigma
         a = np.abs(r)
@@ -339,8 +362,8 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     fixed = np.einsum("pij,ab->piajb", walk, np.eye(m)).reshape(people, n * m, n * m) + np.eye(n * m) / angle**2
     for _ in range(iterations):
         # ranges: de_i/de_k = ((E_k l_ka - E_k l_kb) x u_i) / range_sigma, weight min(1, huber_k / |r|)
-        moved = np.einsum("nkab,nksb->nksa", E.reshape(-1, fk, 3, 3), lever)  # (PN, F, 6, 3)
-        jac = (np.cross(moved[frame, :, ra] - moved[frame, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
+        moved = E.reshape(-1, fk, 3, 3) @ lever  # (PN, F, 3, 6)
+        jac = (np.cross(moved[frame, :, :, ra] - moved[frame, :, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
         wj = np.minimum(1.0, cfg.huber_k / np.maximum(np.abs(r), 1e-12))[:, None] * jac
         blocks = (onehot.T @ (wj[:, :, None] * jac[:, None, :]).reshape(len(r), m * m)).reshape(people, n, fk, 3, fk, 3)
         grad = (onehot.T @ (wj * r[:, None])).reshape(people, n, fk, 3)
@@ -356,8 +379,8 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         delta = -np.linalg.solve(big, grad.reshape(people, -1, 1)).reshape(people, n, fk, 3)
         better = np.zeros(people, dtype=bool)
         for _ in range(4):  # a person's step halved while it raises their cost
-            E_try = aa_to_matrix(delta) @ E
-            d_try = matrix_to_aa(E_try)
+            E_try = _exp(delta) @ E
+            d_try = _log(E_try)
             lower = residuals(E_try, d_try)[0] <= cost
             E[lower & ~better], d[lower & ~better] = E_try[lower & ~better], d_try[lower & ~better]
             better |= lower
@@ -377,7 +400,7 @@ def fitted_corrections(guess: np.ndarray, fitted: np.ndarray) -> np.ndarray:
     """(F, 3) the corrections d_k (module docstring, G_k = Exp(d_k) G_k^guess) that took one
     frame's global rotations guess (24, 3, 3) to fitted ones."""
     fit = list(FIT_JOINTS)
-    return matrix_to_aa(fitted[fit] @ np.swapaxes(guess[fit], -1, -2))
+    return _log(fitted[fit] @ np.swapaxes(guess[fit], -1, -2))
 
 
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
@@ -410,7 +433,7 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     return matrix_to_aa(local), betas, shifts
 
 
-SHAPE_FIRST_S = 2.0  # s of a person's frames before the live fit's first shape
+SHAPE_FIRST_S, SHAPE_GROWTH = 2.0, 4.0  # s of a person's frames at the live fit's first shape; the next at 4x that
 SHAPE_FRAMES, SHAPE_ITERATIONS = 60, 20  # a live shape fit's frames at most, and its L-BFGS iterations (~0.1 s)
 
 
@@ -419,7 +442,7 @@ class LivePoseFit:
     everybody stepped: each person's hop is fitted on from their hop before (the random walk and
     the search start there), at their body shape, held (`fit_blocks`: Gauss-Newton, the people
     side by side). A person's shape is fitted with the pose (`fit_joints`, L-BFGS) to all their
-    frames so far once those span SHAPE_FIRST_S, twice that, and so on up to cfg.live_shape_s,
+    frames so far once those span SHAPE_FIRST_S, SHAPE_GROWTH times that, and so on up to cfg.live_shape_s,
     and held from then on (before the first: the mean shape); offline it comes from the first
     minute. The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live."""
 
@@ -441,7 +464,7 @@ class LivePoseFit:
                 if t[k, -1] - self.seen[p][0][0][0] >= self.shape_at[p]:
                     self.betas[p] = self._shape(self.seen[p])
                     done = self.shape_at[p] >= self.cfg.live_shape_s
-                    self.shape_at[p] = np.inf if done else min(2 * self.shape_at[p], self.cfg.live_shape_s)
+                    self.shape_at[p] = np.inf if done else min(SHAPE_GROWTH * self.shape_at[p], self.cfg.live_shape_s)
                     self.seen[p] = [] if done else self.seen[p]
         with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
             fitted = fit_blocks(glob, t, ranges, self.shape, self.cfg, self.betas[who],
@@ -492,8 +515,9 @@ def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np
     return shape.sensors(glob)
 
 
-def with_pose(prior, pose: np.ndarray, body, **fields):
-    """The prior with another pose (N, 24, 3), the feet and floor height it implies, and `fields`."""
-    joints = body.joints_np(pose)
+def with_pose(prior, pose: np.ndarray, body, joints: np.ndarray | None = None, **fields):
+    """The prior with another pose (N, 24, 3), the feet and floor height it implies (from its
+    joints (N, 24, 3), where the caller has them), and `fields`."""
+    joints = body.joints_np(pose) if joints is None else joints
     return dataclasses.replace(prior, pose=pose, foot_offsets=joints[:, list(FOOT_JOINTS)],
                                floor_height=floor_height(joints), **fields)

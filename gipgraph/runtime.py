@@ -4,6 +4,7 @@ step shows."""
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 
@@ -77,9 +78,22 @@ def one_blas_thread():
     points, a banded Cholesky of the roots), which OpenBLAS's threads slow down on the 2-core
     VMs this project runs on: 8 people x 30 s (`simulate --scene 8 --duration 30 --seed 0`,
     oracle) optimised in 2.1-2.5 s with both cores' threads, 1.2-1.5 s with one."""
-    from threadpoolctl import threadpool_limits
+    return _blas_controller().limit(limits=1, user_api="blas")
 
-    return threadpool_limits(limits=1, user_api="blas")
+
+@functools.cache
+def _blas_controller():
+    """threadpoolctl's view of the loaded BLAS libraries, found once: `threadpool_limits` scans
+    the process's libraries on every call (2.7 ms here, about a fifth of a live hop's pose fit).
+    numpy's and scipy's (each wheel bundles its own OpenBLAS) are loaded before it looks."""
+    import importlib
+
+    from threadpoolctl import ThreadpoolController
+
+    for module in ("numpy", "scipy.linalg"):
+        importlib.import_module(module)
+
+    return ThreadpoolController()
 
 
 # glibc's mallopt parameters

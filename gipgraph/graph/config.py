@@ -132,10 +132,12 @@ class PoseFitConfig:
     # 12.19 -> 14.02 cm on the mean, four people 8.31 -> 10.53, offsets inside 1 sigma 0.72 ->
     # 0.66. Set it (0.015) for straps that sit off the model's points on familiar motion.
     shift_fit_sigma_m: float = 0.0
-    # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit): each hop of frames is fitted on
-    # from the hop before with this many Gauss-Newton iterations (pose_fit.fit_blocks), and the
-    # body shape is taken from the first live_shape_s of a person's frames (refitted at 2, 4, 8,
-    # ... s until then; the mean shape before the first), then held.
+    # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit; live_fit false: step 1 alone
+    # there): each hop of frames is fitted on from the hop before with live_iterations of
+    # Gauss-Newton (pose_fit.fit_blocks), and the body shape is taken from the first
+    # live_shape_s of a person's frames (fitted at 2 and 8 s before that; the mean shape before
+    # 2 s), then held.
+    live_fit: bool = True
     live_iterations: int = 3
     live_shape_s: float = 16.0
 

@@ -139,7 +139,7 @@ class LivePriors:
     late (their newest row more than RANGES_ON_TIME_S behind the frames) are waited for, at most
     this long, before the frames they belong to are stepped (their distances would be stale).
     `pose_fit`: the settings of step 2 of the pose fit (the solver's `[pose]` table, default its
-    defaults; None, or `fit` off: step 1 alone)."""
+    defaults; None, or `fit` or `live_fit` off: step 1 alone)."""
 
     def __init__(self, ids: list[str], body, weights: str | None = None, hop: int = 10, dark_s: float = 1.0,
                  imu_bones: bool = True, clock: ClockConfig | None = ClockConfig(), dead_s: float = 0.5,
@@ -156,7 +156,7 @@ class LivePriors:
         self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
         # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
         self.estimate = estimate = clock is not None and clock.estimate
-        self.fit = pose_fit if pose_fit is not None and pose_fit.enabled and pose_fit.fit else None
+        self.fit = pose_fit if pose_fit is not None and pose_fit.enabled and pose_fit.fit and pose_fit.live_fit else None
         self.shape = shape_basis(body) if estimate or self.fit else None
         self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s,
                                Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
@@ -357,17 +357,18 @@ class LivePriors:
             p.fitted_upto = stamps[-1]
             rows.append((new[:, 0], new[:, 1].astype(np.int64), new[:, 2].astype(np.int64), new[:, 3]))
         glob = self.fitter.fit(stepped, t, glob, rows)
+        fitted = matrix_to_aa(to_local(glob.reshape(-1, 24, 3, 3))).reshape(len(priors), hop, 24, 3)
+        poses = [np.concatenate([prior.pose[:-hop], new]) for prior, new in zip(priors, fitted)]
+        joints = np.split(self.body.joints_np(np.concatenate(poses)), np.cumsum([len(pose) for pose in poses])[:-1])
         out = []
-        for n, (k, prior) in enumerate(zip(stepped, priors)):
-            pose = prior.pose.copy()
-            pose[-hop:] = matrix_to_aa(to_local(glob[n]))
+        for n, (k, prior, pose) in enumerate(zip(stepped, priors, poses)):
             extra = {}
             if self.fit.sensor_offsets == "fitted":
                 extra["sensor_offsets"] = prior.sensor_offsets.copy()
                 extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[n], self.fitter.betas[k])
                 extra["offset_sigma"] = prior.offset_sigma.copy()
                 extra["offset_sigma"][-hop:] *= self.fit.fitted_offset_sigma
-            out.append(with_pose(prior, pose, self.body, **extra))
+            out.append(with_pose(prior, pose, self.body, joints[n], **extra))
         return out
 
 
