@@ -442,9 +442,12 @@ class LivePoseFit:
     everybody stepped: each person's hop is fitted on from their hop before (the random walk and
     the search start there), at their body shape, held (`fit_blocks`: Gauss-Newton, the people
     side by side). A person's shape is fitted with the pose (`fit_joints`, L-BFGS) to all their
-    frames so far once those span SHAPE_FIRST_S, SHAPE_GROWTH times that, and so on up to cfg.live_shape_s,
-    and held from then on (before the first: the mean shape); offline it comes from the first
-    minute. The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live."""
+    frames so far once those span SHAPE_FIRST_S, SHAPE_GROWTH times that, and so on up to
+    cfg.live_shape_s, and held from then on; offline it comes from the first minute. Until a
+    person's first shape their hops are not fitted: the mean body's sensors fitted to people of
+    other shapes are worse placed than the network's own (procedural development seeds, live:
+    gipdb 5.61 -> 5.04 cm, realistic 16.16 -> 14.44, against 5.21 and 11.72 without the fit).
+    The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live."""
 
     def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
         self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0)
@@ -452,26 +455,32 @@ class LivePoseFit:
         self.walk_from: list[tuple[np.ndarray, float] | None] = [None] * people
         first = min(SHAPE_FIRST_S, cfg.live_shape_s) if cfg.fit_shape else np.inf
         self.shape_at = [first] * people  # the span of a person's frames at their next shape fit
+        self.shaped = [not cfg.fit_shape] * people  # whose hops are fitted: those with a shape (or none to fit)
         self.seen: list[list[tuple]] = [[] for _ in range(people)]  # their hops (t, rotations, rows) until it is held
 
-    def fit(self, who: list[int], t: np.ndarray, glob: np.ndarray, ranges: list) -> np.ndarray:
-        """(P, N, 24, 3, 3) the global rotations glob (P, N, 24, 3, 3) of persons `who`'s next N
-        frames, at t (P, N), with FIT_JOINTS fitted to their same-person ranges (per person:
-        t, sensor a, sensor b, d)."""
+    def fit(self, who: list[int], t: np.ndarray, glob: np.ndarray, ranges: list) -> tuple[np.ndarray, np.ndarray]:
+        """(the global rotations (Q, N, 24, 3, 3), who of `who` they are (Q,) indices into it):
+        of persons `who`'s next N frames, glob (P, N, 24, 3, 3) at t (P, N), those of the persons
+        with a shape with FIT_JOINTS fitted to their same-person ranges (per person: t, sensor a,
+        sensor b, d)."""
         for k, p in enumerate(who):
             if np.isfinite(self.shape_at[p]):
                 self.seen[p].append((t[k], glob[k], ranges[k]))
                 if t[k, -1] - self.seen[p][0][0][0] >= self.shape_at[p]:
-                    self.betas[p] = self._shape(self.seen[p])
+                    self.betas[p], self.shaped[p] = self._shape(self.seen[p]), True
                     done = self.shape_at[p] >= self.cfg.live_shape_s
                     self.shape_at[p] = np.inf if done else min(SHAPE_GROWTH * self.shape_at[p], self.cfg.live_shape_s)
                     self.seen[p] = [] if done else self.seen[p]
+        ready = np.array([k for k, p in enumerate(who) if self.shaped[p]], dtype=np.int64)
+        if not len(ready):
+            return glob[:0], ready
+        people = [who[k] for k in ready]
         with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
-            fitted = fit_blocks(glob, t, ranges, self.shape, self.cfg, self.betas[who],
-                                [self.walk_from[p] for p in who], self.cfg.live_iterations)
-        for k, p in enumerate(who):
-            self.walk_from[p] = (fitted_corrections(glob[k, -1], fitted[k, -1]), float(t[k, -1]))
-        return fitted
+            fitted = fit_blocks(glob[ready], t[ready], [ranges[k] for k in ready], self.shape, self.cfg,
+                                self.betas[people], [self.walk_from[p] for p in people], self.cfg.live_iterations)
+        for k, p, new in zip(ready, people, fitted):
+            self.walk_from[p] = (fitted_corrections(glob[k, -1], new[-1]), float(t[k, -1]))
+        return fitted, ready
 
     def _shape(self, seen: list[tuple]) -> np.ndarray:
         """The shape fitted with the pose to the hops seen, at most SHAPE_FRAMES of their frames

@@ -356,19 +356,21 @@ class LivePriors:
             new = seen[(seen[:, 0] > p.fitted_upto) & (seen[:, 0] <= stamps[-1])]
             p.fitted_upto = stamps[-1]
             rows.append((new[:, 0], new[:, 1].astype(np.int64), new[:, 2].astype(np.int64), new[:, 3]))
-        glob = self.fitter.fit(stepped, t, glob, rows)
-        fitted = matrix_to_aa(to_local(glob.reshape(-1, 24, 3, 3))).reshape(len(priors), hop, 24, 3)
-        poses = [np.concatenate([prior.pose[:-hop], new]) for prior, new in zip(priors, fitted)]
+        glob, ready = self.fitter.fit(stepped, t, glob, rows)  # (until a person's shape is known, their priors as they are)
+        if not len(ready):
+            return priors
+        fitted = matrix_to_aa(to_local(glob.reshape(-1, 24, 3, 3))).reshape(len(ready), hop, 24, 3)
+        poses = [np.concatenate([priors[n].pose[:-hop], new]) for n, new in zip(ready, fitted)]
         joints = np.split(self.body.joints_np(np.concatenate(poses)), np.cumsum([len(pose) for pose in poses])[:-1])
-        out = []
-        for n, (k, prior, pose) in enumerate(zip(stepped, priors, poses)):
-            extra = {}
+        out = list(priors)
+        for i, n in enumerate(ready):
+            prior, extra = priors[n], {}
             if self.fit.sensor_offsets == "fitted":
                 extra["sensor_offsets"] = prior.sensor_offsets.copy()
-                extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[n], self.fitter.betas[k])
+                extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[i], self.fitter.betas[stepped[n]])
                 extra["offset_sigma"] = prior.offset_sigma.copy()
                 extra["offset_sigma"][-hop:] *= self.fit.fitted_offset_sigma
-            out.append(with_pose(prior, pose, self.body, joints[n], **extra))
+            out[n] = with_pose(prior, poses[i], self.body, joints[i], **extra)
         return out
 
 
