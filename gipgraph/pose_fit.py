@@ -446,7 +446,7 @@ class LivePoseFit:
     cfg.live_shape_s, and held from then on; offline it comes from the first minute. Until a
     person's first shape their hops are not fitted: the mean body's sensors fitted to people of
     other shapes are worse placed than the network's own (procedural development seeds, live:
-    gipdb 5.61 -> 5.04 cm, realistic 16.16 -> 14.44, against 5.21 and 11.72 without the fit).
+    gipdb 5.61 -> 5.01 cm, realistic 16.16 -> 13.97, against 5.21 and 11.72 without the fit).
     The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live."""
 
     def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
