@@ -305,7 +305,8 @@ def _log(r: np.ndarray) -> np.ndarray:
 def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis, cfg: PoseFitConfig,
                betas: np.ndarray, walk_from: list, iterations: int = 3) -> np.ndarray:
     """`fit_joints`' cost at held shapes, for P people's blocks of N frames side by side,
-    minimised by Gauss-Newton in numpy (the Huber term by reweighting; a person's step halved
+    minimised by Gauss-Newton in numpy (the Huber term by reweighting, `graph.schur.robust_loss`'s
+    weights; a person's step halved
     while it raises their cost): their global rotations (P, N, 24, 3, 3) with FIT_JOINTS fitted.
     glob (P, N, 24, 3, 3) the rotations to start from, t (P, N) the frames' times, per person
     their same-person ranges (t, sensor a, sensor b, d), shape betas (P, B) and walk_from
@@ -314,6 +315,8 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     (tests/test_pose_fit.py checks that both find the same minimum). A correction turns as
     E <- Exp(e) E: a sensor point s = s_0 + sum_k (E_k - I) l_k moves by e_k x (E_k l_k), and a
     hinge residual E^T u - w by E^T [u]x e."""
+    from gipgraph.graph.schur import KERNEL_CODES, robust_loss
+
     people, n = t.shape
     fk, m = len(FIT_JOINTS), 3 * len(FIT_JOINTS)  # the fitted joints, a frame's variables
     fit = list(FIT_JOINTS)
@@ -330,6 +333,7 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     ra, rb, rd = (np.concatenate([np.asarray(r[c]) for r in ranges]) for c in (1, 2, 3))
     ra, rb = ra.astype(np.int64), rb.astype(np.int64)
     owner = frame // n
+    huber, huber_k = np.full(len(rd), KERNEL_CODES["huber"]), np.full(len(rd), cfg.huber_k)  # each row's M-estimator
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
     # the random walk: link_n |d_n - d_(n-1)|^2 / 2, d_(-1) walk_from's (link 0 without one)
     before = np.stack([np.zeros((fk, 3)) if wf is None else np.asarray(wf[0], dtype=np.float64) for wf in walk_from])
@@ -345,15 +349,15 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         diff = s[frame, :, ra] - s[frame, :, rb]  # (M, 3)
         dist = np.linalg.norm(diff, axis=-1)
         r = (dist - rd) / cfg.range_sigma
-        a = np.abs(r)
-        huber = np.bincount(owner, np.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)), people)
+        rho, weight = robust_loss(r, huber, huber_k)
         step = np.diff(d, axis=1, prepend=before[:, None])
         bent = np.einsum("pnkba,pnkb->pnka", E, u) - w
-        total = huber + ((d**2).sum((1, 2, 3)) / (2 * angle**2) + 0.5 * (link[..., None, None] * step**2).sum((1, 2, 3))
-                         + (bent**2).sum((1, 2, 3)) / (2 * hinge**2))
-        return total, diff / np.maximum(dist, 1e-12)[:, None], r, step, bent
+        total = np.bincount(owner, rho, people) + ((d**2).sum((1, 2, 3)) / (2 * angle**2)
+                                                   + 0.5 * (link[..., None, None] * step**2).sum((1, 2, 3))
+                                                   + (bent**2).sum((1, 2, 3)) / (2 * hinge**2))
+        return total, diff / np.maximum(dist, 1e-12)[:, None], r, weight, step, bent
 
-    cost, unit, r, step, bent = residuals(E, d)
+    cost, unit, r, weight, step, bent = residuals(E, d)
     onehot = (frame[:, None] == np.arange(people * n)).astype(np.float64)  # (M, PN)
     # the prior and the walk: the same information at every step
     walk = np.zeros((people, n, n))
@@ -361,10 +365,10 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     walk[:, np.arange(1, n), np.arange(n - 1)] = walk[:, np.arange(n - 1), np.arange(1, n)] = -link[:, 1:]
     fixed = np.einsum("pij,ab->piajb", walk, np.eye(m)).reshape(people, n * m, n * m) + np.eye(n * m) / angle**2
     for _ in range(iterations):
-        # ranges: de_i/de_k = ((E_k l_ka - E_k l_kb) x u_i) / range_sigma, weight min(1, huber_k / |r|)
+        # ranges: de_i/de_k = ((E_k l_ka - E_k l_kb) x u_i) / range_sigma, at Huber's weight
         moved = E.reshape(-1, fk, 3, 3) @ lever  # (PN, F, 3, 6)
         jac = (np.cross(moved[frame, :, :, ra] - moved[frame, :, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
-        wj = np.minimum(1.0, cfg.huber_k / np.maximum(np.abs(r), 1e-12))[:, None] * jac
+        wj = weight[:, None] * jac
         blocks = (onehot.T @ (wj[:, :, None] * jac[:, None, :]).reshape(len(r), m * m)).reshape(people, n, fk, 3, fk, 3)
         grad = (onehot.T @ (wj * r[:, None])).reshape(people, n, fk, 3)
         # the hinges: de/de_k = E_k^T [u_k]x
@@ -390,7 +394,7 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
             delta /= 2
         if not better.any():
             break
-        cost, unit, r, step, bent = residuals(E, d)
+        cost, unit, r, weight, step, bent = residuals(E, d)
     out = glob.copy()
     out[:, :, fit] = E @ g
     return out

@@ -21,6 +21,7 @@ from gipgraph.metrics import mean_std
 from gipgraph.pipeline import solve_session
 from gipgraph.runtime import configure_torch
 from gipgraph.synth import load_noise_spec, simulate_session
+from gipgraph.tables import Table
 
 
 def main(weights: str, scenes: list[str], seeds: list[int], noise: str, variants: list[str]) -> None:
@@ -44,9 +45,8 @@ def main(weights: str, scenes: list[str], seeds: list[int], noise: str, variants
                 line.append(f"[{v}] {mean['rel_rmse_cm']:.2f} cm {mean['angle_err_deg']:.2f} deg "
                             f"({time.perf_counter() - start:.1f} s)")
             print(seed, scene, " | ".join(line), flush=True)
-    for v in variants:
-        (r, r_sd), (a, a_sd) = mean_std(rel[v]), mean_std(angle[v])
-        print(f"[{v}] rel_rmse {r:.2f} +- {r_sd:.2f} cm, angle error {a:.2f} +- {a_sd:.2f} deg")
+    print("\n" + Table(["variant", "rel_rmse cm", "angle err deg"],
+                       [[f"[{v}]", mean_std(rel[v]), mean_std(angle[v])] for v in variants]).text())
 
 
 if __name__ == "__main__":

@@ -156,11 +156,11 @@ class LivePriors:
         self.imu_bones = imu_bones  # the sensor bones take their IMU's rotation (pose_fit.py, step 1)
         # each person's IMU clock against the UWB clock (gipgraph/clocks.py), refitted in turns
         self.estimate = estimate = clock is not None and clock.estimate
-        self.fit = pose_fit if pose_fit is not None and pose_fit.enabled and pose_fit.fit and pose_fit.live_fit else None
-        self.shape = shape_basis(body) if estimate or self.fit else None
+        fit = pose_fit is not None and pose_fit.enabled and pose_fit.fit and pose_fit.live_fit
+        self.shape = shape_basis(body) if estimate or fit else None
         self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s,
                                Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
-        self.fitter = LivePoseFit(len(ids), self.shape, self.fit) if self.fit else None  # step 2, a hop at a time
+        self.fitter = LivePoseFit(len(ids), self.shape, pose_fit) if fit else None  # step 2, a hop at a time
         self.dead_found: list[tuple[str, str, float, float]] = []
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
 
@@ -362,14 +362,14 @@ class LivePriors:
         fitted = matrix_to_aa(to_local(glob.reshape(-1, 24, 3, 3))).reshape(len(ready), hop, 24, 3)
         poses = [np.concatenate([priors[n].pose[:-hop], new]) for n, new in zip(ready, fitted)]
         joints = np.split(self.body.joints_np(np.concatenate(poses)), np.cumsum([len(pose) for pose in poses])[:-1])
-        out = list(priors)
+        out, cfg = list(priors), self.fitter.cfg
         for i, n in enumerate(ready):
             prior, extra = priors[n], {}
-            if self.fit.sensor_offsets == "fitted":
+            if cfg.sensor_offsets == "fitted":
                 extra["sensor_offsets"] = prior.sensor_offsets.copy()
                 extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[i], self.fitter.betas[stepped[n]])
                 extra["offset_sigma"] = prior.offset_sigma.copy()
-                extra["offset_sigma"][-hop:] *= self.fit.fitted_offset_sigma
+                extra["offset_sigma"][-hop:] *= cfg.fitted_offset_sigma
             out[n] = with_pose(prior, poses[i], self.body, joints[i], **extra)
         return out
 
