@@ -256,7 +256,8 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     their frames come (`LivePriors(resample=True)`: the priors, and the result, at 60 Hz);
     `range_lag_s`: every range handed over that long after the frames of its time (studies).
     Returns (the priors emitted, the tracker's Solution: its stats
-    as track_session's, with network_s, the time spent in the network, apart from graph_s;
+    as track_session's, with network_s, the time spent in the network, apart from graph_s, and
+    network_step_ms_p95 / _max, that of its steps that emitted frames;
     per person the IMU stamps of the priors' frames (none where the pelvis was found dead); per
     person a mask of the priors' frames to write: not those from a dead pelvis's death to where
     it was found, which went out as they read, so that the result leaves the whole span out, as
@@ -279,7 +280,9 @@ def solve_live(session, body, cfg: SolverConfig, weights: str | None = None, cov
     online = replay(session.people[0].t, feed, ranges, tracker)
     priors = feed.priors()
     sol = tracker.solution(priors, tracker.finish(), covariance)
+    step_ms = np.asarray(feed.step_ms or [0.0])
     sol.stats.update(graph_s=time.perf_counter() - t_start - feed.network_s, network_s=feed.network_s,
+                     network_step_ms_p95=float(np.percentile(step_ms, 95)), network_step_ms_max=float(step_ms.max()),
                      dead_sensor_spans=float(len(live.dead_found)))
     sol.online = online
     stamps = [live.stamps(k) for k in range(len(ids))]

@@ -439,6 +439,9 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
 
 SHAPE_FIRST_S, SHAPE_GROWTH = 2.0, 4.0  # s of a person's frames at the live fit's first shape; the next at 4x that
 SHAPE_FRAMES, SHAPE_ITERATIONS = 60, 20  # a live shape fit's frames at most, and its L-BFGS iterations (~0.1 s)
+# Live shape fits run per hop at most; the others due wait for the hops after, in the order they
+# fell due. People who start together fall due together: 8 people's fits in one hop took ~0.8 s.
+SHAPE_FITS_PER_HOP = 1
 
 
 class LivePoseFit:
@@ -447,7 +450,8 @@ class LivePoseFit:
     the search start there), at their body shape, held (`fit_blocks`: Gauss-Newton, the people
     side by side). A person's shape is fitted with the pose (`fit_joints`, L-BFGS) to all their
     frames so far once those span SHAPE_FIRST_S, SHAPE_GROWTH times that, and so on up to
-    cfg.live_shape_s, and held from then on; offline it comes from the first minute. Until a
+    cfg.live_shape_s, and held from then on (SHAPE_FITS_PER_HOP of them a hop, the others due
+    waiting their turn); offline it comes from the first minute. Until a
     person's first shape their hops are not fitted: the mean body's sensors fitted to people of
     other shapes are worse placed than the network's own (procedural development seeds, live:
     gipdb 5.61 -> 5.01 cm, realistic 16.16 -> 13.97, against 5.21 and 11.72 without the fit).
@@ -461,6 +465,7 @@ class LivePoseFit:
         self.shape_at = [first] * people  # the span of a person's frames at their next shape fit
         self.shaped = [not cfg.fit_shape] * people  # whose hops are fitted: those with a shape (or none to fit)
         self.seen: list[list[tuple]] = [[] for _ in range(people)]  # their hops (t, rotations, rows) until it is held
+        self.due: list[int] = []  # who waits for a shape fit, in the order they fell due
 
     def fit(self, who: list[int], t: np.ndarray, glob: np.ndarray, ranges: list) -> tuple[np.ndarray, np.ndarray]:
         """(the global rotations (Q, N, 24, 3, 3), who of `who` they are (Q,) indices into it):
@@ -470,11 +475,14 @@ class LivePoseFit:
         for k, p in enumerate(who):
             if np.isfinite(self.shape_at[p]):
                 self.seen[p].append((t[k], glob[k], ranges[k]))
-                if t[k, -1] - self.seen[p][0][0][0] >= self.shape_at[p]:
-                    self.betas[p], self.shaped[p] = self._shape(self.seen[p]), True
-                    done = self.shape_at[p] >= self.cfg.live_shape_s
-                    self.shape_at[p] = np.inf if done else min(SHAPE_GROWTH * self.shape_at[p], self.cfg.live_shape_s)
-                    self.seen[p] = [] if done else self.seen[p]
+                if p not in self.due and t[k, -1] - self.seen[p][0][0][0] >= self.shape_at[p]:
+                    self.due.append(p)
+        for p in [p for p in self.due if p in who][:SHAPE_FITS_PER_HOP]:
+            self.due.remove(p)
+            self.betas[p], self.shaped[p] = self._shape(self.seen[p]), True
+            done = self.shape_at[p] >= self.cfg.live_shape_s
+            self.shape_at[p] = np.inf if done else min(SHAPE_GROWTH * self.shape_at[p], self.cfg.live_shape_s)
+            self.seen[p] = [] if done else self.seen[p]
         ready = np.array([k for k, p in enumerate(who) if self.shaped[p]], dtype=np.int64)
         if not len(ready):
             return glob[:0], ready

@@ -172,8 +172,9 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     validation clips, per seed: both clips played to pair_s (short ones forwards and
     backwards), placed 1.5 - 3 m apart with random headings, solved by the graph with the
     network and with the oracle prior; and all validation clips in one scene (on a circle,
-    neighbours 1.5 - 3 m apart for four), also by the online tracker. Returns (clip rows, scene
-    rows: name, network graph, oracle graph, network isam2 (None for pairs)) of (mean, std) cells.
+    neighbours 1.5 - 3 m apart for four), also by the online tracker; every scene also by the live
+    pipeline (`solve --method isam2 --live`). Returns (clip rows, scene rows: name, network graph,
+    oracle graph, network isam2 (None for pairs), network live) of (mean, std) cells.
     """
     from itertools import combinations
 
@@ -203,20 +204,32 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     def scene_rel(names, places, seed, runs):
         motions = placed([clips[n] for n in names], places, body)
         session, _ = simulate_session(motions, model, seed, body=body)
-        return [_rel_rmse_cm(session, make_priors(session, kind, seed, body, weights), method, cfg, body)
+        return [_live_rel_rmse_cm(session, cfg, body, weights) if kind == "live" else
+                _rel_rmse_cm(session, make_priors(session, kind, seed, body, weights), method, cfg, body)
                 for kind, method in runs]
 
     pair_rows = []
-    runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH)]
+    runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH), ("live", Method.ISAM2)]
     for a, b in combinations(sorted(clips), 2):
         rel = [scene_rel((a, b), _pair_placements(np.random.default_rng(seed)), seed, runs) for seed in seeds]
-        pair_rows.append([f"{a} + {b}"] + [mean_std(r[i] for r in rel) for i in range(len(runs))] + [(None, None)])
+        row = [mean_std(r[i] for r in rel) for i in range(len(runs))]
+        pair_rows.append([f"{a} + {b}"] + row[:2] + [(None, None)] + row[2:])
     if len(clips) > 2:  # everybody at once: the batch solve against the online tracker
-        runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH), ("network", Method.ISAM2)]
+        runs = [("network", Method.GRAPH), ("oracle", Method.GRAPH), ("network", Method.ISAM2), ("live", Method.ISAM2)]
         names = sorted(clips)
         rel = [scene_rel(names, _group_placements(len(names), np.random.default_rng(seed)), seed, runs) for seed in seeds]
         pair_rows.append([" + ".join(names)] + [mean_std(r[i] for r in rel) for i in range(len(runs))])
     return clip_rows, pair_rows
+
+
+def _live_rel_rmse_cm(session, cfg: SolverConfig, body, weights: str | None) -> float:
+    """The mean rel_rmse (cm) of the live pipeline on the session (`solve --method isam2 --live`:
+    the network stepped as the frames come, its pose fitted live, into the online tracker)."""
+    from gipgraph.pipeline import solve_session
+
+    result = solve_session(session, method=Method.ISAM2.value, live=True, config=cfg, body=body, covariance=False,
+                           weights=weights)
+    return evaluate_result(result, session, body, with_pose=False)["mean"]["rel_rmse_cm"]
 
 
 def overconfident_study(seeds: list[int], duration: float = 30.0, drift: float = 3.0,

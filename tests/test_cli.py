@@ -45,6 +45,7 @@ def test_solve_live_runs_network_and_tracker_together(tmp_path, session_file, ca
     assert main(["solve", str(session_file), "--method", "isam2", "--live", "-o", str(res)]) == 0
     r = read_result(res)
     assert r.method == "isam2" and r.timings["network_s"] > 0 and r.timings["updates"] > 0
+    assert 0 < r.timings["network_step_ms_p95"] <= r.timings["network_step_ms_max"] < 1000 * r.timings["network_s"]
     assert len(r.people[0].t) == len(read_session_times(session_file))  # flush emits the last frames too
     with pytest.raises(SystemExit):
         main(["solve", str(session_file), "--live", "-o", str(res)])  # --live needs --method isam2

@@ -134,6 +134,32 @@ def test_gauss_newton_blocks_find_the_minimum_of_lbfgs(scene, body, rng):
                 assert geodesic_deg(together[k][:, fit], truths[k][:, fit]).mean() < before / 3
 
 
+def test_live_shape_fits_that_fall_due_together_take_turns(scene, body, monkeypatch):
+    """People who start together fall due for their first shape fit in the same hop; LivePoseFit
+    runs SHAPE_FITS_PER_HOP of them a hop, the others in the hops after, in the order they fell
+    due, and fits a person's hops only from their own shape on."""
+    import gipgraph.pose_fit as pf
+
+    monkeypatch.setattr(pf.LivePoseFit, "_shape", lambda self, seen: np.full(len(self.shape.dc), len(seen)))
+    people, hop = 3, 10
+    fitter = pf.LivePoseFit(people, shape_basis(body), PoseFitConfig())
+    pose, _, ori, sensors = _truth(scene, body, 0, frames=hop)
+    glob = np.stack([global_rotations(with_imu_bones(aa_to_matrix(pose), ori), SMPL_PARENTS)] * people)
+    shaped_at = {}
+    for step in range(int(pf.SHAPE_FIRST_S * 60 / hop) + people + 1):
+        t = np.broadcast_to(np.arange(step * hop, (step + 1) * hop) / 60.0, (people, hop))
+        rows = [_exact_ranges(sensors, t[0])] * people
+        _, ready = fitter.fit(list(range(people)), t, glob, rows)
+        for p in range(people):
+            if fitter.shaped[p] and p not in shaped_at:
+                shaped_at[p] = step
+                assert p in ready  # fitted from the hop of its shape on
+        assert len([p for p in range(people) if shaped_at.get(p) == step]) <= pf.SHAPE_FITS_PER_HOP
+    first = shaped_at[0]
+    assert sorted(shaped_at) == [0, 1, 2] and [shaped_at[p] - first for p in range(people)] == [0, 1, 2]
+    assert fitter.betas[2][0] == fitter.betas[0][0] + 2  # the one who waited was fitted to the hops since
+
+
 def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):
     """A hip guessed wrong under a measured shin bends the knee off its axis; the hinge term
     turns the hip back towards a knee that only bends (no ranges at all)."""

@@ -30,9 +30,9 @@ def test_real_motion_study_reports_every_clip_and_pair(clip_dir):
         sip, angle = row[2][0], row[3][0]
         assert 0 < angle < 90 and 0 < sip < 120
         assert 0 <= row[6][0] <= 1 and 0 <= row[7][0] <= 1  # calibration fractions
-    (name, net, oracle, online), = scenes  # two validation clips: one pair, no group scene
+    (name, net, oracle, online, live), = scenes  # two validation clips: one pair, no group scene
     assert "+" in name and online == (None, None)
-    assert oracle[0] < 30 and np.isfinite(net[0])
+    assert oracle[0] < 30 and np.isfinite(net[0]) and np.isfinite(live[0])
 
 
 def test_overconfident_study_compares_both_sigmas_with_and_without_the_check():

@@ -124,8 +124,9 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
 def run_live_bench(lengths: list[float], people: list[int], seed: int) -> Table:
     """`gipgraph bench --live`: the live pipeline (LivePriors, the shipped network, into a
     GroupTracker) on each cell's recording, replayed as fast as it goes: seconds of compute in
-    the network and in the tracker, and the real-time factor (seconds of data per second of
-    compute; >= 1 keeps up)."""
+    the network and in the tracker, the real-time factor (seconds of data per second of
+    compute; >= 1 keeps up), and what one step of each costs (a hop of frames through the
+    network and the pose fit; a tracker update): how far the live output can fall behind."""
     from gipgraph.body import load_body_model
     from gipgraph.graph.config import load_solver_config
     from gipgraph.io.session import read_session
@@ -139,8 +140,10 @@ def run_live_bench(lengths: list[float], people: list[int], seed: int) -> Table:
             _scene_file(path, n, length, seed, room_m=10.0 + n)
             stats = solve_live(read_session(path), body, load_solver_config(), covariance=False)[1].stats
             net, graph = stats["network_s"], stats["graph_s"]
-            rows.append([n, length, net, graph, length / (net + graph), stats["update_ms_p95"]])
-    return Table(["people", "seconds", "network s", "tracker s", "real-time factor", "tracker update p95 ms"], rows,
+            rows.append([n, length, net, graph, length / (net + graph), stats["network_step_ms_p95"],
+                         stats["network_step_ms_max"], stats["update_ms_p95"]])
+    return Table(["people", "seconds", "network s", "tracker s", "real-time factor", "network step p95 ms",
+                  "network step max ms", "tracker update p95 ms"], rows,
                  "Live pipeline (network + tracker, hop 10 frames), shipped weights, gipdb noise", digits=3)
 
 

@@ -271,7 +271,7 @@ def _study_tables(which, seeds, duration, counts, weights, motion, cfg) -> list[
                  "mean row averages the clips' means and stds)")
         return [Table(head, rows, title),
                 Table(["validation scene, 1.5-3 m apart", "network graph rel_rmse cm", "oracle graph rel_rmse cm",
-                       "network isam2 rel_rmse cm"], [list(r) for r in pairs])]
+                       "network isam2 rel_rmse cm", "network live rel_rmse cm"], [list(r) for r in pairs])]
     if which == "network":
         r = studies.network_study(seeds, weights, duration, cfg)
         keys = ("sip_err_deg", "angle_err_deg", "joint_err_cm", "vertex_err_cm", "jitter_km_s3")

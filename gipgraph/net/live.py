@@ -379,7 +379,8 @@ class RecordingFeed:
     reaches them (graph/replay.Feed): each tick hands over the priors emitted, and ranges go up
     to the newest frame that everybody has (`range_lag_s` behind that: ranges that reach the
     host late over their own link, for studies). `network_s`: the time spent in the network so
-    far; `priors()`: everything emitted, one PersonPrior per person."""
+    far, `step_ms` that of each tick that emitted frames; `priors()`: everything emitted, one
+    PersonPrior per person."""
 
     def __init__(self, session, live: LivePriors, range_lag_s: float = 0.0) -> None:
         from gipgraph.errors import SessionError
@@ -394,6 +395,7 @@ class RecordingFeed:
         self.fed, self.own_fed = [0] * len(session.people), [0] * len(session.people)
         self.emitted: list[list[PriorFrame]] = [[] for _ in session.people]
         self.network_s = 0.0
+        self.step_ms: list[float] = []  # the time of each call that emitted frames: the live output's lag
 
     def until(self, t: float, last: bool) -> tuple[list[list[PriorFrame]], float]:
         for k, person in enumerate(self.session.people):
@@ -407,7 +409,10 @@ class RecordingFeed:
             self.fed[k] = hi
         start = time.perf_counter()
         frames = self.live.flush() if last else self.live.ready()
-        self.network_s += time.perf_counter() - start
+        took = time.perf_counter() - start
+        self.network_s += took
+        if any(frames):
+            self.step_ms.append(1000.0 * took)
         for k, new in enumerate(frames):
             self.emitted[k] += new
         upto = min((f[-1].t for f in frames if f), default=-np.inf)
