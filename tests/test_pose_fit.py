@@ -150,6 +150,7 @@ def test_live_shape_fits_that_fall_due_together_take_turns(scene, body, monkeypa
         t = np.broadcast_to(np.arange(step * hop, (step + 1) * hop) / 60.0, (people, hop))
         rows = [_exact_ranges(sensors, t[0])] * people
         _, ready = fitter.fit(list(range(people)), t, glob, rows)
+        assert all(fitter.shaped[k] for k in ready)
         for p in range(people):
             if fitter.shaped[p] and p not in shaped_at:
                 shaped_at[p] = step
