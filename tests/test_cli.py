@@ -43,6 +43,7 @@ def test_solve_live_runs_network_and_tracker_together(tmp_path, session_file, ca
 
     res = tmp_path / "live.h5"
     assert main(["solve", str(session_file), "--method", "isam2", "--live", "-o", str(res)]) == 0
+    assert "network step ms p95" in capsys.readouterr().out
     r = read_result(res)
     assert r.method == "isam2" and r.timings["network_s"] > 0 and r.timings["updates"] > 0
     assert 0 < r.timings["network_step_ms_p95"] <= r.timings["network_step_ms_max"] < 1000 * r.timings["network_s"]

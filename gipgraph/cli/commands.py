@@ -202,6 +202,9 @@ def solve_summary(out: str, result) -> str:
     if "update_ms_mean" in st:
         summary += "\n" + table(["updates", "update ms mean", "p95", "max"],
                                  [[st["updates"], st["update_ms_mean"], st["update_ms_p95"], st["update_ms_max"]]], digits=2)
+    if "network_step_ms_p95" in st:  # --live
+        summary += "\n" + table(["network s", "network step ms p95", "max"],
+                                 [[st["network_s"], st["network_step_ms_p95"], st["network_step_ms_max"]]], digits=2)
     return summary
 
 
