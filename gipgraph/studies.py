@@ -204,7 +204,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     def scene_rel(names, places, seed, runs):
         motions = placed([clips[n] for n in names], places, body)
         session, _ = simulate_session(motions, model, seed, body=body)
-        return [_live_rel_rmse_cm(session, cfg, body, weights) if kind == "live" else
+        return [_live_rel_rmse_cm(session, method, cfg, body, weights) if kind == "live" else
                 _rel_rmse_cm(session, make_priors(session, kind, seed, body, weights), method, cfg, body)
                 for kind, method in runs]
 
@@ -222,12 +222,12 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
     return clip_rows, pair_rows
 
 
-def _live_rel_rmse_cm(session, cfg: SolverConfig, body, weights: str | None) -> float:
+def _live_rel_rmse_cm(session, method: Method, cfg: SolverConfig, body, weights: str | None) -> float:
     """The mean rel_rmse (cm) of the live pipeline on the session (`solve --method isam2 --live`:
     the network stepped as the frames come, its pose fitted live, into the online tracker)."""
     from gipgraph.pipeline import solve_session
 
-    result = solve_session(session, method=Method.ISAM2.value, live=True, config=cfg, body=body, covariance=False,
+    result = solve_session(session, method=method.value, live=True, config=cfg, body=body, covariance=False,
                            weights=weights)
     return evaluate_result(result, session, body, with_pose=False)["mean"]["rel_rmse_cm"]
 
