@@ -29,6 +29,15 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    with a Gaussian prior on o; the graph's sensor offsets include it. Fitted together with the
    pose, the shifts made the pose worse (the development network's unseen clips: SIP 10.2 ->
    17.7 deg).
+   Optionally (`acc_sigma_m`, off by default: config.py has the measurements) the IMUs'
+   accelerations join the sum: each bone sensor's free acceleration less the pelvis sensor's,
+   integrated twice over frames n - L .. n + L (`sensor_motion`), is what its position from the
+   pelvis sensor, q = s - s_pelvis, moved in that time,
+
+     + sum_n rho((q(n+L) - 2 q(n) + q(n-L) - m(n)) / acc_sigma)  (Huber, per axis; L = acc_lag)
+
+   A hip or shoulder guessed wrong moves its knee or wrist sensor in a way the accelerometers do
+   not see, on any motion, where the ranges only bound the distances.
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -44,11 +53,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
+from gipgraph.constants import FOOT_JOINTS, SENSOR_NAMES, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
 from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
 from gipgraph.runtime import one_blas_thread
+
+PELVIS = SENSOR_NAMES.index("pelvis")  # the last sensor: the bone sensors are those before it
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 # The hinge below each fitted joint (knees, elbows: SMPL 4, 5, 18, 19) and its axis in the joint's
@@ -166,7 +177,7 @@ def to_local(glob: np.ndarray) -> np.ndarray:
 
 def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: PoseFitConfig,
                betas: np.ndarray | None = None, walk_from: tuple[np.ndarray, float] | None = None,
-               iterations: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               iterations: int | None = None, acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,), each
     sensor's shift off its model point (N, 6, 3), world frame) to the same-person ranges (t,
     sensor a, sensor b, d) (step 2 of the module docstring); glob the rotations to start from,
@@ -231,6 +242,10 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         return base + over(shaped(betas, dc)), lever + g @ along(shaped(betas, dc_fit))
 
     held = None if free_shape else sensors_and_levers()  # a held shape: formed once
+    moved = None if acc is None or cfg.acc_sigma_m <= 0 else sensor_motion(acc, t, cfg.acc_lag)
+    if moved is not None:
+        moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[:, None, None]
+        lag = cfg.acc_lag
 
     def cost():
         for v in (delta, betas, shift):
@@ -253,6 +268,11 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         bent = ((rot.transpose(-1, -2) @ u - w) ** 2).sum() / (2 * hinge**2)
         total = (huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
                  + prior_shift)
+        if moved is not None:
+            q = s[:, :PELVIS] - s[:, PELVIS:]  # (N, 5, 3) each sensor from the pelvis sensor
+            e = (q[2 * lag:] - 2 * q[lag:-lag] + q[:-2 * lag] - moved) / cfg.acc_sigma_m
+            ea = e.abs()
+            total = total + (moving * torch.where(ea < cfg.huber_k, 0.5 * e**2, cfg.huber_k * (ea - 0.5 * cfg.huber_k))).sum()
         total.backward()
         return total
 
@@ -272,6 +292,25 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
         shifts = (Gs @ shift[..., None])[..., 0].numpy()
     return out, betas.detach().numpy(), shifts
+
+
+def sensor_motion(acc: np.ndarray, t: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """What the IMUs say each bone sensor moved against the pelvis sensor: (N - 2 lag, 5, 3) the
+    free accelerations acc (N, 6, 3) less the pelvis's, integrated twice over frames c - lag ..
+    c + lag (triangle weights (lag - |i|) dt^2: exactly the second difference q[c + lag] -
+    2 q[c] + q[c - lag] of positions sampled every dt), and (N - 2 lag,) whether that window is
+    usable (steps within 1.5 dt, every reading finite)."""
+    n = len(t) - 2 * lag
+    if n <= 0:
+        return np.zeros((0, PELVIS, 3)), np.zeros(0, dtype=bool)
+    dt = float(np.median(np.diff(t)))
+    rel = np.asarray(acc, dtype=np.float64)[:, :PELVIS] - np.asarray(acc, dtype=np.float64)[:, PELVIS:]
+    w = (lag - np.abs(np.arange(-lag, lag + 1))) * dt**2
+    windows = np.lib.stride_tricks.sliding_window_view(np.nan_to_num(rel), 2 * lag + 1, axis=0)  # (n, 5, 3, 2 lag + 1)
+    steps = np.lib.stride_tricks.sliding_window_view(np.diff(t), 2 * lag)
+    ok = np.isfinite(rel).all(axis=(1, 2))
+    usable = (steps.max(axis=1) < 1.5 * dt) & np.lib.stride_tricks.sliding_window_view(ok, 2 * lag + 1).all(axis=1)
+    return windows @ w, usable
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -408,7 +447,7 @@ def fitted_corrections(guess: np.ndarray, fitted: np.ndarray) -> np.ndarray:
 
 
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
-             cfg: PoseFitConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             cfg: PoseFitConfig, acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One person's (pose (N, 24, 3) axis-angle, body shape betas, sensor shifts (N, 6, 3) off
     the model's points, see fit_joints) fitted to their IMU orientations ori (N, 6, 3, 3) and
     same-person ranges (t, sensor a, sensor b, d), frames at times t (N,)."""
@@ -431,7 +470,8 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
             rows = (frame >= lo) & (frame < hi)
             guess = glob[lo:hi].copy()
             glob[lo:hi], betas, shifts[lo:hi] = fit_joints(
-                guess, t[lo:hi], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas, walk_from)
+                guess, t[lo:hi], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas, walk_from,
+                acc=None if acc is None else acc[lo:hi])
             walk_from = (fitted_corrections(guess[-1], glob[hi - 1]), float(t[hi - 1]))
         local = to_local(glob)
     return matrix_to_aa(local), betas, shifts
@@ -455,7 +495,8 @@ class LivePoseFit:
     person's first shape their hops are not fitted: the mean body's sensors fitted to people of
     other shapes are worse placed than the network's own (procedural development seeds, live:
     gipdb 5.61 -> 5.01 cm, realistic 16.16 -> 13.97, against 5.21 and 11.72 without the fit).
-    The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live."""
+    The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live, nor is the accelerations'
+    term (cfg.acc_sigma_m) used."""
 
     def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
         self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0)
@@ -518,7 +559,7 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     out = []
     for prior, person, own in zip(priors, session.people, session.own_ranges()):
         ori = quat_to_matrix(np.asarray(person.ori, dtype=np.float64))
-        pose, betas, shifts = fit_pose(prior.pose, ori, prior.t, own, shape, cfg)
+        pose, betas, shifts = fit_pose(prior.pose, ori, prior.t, own, shape, cfg, acc=person.acc)
         extra = {}
         if cfg.fit and cfg.sensor_offsets == "fitted":  # the network's pose with its IMU bones alone places them worse
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)

@@ -6,7 +6,7 @@ import pytest
 
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
-from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors,
+from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors, sensor_motion,
                                shape_basis, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
 
@@ -197,6 +197,8 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
 def test_pose_fit_settings_are_checked():
     with pytest.raises(ValueError, match="sensor_offsets"):
         PoseFitConfig(sensor_offsets="both")
+    with pytest.raises(ValueError, match="acc_lag"):
+        PoseFitConfig(acc_lag=0)
     for key in ("angle_sigma_deg", "hinge_sigma_deg", "shape_sigma"):
         with pytest.raises(ValueError, match="must be > 0"):
             dataclasses.replace(PoseFitConfig(), **{key: 0.0})
@@ -235,3 +237,38 @@ def test_a_sensors_mount_is_found_from_a_guess_that_errs_around_the_truth(rng):
     assert geodesic_deg(found, mount).max() < 1.0
     held = estimate_mounts(guess, ori, t, sigma_deg=0.1)
     assert np.all(geodesic_deg(held, np.eye(3)) < 0.2 * geodesic_deg(mount, np.eye(3)))
+
+
+def _accelerations(sensors, dt):
+    """(N, 6, 3) the sensors' accelerations as their second differences (the ends repeated)."""
+    a = (sensors[2:] - 2 * sensors[1:-1] + sensors[:-2]) / dt**2
+    return np.concatenate([a[:1], a, a[-1:]])
+
+
+def test_sensor_motion_is_the_second_difference_and_skips_gaps(scene, body):
+    _, _, _, sensors = _truth(scene, body)
+    t = np.arange(len(sensors)) / 60.0
+    moved, usable = sensor_motion(_accelerations(sensors, 1 / 60.0), t, 6)
+    q = sensors[:, :5] - sensors[:, 5:]
+    np.testing.assert_allclose(moved[1:-1], (q[12:] - 2 * q[6:-6] + q[:-12])[1:-1], atol=1e-9)
+    assert usable.all()
+    t[100:] += 0.5  # a gap after frame 99: the windows across it are left out
+    _, usable = sensor_motion(_accelerations(sensors, 1 / 60.0), t, 6)
+    assert not usable[88:100].any() and usable[:88].all() and usable[100:].all()
+
+
+def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, body, rng):
+    """No ranges at all: the prior holds a wrong guess where it is, and the IMUs' accelerations
+    (each sensor's against the pelvis sensor's) alone bring the fitted joints back."""
+    pose, betas, ori, sensors = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    guess = _turned(pose, rng, 25.0)
+    glob = global_rotations(with_imu_bones(aa_to_matrix(guess), ori), SMPL_PARENTS)
+    none = (np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0))
+    shape, acc = shape_basis(body), _accelerations(sensors, 1 / 60.0)
+    sip = {}
+    for sigma in (0.0, 0.005):
+        cfg = PoseFitConfig(fit_shape=False, acc_sigma_m=sigma, iterations=150)
+        fitted, _, _ = fit_joints(glob, t, none, shape, cfg, betas=betas, acc=acc)
+        sip[sigma] = _sip(matrix_to_aa(to_local(fitted)), pose)
+    assert sip[0.0] > 8.0 and sip[0.005] < sip[0.0] / 3, sip

@@ -132,6 +132,16 @@ class PoseFitConfig:
     # 12.19 -> 14.02 cm on the mean, four people 8.31 -> 10.53, offsets inside 1 sigma 0.72 ->
     # 0.66. Set it (0.015) for straps that sit off the model's points on familiar motion.
     shift_fit_sigma_m: float = 0.0
+    # The IMUs' accelerations in step 2 (0: off; pose_fit.py's docstring has the term): each bone
+    # sensor's free acceleration less the pelvis sensor's, integrated twice over +- acc_lag
+    # frames, against the fitted sensors' second difference at that lag, sigma acc_sigma_m per
+    # axis (Huber at huber_k). With the true sensors that residual is 4-8 mm rms at lag 12 under
+    # gipdb and realistic noise, against 22-42 mm for the fitted pose without the term
+    # (development seeds). It needs more iterations (L-BFGS converges slowly on it: `iterations`
+    # 150). Off by default: the pose and offsets come out better, but on procedural gipdb scenes
+    # the graph's trajectories get worse (docs/realistic_noise.md, its last section).
+    acc_sigma_m: float = 0.0
+    acc_lag: int = 12
     # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit; live_fit false: step 1 alone
     # there): each hop of frames is fitted on from the hop before with live_iterations of
     # Gauss-Newton (pose_fit.fit_blocks), and the body shape is taken from the first
@@ -144,6 +154,8 @@ class PoseFitConfig:
     def __post_init__(self) -> None:
         if self.live_iterations < 1 or self.live_shape_s <= 0:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
+        if self.acc_sigma_m < 0 or self.acc_lag < 1:
+            raise ValueError("acc_sigma_m must be >= 0 and acc_lag >= 1")
         if min(self.mount_sigma_deg, self.shift_fit_sigma_m) < 0:
             raise ValueError("mount_sigma_deg and shift_fit_sigma_m must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
