@@ -36,8 +36,8 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
 
      + sum_n rho((q(n+L) - 2 q(n) + q(n-L) - m(n)) / acc_sigma)  (Huber, per axis; L = acc_lag)
 
-   A hip or shoulder guessed wrong moves its knee or wrist sensor in a way the accelerometers do
-   not see, on any motion, where the ranges only bound the distances.
+   A hip or shoulder guessed wrong moves its knee or wrist sensor otherwise than its
+   accelerometer measured, on any motion, where the ranges bound only the distances.
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -177,7 +177,8 @@ def to_local(glob: np.ndarray) -> np.ndarray:
 
 def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: PoseFitConfig,
                betas: np.ndarray | None = None, walk_from: tuple[np.ndarray, float] | None = None,
-               iterations: int | None = None, acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               iterations: int | None = None,
+               acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,), each
     sensor's shift off its model point (N, 6, 3), world frame) to the same-person ranges (t,
     sensor a, sensor b, d) (step 2 of the module docstring); glob the rotations to start from,
@@ -244,7 +245,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     held = None if free_shape else sensors_and_levers()  # a held shape: formed once
     moved = None if acc is None or cfg.acc_sigma_m <= 0 else sensor_motion(acc, t, cfg.acc_lag)
     if moved is not None:
-        moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[:, None, None]
+        moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
         lag = cfg.acc_lag
 
     def cost():
@@ -272,7 +273,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             q = s[:, :PELVIS] - s[:, PELVIS:]  # (N, 5, 3) each sensor from the pelvis sensor
             e = (q[2 * lag:] - 2 * q[lag:-lag] + q[:-2 * lag] - moved) / cfg.acc_sigma_m
             ea = e.abs()
-            total = total + (moving * torch.where(ea < cfg.huber_k, 0.5 * e**2, cfg.huber_k * (ea - 0.5 * cfg.huber_k))).sum()
+            acc_cost = torch.where(ea < cfg.huber_k, 0.5 * e**2, cfg.huber_k * (ea - 0.5 * cfg.huber_k))
+            total = total + (moving * acc_cost).sum()
         total.backward()
         return total
 
@@ -297,20 +299,24 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
 def sensor_motion(acc: np.ndarray, t: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
     """What the IMUs say each bone sensor moved against the pelvis sensor: (N - 2 lag, 5, 3) the
     free accelerations acc (N, 6, 3) less the pelvis's, integrated twice over frames c - lag ..
-    c + lag (triangle weights (lag - |i|) dt^2: exactly the second difference q[c + lag] -
-    2 q[c] + q[c - lag] of positions sampled every dt), and (N - 2 lag,) whether that window is
-    usable (steps within 1.5 dt, every reading finite)."""
+    c + lag with triangle weights (lag - |i|) dt^2 (the second difference q[c + lag] - 2 q[c] +
+    q[c - lag] of positions sampled every dt, exactly so where the accelerations are the
+    positions' own second differences), and (N - 2 lag, 5) whether each window is usable: steps
+    within 1.5 dt, the sensor's and the pelvis's readings finite and not repeated to the bit
+    (a dead unit's, gipgraph/dead_sensors.py)."""
     n = len(t) - 2 * lag
     if n <= 0:
-        return np.zeros((0, PELVIS, 3)), np.zeros(0, dtype=bool)
+        return np.zeros((0, PELVIS, 3)), np.zeros((0, PELVIS), dtype=bool)
+    window = lambda x: np.lib.stride_tricks.sliding_window_view(x, 2 * lag + 1, axis=0)  # noqa: E731  (n, ..., 2 lag + 1)
     dt = float(np.median(np.diff(t)))
-    rel = np.asarray(acc, dtype=np.float64)[:, :PELVIS] - np.asarray(acc, dtype=np.float64)[:, PELVIS:]
+    acc = np.asarray(acc, dtype=np.float64)
+    rel = acc[:, :PELVIS] - acc[:, PELVIS:]
+    live = np.isfinite(acc).all(axis=2)  # (N, 6)
+    live[1:] &= (acc[1:] != acc[:-1]).any(axis=2)
+    ok = live[:, :PELVIS] & live[:, PELVIS:]  # (N, 5)
+    steady = np.lib.stride_tricks.sliding_window_view(np.diff(t), 2 * lag).max(axis=1) < 1.5 * dt  # (n,)
     w = (lag - np.abs(np.arange(-lag, lag + 1))) * dt**2
-    windows = np.lib.stride_tricks.sliding_window_view(np.nan_to_num(rel), 2 * lag + 1, axis=0)  # (n, 5, 3, 2 lag + 1)
-    steps = np.lib.stride_tricks.sliding_window_view(np.diff(t), 2 * lag)
-    ok = np.isfinite(rel).all(axis=(1, 2))
-    usable = (steps.max(axis=1) < 1.5 * dt) & np.lib.stride_tricks.sliding_window_view(ok, 2 * lag + 1).all(axis=1)
-    return windows @ w, usable
+    return window(np.nan_to_num(rel)) @ w, steady[:, None] & window(ok).all(axis=-1)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

@@ -6,8 +6,8 @@ import pytest
 
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
-from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors, sensor_motion,
-                               shape_basis, to_local, with_imu_bones)
+from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors,
+                               sensor_motion, shape_basis, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
 
 
@@ -243,9 +243,9 @@ def test_a_sensors_mount_is_found_from_a_guess_that_errs_around_the_truth(rng):
 
 
 def _accelerations(sensors, dt):
-    """(N, 6, 3) the sensors' accelerations as their second differences (the ends repeated)."""
+    """(N, 6, 3) the sensors' accelerations as their second differences (the ends extrapolated)."""
     a = (sensors[2:] - 2 * sensors[1:-1] + sensors[:-2]) / dt**2
-    return np.concatenate([a[:1], a, a[-1:]])
+    return np.concatenate([2 * a[:1] - a[1:2], a, 2 * a[-1:] - a[-2:-1]])
 
 
 def test_sensor_motion_is_the_second_difference_and_skips_gaps(scene, body):
@@ -258,6 +258,10 @@ def test_sensor_motion_is_the_second_difference_and_skips_gaps(scene, body):
     t[100:] += 0.5  # a gap after frame 99: the windows across it are left out
     _, usable = sensor_motion(_accelerations(sensors, 1 / 60.0), t, 6)
     assert not usable[88:100].any() and usable[:88].all() and usable[100:].all()
+    acc = _accelerations(sensors, 1 / 60.0)
+    acc[150:160, 0] = acc[150, 0]  # the left wrist's unit dead: its reading repeated
+    _, usable = sensor_motion(acc, np.arange(len(sensors)) / 60.0, 6)
+    assert not usable[139:160, 0].any() and usable[:139, 0].all() and usable[160:, 0].all() and usable[:, 1:].all()
 
 
 def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, body, rng):
