@@ -193,7 +193,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
         runs = []
         for seed in seeds:
             session, _ = simulate_session([motion], model, seed, body=body)
-            prior = make_priors(session, "network", seed, body, weights)[0]
+            prior = make_priors(session, "network", seed, body, weights, cfg.pose)[0]
             m = evaluate_priors([prior], session, body)["mean"]
             cal = prior_calibration(prior, session.people[0], body, cfg)
             runs.append({**{k: m[k] for k in keys}, "off_1sigma": cal["off"][0], "vel_1sigma": cal["vel"][0]})
@@ -205,7 +205,7 @@ def real_motion_study(folder: str, seeds: list[int], weights: str | None = None,
         motions = placed([clips[n] for n in names], places, body)
         session, _ = simulate_session(motions, model, seed, body=body)
         return [_live_rel_rmse_cm(session, method, cfg, body, weights) if kind == "live" else
-                _rel_rmse_cm(session, make_priors(session, kind, seed, body, weights), method, cfg, body)
+                _rel_rmse_cm(session, make_priors(session, kind, seed, body, weights, cfg.pose), method, cfg, body)
                 for kind, method in runs]
 
     pair_rows = []

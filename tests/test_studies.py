@@ -22,6 +22,7 @@ def test_validation_clips_are_split_off(clip_dir):
 
 
 def test_real_motion_study_reports_every_clip_and_pair(clip_dir):
+    from gipgraph.graph.config import load_solver_config
     from gipgraph.studies import real_motion_study
 
     clips, scenes = real_motion_study(str(clip_dir), [20001], pair_s=6.0)
@@ -33,6 +34,10 @@ def test_real_motion_study_reports_every_clip_and_pair(clip_dir):
     (name, net, oracle, online, live), = scenes  # two validation clips: one pair, no group scene
     assert "+" in name and online == (None, None)
     assert oracle[0] < 30 and np.isfinite(net[0]) and np.isfinite(live[0])
+    # the solver settings reach the priors too (`study network --motion --set pose.KEY=...`)
+    unfitted, scenes = real_motion_study(str(clip_dir), [20001], pair_s=6.0,
+                                         cfg=load_solver_config(None, ["pose.enabled=false"]))
+    assert all(a[3][0] != b[3][0] for a, b in zip(clips, unfitted)) and scenes[0][1][0] != net[0]
 
 
 def test_overconfident_study_compares_both_sigmas_with_and_without_the_check():
