@@ -53,13 +53,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gipgraph.constants import FOOT_JOINTS, SENSOR_NAMES, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
+from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
 from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
+from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
 from gipgraph.runtime import one_blas_thread
-
-PELVIS = SENSOR_NAMES.index("pelvis")  # the last sensor: the bone sensors are those before it
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 # The hinge below each fitted joint (knees, elbows: SMPL 4, 5, 18, 19) and its axis in the joint's
@@ -248,6 +247,10 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
         lag = cfg.acc_lag
 
+    def huber(r):  # Huber's rho at cfg.huber_k of each whitened residual r
+        a = r.abs()
+        return torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k))
+
     def cost():
         for v in (delta, betas, shift):
             v.grad = None
@@ -260,21 +263,17 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             s = s + (Gs @ shift[..., None])[..., 0]
             prior_shift = (shift**2).sum() / (2 * cfg.shift_fit_sigma_m**2)
         r = (torch.linalg.norm(s[frame, ra] - s[frame, rb], dim=-1) - rd) / cfg.range_sigma  # (M,)
-        a = r.abs()
-        huber = torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k)).sum()
         walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum()
         if walk_from is not None:
             walk = walk + ((delta[0] - before) ** 2).sum() / dt0
         walk = walk / (2 * smooth**2)
         bent = ((rot.transpose(-1, -2) @ u - w) ** 2).sum() / (2 * hinge**2)
-        total = (huber + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
+        total = (huber(r).sum() + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
                  + prior_shift)
         if moved is not None:
             q = s[:, :PELVIS] - s[:, PELVIS:]  # (N, 5, 3) each sensor from the pelvis sensor
             e = (q[2 * lag:] - 2 * q[lag:-lag] + q[:-2 * lag] - moved) / cfg.acc_sigma_m
-            ea = e.abs()
-            acc_cost = torch.where(ea < cfg.huber_k, 0.5 * e**2, cfg.huber_k * (ea - 0.5 * cfg.huber_k))
-            total = total + (moving * acc_cost).sum()
+            total = total + (moving * huber(e)).sum()
         total.backward()
         return total
 

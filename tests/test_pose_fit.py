@@ -28,6 +28,9 @@ def _exact_ranges(sensors, t):
     return t[f], a, b, np.linalg.norm(sensors[f, a] - sensors[f, b], axis=-1)
 
 
+_NO_RANGES = (np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0))  # (t, a, b, d) of no rows
+
+
 def _sip(pose, truth):
     g = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
     gt = global_rotations(aa_to_matrix(truth), SMPL_PARENTS)
@@ -168,8 +171,7 @@ def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):
     t = np.arange(len(pose)) / 60.0
     guess = _turned(pose, rng, 25.0)
     glob = global_rotations(with_imu_bones(aa_to_matrix(guess), ori), SMPL_PARENTS)
-    none = (np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0))
-    fitted, _, _ = fit_joints(glob, t, none, shape_basis(body), PoseFitConfig(fit_shape=False))
+    fitted, _, _ = fit_joints(glob, t, _NO_RANGES, shape_basis(body), PoseFitConfig(fit_shape=False))
 
     def off_axis(g):  # degrees the knees' and elbows' hinge axes are turned by their local rotation
         local = np.swapaxes(g[:, list(FIT_JOINTS)], -1, -2) @ g[:, list(HINGES)]
@@ -271,11 +273,10 @@ def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, bo
     t = np.arange(len(pose)) / 60.0
     guess = _turned(pose, rng, 25.0)
     glob = global_rotations(with_imu_bones(aa_to_matrix(guess), ori), SMPL_PARENTS)
-    none = (np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0))
     shape, acc = shape_basis(body), _accelerations(sensors, 1 / 60.0)
     sip = {}
     for sigma in (0.0, 0.005):
         cfg = PoseFitConfig(fit_shape=False, acc_sigma_m=sigma, iterations=150)
-        fitted, _, _ = fit_joints(glob, t, none, shape, cfg, betas=betas, acc=acc)
+        fitted, _, _ = fit_joints(glob, t, _NO_RANGES, shape, cfg, betas=betas, acc=acc)
         sip[sigma] = _sip(matrix_to_aa(to_local(fitted)), pose)
     assert sip[0.0] > 8.0 and sip[0.005] < sip[0.0] / 3, sip
