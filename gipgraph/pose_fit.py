@@ -37,7 +37,12 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
      + sum_n rho((q(n+L) - 2 q(n) + q(n-L) - m(n)) / acc_sigma)  (Huber, per axis; L = acc_lag)
 
    A hip or shoulder guessed wrong moves its knee or wrist sensor otherwise than its
-   accelerometer measured, on any motion, where the ranges bound only the distances.
+   accelerometer measured, on any motion, where the ranges bound only the distances. Where the
+   accelerations are themselves second differences of positions over +- k frames
+   (`acc_smooth`, the convention of IMU data synthesised from motion capture: k = 4 at 60 Hz),
+   they are the second differences of the positions smoothed by a triangle of 2k - 1 frames,
+   and q is smoothed the same way: fitted as if they were the instantaneous accelerations, the
+   limbs' swing came out smaller than it is and the sensors about a centimetre low.
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -242,10 +247,10 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         return base + over(shaped(betas, dc)), lever + g @ along(shaped(betas, dc_fit))
 
     held = None if free_shape else sensors_and_levers()  # a held shape: formed once
-    moved = None if acc is None or cfg.acc_sigma_m <= 0 else sensor_motion(acc, t, cfg.acc_lag)
+    moved = None if acc is None or cfg.acc_sigma_m <= 0 else sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)
     if moved is not None:
         moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
-        lag = cfg.acc_lag
+        lag, smoothing = cfg.acc_lag, T(smoothing_weights(cfg.acc_smooth))
 
     def huber(r):  # Huber's rho at cfg.huber_k of each whitened residual r
         a = r.abs()
@@ -272,6 +277,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
                  + prior_shift)
         if moved is not None:
             q = s[:, :PELVIS] - s[:, PELVIS:]  # (N, 5, 3) each sensor from the pelvis sensor
+            m = len(q) - len(smoothing) + 1
+            q = sum(wj * q[j:j + m] for j, wj in enumerate(smoothing))  # as the accelerometers smoothed it
             e = (q[2 * lag:] - 2 * q[lag:-lag] + q[:-2 * lag] - moved) / cfg.acc_sigma_m
             total = total + (moving * huber(e)).sum()
         total.backward()
@@ -295,25 +302,35 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     return out, betas.detach().numpy(), shifts
 
 
-def sensor_motion(acc: np.ndarray, t: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
-    """What the IMUs say each bone sensor moved against the pelvis sensor: (N - 2 lag, 5, 3) the
-    free accelerations acc (N, 6, 3) less the pelvis's, integrated twice over frames c - lag ..
-    c + lag with triangle weights (lag - |i|) dt^2 (the second difference q[c + lag] - 2 q[c] +
-    q[c - lag] of positions sampled every dt, exactly so where the accelerations are the
-    positions' own second differences), and (N - 2 lag, 5) whether each window is usable: steps
-    within 1.5 dt, the sensor's and the pelvis's readings finite and not repeated to the bit
-    (a dead unit's, gipgraph/dead_sensors.py)."""
-    n = len(t) - 2 * lag
+def smoothing_weights(smooth: int) -> np.ndarray:
+    """(2 smooth - 1,) the triangle that a second difference over +- smooth frames applies to
+    positions: (p[n - k] - 2 p[n] + p[n + k]) / k^2 is the unit second difference of p smoothed
+    by the box of k frames convolved with itself, over k^2 (k = smooth)."""
+    j = np.arange(2 * smooth - 1)
+    return np.minimum(j + 1, 2 * smooth - 1 - j) / smooth**2
+
+
+def sensor_motion(acc: np.ndarray, t: np.ndarray, lag: int, smooth: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """What the IMUs say each bone sensor moved against the pelvis sensor: (N - 2 (lag + smooth
+    - 1), 5, 3) the free accelerations acc (N, 6, 3) less the pelvis's, integrated twice over
+    frames c - lag .. c + lag with triangle weights (lag - |i|) dt^2, for the frames c from
+    lag + smooth - 1 on; and (same, 5) whether each window is usable: steps within 1.5 dt, the
+    sensor's and the pelvis's readings finite and not repeated to the bit (a dead unit's,
+    gipgraph/dead_sensors.py). Where the accelerations are the positions' second differences
+    over +- smooth frames (`smooth` 1: the frame's own), that is the second difference
+    q[c + lag] - 2 q[c] + q[c - lag] of the positions q smoothed by `smoothing_weights`."""
+    edge = smooth - 1
+    n = len(t) - 2 * (lag + edge)
     if n <= 0:
         return np.zeros((0, PELVIS, 3)), np.zeros((0, PELVIS), dtype=bool)
-    window = lambda x: np.lib.stride_tricks.sliding_window_view(x, 2 * lag + 1, axis=0)  # noqa: E731  (n, ..., 2 lag + 1)
+    window = lambda x: np.lib.stride_tricks.sliding_window_view(x, 2 * lag + 1, axis=0)[edge:len(x) - 2 * lag - edge]  # noqa: E731
     dt = float(np.median(np.diff(t)))
     acc = np.asarray(acc, dtype=np.float64)
     rel = acc[:, :PELVIS] - acc[:, PELVIS:]
     live = np.isfinite(acc).all(axis=2)  # (N, 6)
     live[1:] &= (acc[1:] != acc[:-1]).any(axis=2)
     ok = live[:, :PELVIS] & live[:, PELVIS:]  # (N, 5)
-    steady = np.lib.stride_tricks.sliding_window_view(np.diff(t), 2 * lag).max(axis=1) < 1.5 * dt  # (n,)
+    steady = np.lib.stride_tricks.sliding_window_view(np.diff(t), 2 * (lag + edge)).max(axis=1) < 1.5 * dt  # (n,)
     w = (lag - np.abs(np.arange(-lag, lag + 1))) * dt**2
     return window(np.nan_to_num(rel)) @ w, steady[:, None] & window(ok).all(axis=-1)
 

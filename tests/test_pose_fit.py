@@ -7,8 +7,9 @@ import pytest
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors,
-                               sensor_motion, shape_basis, to_local, with_imu_bones)
+                               sensor_motion, shape_basis, smoothing_weights, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
+from gipgraph.synth.imu import second_difference_acc
 
 
 def _truth(scene, body, person=0, frames=240):
@@ -266,6 +267,22 @@ def test_sensor_motion_is_the_second_difference_and_skips_gaps(scene, body):
     assert not usable[139:160, 0].any() and usable[:139, 0].all() and usable[160:, 0].all() and usable[:, 1:].all()
 
 
+def test_sensor_motion_of_smoothed_accelerations_is_that_of_smoothed_positions(scene, body):
+    """Accelerations made as the simulator makes them (second differences over +- 4 frames) are
+    the second differences of the positions smoothed by `smoothing_weights`, exactly."""
+    _, _, _, sensors = _truth(scene, body)
+    t = np.arange(len(sensors)) / 60.0
+    moved, usable = sensor_motion(second_difference_acc(sensors, 60.0, n=4), t, 6, smooth=4)
+    w = smoothing_weights(4)
+    np.testing.assert_allclose(w, np.array([1, 2, 3, 4, 3, 2, 1]) / 16)
+    q = sensors[:, :5] - sensors[:, 5:]
+    qs = sum(wj * q[j:len(q) - len(w) + 1 + j] for j, wj in enumerate(w))  # frames 3 .. N - 4
+    assert len(moved) == len(qs) - 12 and usable.all()
+    np.testing.assert_allclose(moved[1:-1], (qs[12:] - 2 * qs[6:-6] + qs[:-12])[1:-1], atol=1e-9)
+    raw = q[3:len(q) - 3]  # the same frames unsmoothed: what the fit took them for before
+    assert np.abs(moved - (raw[12:] - 2 * raw[6:-6] + raw[:-12])).max() > 1e-3
+
+
 def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, body, rng):
     """No ranges at all: the prior holds a wrong guess where it is, and the IMUs' accelerations
     (each sensor's against the pelvis sensor's) alone bring the fitted joints back."""
@@ -276,7 +293,7 @@ def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, bo
     shape, acc = shape_basis(body), _accelerations(sensors, 1 / 60.0)
     sip = {}
     for sigma in (0.0, 0.005):
-        cfg = PoseFitConfig(fit_shape=False, acc_sigma_m=sigma, iterations=150)
+        cfg = PoseFitConfig(fit_shape=False, acc_sigma_m=sigma, acc_smooth=1, iterations=150)
         fitted, _, _ = fit_joints(glob, t, _NO_RANGES, shape, cfg, betas=betas, acc=acc)
         sip[sigma] = _sip(matrix_to_aa(to_local(fitted)), pose)
     assert sip[0.0] > 8.0 and sip[0.005] < sip[0.0] / 3, sip

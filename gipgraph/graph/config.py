@@ -139,9 +139,17 @@ class PoseFitConfig:
     # gipdb and realistic noise, against 22-42 mm for the fitted pose without the term
     # (development seeds). It needs more iterations (L-BFGS converges slowly on it: `iterations`
     # 150). Off by default: the pose and offsets come out better, but on procedural gipdb scenes
-    # the graph's trajectories get worse (docs/realistic_noise.md, its last section).
+    # the graph's trajectories get worse. The default fit's offsets are bent by the same-person
+    # ranges' through-body excess, and that bend happens to offset the between-person ranges'
+    # own excess; the term straightens them (docs/realistic_noise.md, its last two sections).
     acc_sigma_m: float = 0.0
     acc_lag: int = 12
+    # How the accelerations were made: as second differences of positions over +- acc_smooth
+    # frames, which smooths them (pose_fit's docstring). 4: IMU data synthesised from motion
+    # capture the way PIP, UIP and `gipgraph simulate` make it (60 Hz); 1: an accelerometer's own
+    # readings, taken as instantaneous. Procedural scenes, the shipped network, seeds 30001-30004,
+    # 2 x 30 s (scripts/pose_fit_dev.py), 1 / 4: SIP 2.60 / 2.41 deg, joints 0.94 / 0.89 cm.
+    acc_smooth: int = 4
     # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit; live_fit false: step 1 alone
     # there): each hop of frames is fitted on from the hop before with live_iterations of
     # Gauss-Newton (pose_fit.fit_blocks), and the body shape is taken from the first
@@ -154,8 +162,8 @@ class PoseFitConfig:
     def __post_init__(self) -> None:
         if self.live_iterations < 1 or self.live_shape_s <= 0:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
-        if self.acc_sigma_m < 0 or self.acc_lag < 1:
-            raise ValueError("acc_sigma_m must be >= 0 and acc_lag >= 1")
+        if self.acc_sigma_m < 0 or self.acc_lag < 1 or self.acc_smooth < 1:
+            raise ValueError("acc_sigma_m must be >= 0, acc_lag and acc_smooth >= 1")
         if min(self.mount_sigma_deg, self.shift_fit_sigma_m) < 0:
             raise ValueError("mount_sigma_deg and shift_fit_sigma_m must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
