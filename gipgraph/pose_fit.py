@@ -248,6 +248,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
 
     held = None if free_shape else sensors_and_levers()  # a held shape: formed once
     moved = None if acc is None or cfg.acc_sigma_m <= 0 else sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)
+    if moved is not None and not len(moved[0]):  # frames too few for one window (a chunk's short tail)
+        moved = None
     if moved is not None:
         moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
         lag, smoothing = cfg.acc_lag, T(smoothing_weights(cfg.acc_smooth))

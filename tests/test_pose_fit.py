@@ -283,6 +283,18 @@ def test_sensor_motion_of_smoothed_accelerations_is_that_of_smoothed_positions(s
     assert np.abs(moved - (raw[12:] - 2 * raw[6:-6] + raw[:-12])).max() > 1e-3
 
 
+def test_the_accelerations_term_skips_frames_too_few_for_a_window(scene, body):
+    """A chunk shorter than one window (a recording's last few frames) is fitted without the
+    term, not refused."""
+    pose, betas, ori, sensors = _truth(scene, body)
+    glob = global_rotations(with_imu_bones(aa_to_matrix(pose), ori), SMPL_PARENTS)
+    acc = second_difference_acc(sensors, 60.0, n=4)
+    for n in (3, 5, 20, 40):  # windows need 2 (acc_lag + acc_smooth - 1) + 1 = 31 frames
+        fitted, _, _ = fit_joints(glob[:n], np.arange(n) / 60.0, _NO_RANGES, shape_basis(body),
+                                  PoseFitConfig(acc_sigma_m=0.005, iterations=5), betas=betas, acc=acc[:n])
+        assert fitted.shape == (n, 24, 3, 3) and np.isfinite(fitted).all()
+
+
 def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, body, rng):
     """No ranges at all: the prior holds a wrong guess where it is, and the IMUs' accelerations
     (each sensor's against the pelvis sensor's) alone bring the fitted joints back."""
