@@ -247,12 +247,12 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         return base + over(shaped(betas, dc)), lever + g @ along(shaped(betas, dc_fit))
 
     held = None if free_shape else sensors_and_levers()  # a held shape: formed once
-    moved = None if acc is None or cfg.acc_sigma_m <= 0 else sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)
-    if moved is not None and not len(moved[0]):  # frames too few for one window (a chunk's short tail)
-        moved = None
-    if moved is not None:
-        moved, moving = T(moved[0]), T(moved[1].astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
-        lag, smoothing = cfg.acc_lag, T(smoothing_weights(cfg.acc_smooth))
+    moved = None  # the accelerations' term: none where it is off or the frames are too few for one window
+    if acc is not None and cfg.acc_sigma_m > 0:
+        motion, usable = sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)
+        if len(motion):
+            moved, moving = T(motion), T(usable.astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
+            lag, smoothing = cfg.acc_lag, T(smoothing_weights(cfg.acc_smooth))
 
     def huber(r):  # Huber's rho at cfg.huber_k of each whitened residual r
         a = r.abs()
@@ -279,8 +279,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
                  + prior_shift)
         if moved is not None:
             q = s[:, :PELVIS] - s[:, PELVIS:]  # (N, 5, 3) each sensor from the pelvis sensor
-            m = len(q) - len(smoothing) + 1
-            q = sum(wj * q[j:j + m] for j, wj in enumerate(smoothing))  # as the accelerometers smoothed it
+            kept = len(q) - len(smoothing) + 1
+            q = sum(wj * q[j:j + kept] for j, wj in enumerate(smoothing))  # as the accelerometers smoothed it
             e = (q[2 * lag:] - 2 * q[lag:-lag] + q[:-2 * lag] - moved) / cfg.acc_sigma_m
             total = total + (moving * huber(e)).sum()
         total.backward()
