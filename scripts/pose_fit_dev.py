@@ -18,10 +18,16 @@ scripts/noise_presets.py (`gipdb:imu.mount_rot_deg=5;imu.mount_offset_m=0.01`):
 
     python scripts/pose_fit_dev.py dev.pt kick+spin,crawl+kick,spin+crawl 30001,30002 "" graph realistic
 
+A seventh, '|'-separated, gives solver variants for the graph, each a comma-separated list of
+`--set KEY=VALUE` overrides ('' = the defaults; one rel_rmse column each):
+
+    python scripts/pose_fit_dev.py dev.pt kick+spin 30001 "" graph gipdb "|body_shadow_m=0.03"
+
 SCENES: pairs of clips of ../shared/motions played to 12 s and placed as the real-motion study
 places them, or `proc` (procedural, 2 people x 30 s; `procD` with every sensor misaligned on its
 bone by rotations of std D deg). Prints per scene, then mean +- std per
-variant: SIP error, angle error (deg), joint error (cm), graph rel_rmse (cm; with `graph`), fit s,
+variant: SIP error, angle error (deg), joint error (cm), graph rel_rmse (cm; with `graph`, one per
+solver variant), fit s,
 the share of the sensor offsets' errors inside their sigma (`evaluation.prior_calibration`).
 """
 
@@ -61,8 +67,9 @@ def mounts(names: tuple[str, ...], seed: int) -> list | None:
 
 
 def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: list[str], graph: bool,
-         noise: str = "gipdb") -> None:
-    body, cfg = load_body_model(), load_solver_config()
+         noise: str = "gipdb", solvers: tuple[str, ...] = ("",)) -> None:
+    body = load_body_model()
+    cfgs = [load_solver_config(None, [o for o in s.split(",") if o]) for s in solvers]
     noise_model = load_noise_spec(noise)
     variants = {"net": PoseFitConfig(enabled=False), "bones": PoseFitConfig(fit=False)}
     variants.update({f"fit {s}": load_solver_config(None, [f"pose.{o}" for o in s.split(",") if o]).pose
@@ -79,14 +86,15 @@ def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: l
                 priors = fitted_priors(raw, session, body, pc)
                 fit_s = time.perf_counter() - t0
                 m = evaluate_priors(priors, session, body)["mean"]
-                rel = _rel_rmse_cm(session, priors, Method.GRAPH, cfg, body) if graph else np.nan
-                cal = [prior_calibration(p, who, body, cfg)["off"][0] for p, who in zip(priors, session.people)]
+                rel = [_rel_rmse_cm(session, priors, Method.GRAPH, cfg, body) if graph else np.nan for cfg in cfgs]
+                cal = [prior_calibration(p, who, body, cfgs[0])["off"][0] for p, who in zip(priors, session.people)]
                 off = float(np.mean(cal))
-                row[name] = [m["sip_err_deg"], m["angle_err_deg"], m["joint_err_cm"], rel, fit_s, off]
+                row[name] = [m["sip_err_deg"], m["angle_err_deg"], m["joint_err_cm"], *rel, fit_s, off]
                 acc.setdefault(name, []).append(row[name])
             print(seed, "+".join(names), " | ".join(f"{k}: " + " ".join(f"{x:.2f}" for x in v) for k, v in row.items()),
                   flush=True)
-    print("variant: sip_err_deg angle_err_deg joint_err_cm rel_rmse_cm fit_s offsets_in_1_sigma")
+    rels = " ".join(f"rel_rmse_cm[{s}]" for s in solvers)
+    print(f"variant: sip_err_deg angle_err_deg joint_err_cm {rels} fit_s offsets_in_1_sigma")
     for name, v in acc.items():
         v = np.array(v)
         print(f"{name:24s}", " ".join(f"{m:.2f} +- {s:.2f}" for m, s in zip(v.mean(0), v.std(0))))
@@ -95,4 +103,4 @@ def main(weights: str, scenes: list[tuple[str, ...]], seeds: list[int], specs: l
 if __name__ == "__main__":
     main(sys.argv[1], [tuple(a.split("+")) for a in sys.argv[2].split(",")], [int(s) for s in sys.argv[3].split(",")],
          sys.argv[4].split(";") if len(sys.argv) > 4 else [""], len(sys.argv) > 5 and sys.argv[5] == "graph",
-         sys.argv[6] if len(sys.argv) > 6 else "gipdb")
+         sys.argv[6] if len(sys.argv) > 6 else "gipdb", tuple(sys.argv[7].split("|")) if len(sys.argv) > 7 else ("",))

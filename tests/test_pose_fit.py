@@ -192,9 +192,9 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
         assert np.array_equal(a.trans, b.trans) and np.array_equal(a.disp_sigma, b.disp_sigma)
         np.testing.assert_allclose(b.offset_sigma, a.offset_sigma * PoseFitConfig().fitted_offset_sigma)
         assert not np.allclose(a.pose, b.pose) and not np.allclose(a.sensor_offsets, b.sensor_offsets)
-    with_acc = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, acc_sigma_m=0.005))
-    assert all(np.isfinite(c.sensor_offsets).all() and not np.allclose(b.sensor_offsets, c.sensor_offsets)
-               for b, c in zip(fit, with_acc))  # the session's accelerations reach the fit
+    without_acc = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, acc_sigma_m=0.0))
+    assert all(np.isfinite(b.sensor_offsets).all() and not np.allclose(b.sensor_offsets, c.sensor_offsets)
+               for b, c in zip(fit, without_acc))  # the session's accelerations reach the fit
     kept = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, sensor_offsets="network"))
     assert all(np.array_equal(a.sensor_offsets, b.sensor_offsets) and np.array_equal(a.offset_sigma, b.offset_sigma)
                for a, b in zip(raw, kept))

@@ -94,8 +94,9 @@ class PoseFitConfig:
     shape_sigma: float = 1.0  # prior std of each beta (SMPL's shape space has unit variance)
     smooth_sigma_deg: float = 15.0  # deg per sqrt(s): how fast the correction may change
     # L-BFGS iterations per person: the unseen development clips' SIP 11.8 / 13.9 / 15.1 deg at
-    # 60 / 30 / 20 (two seeds of kick + spin), for 3.3 / 1.1 / 0.7 s
-    iterations: int = 60
+    # 60 / 30 / 20 (two seeds of kick + spin, without the accelerations' term), for 3.3 / 1.1 /
+    # 0.7 s; the term (acc_sigma_m) converges slowly and needs 150
+    iterations: int = 150
     # The graph's sensor offsets: "fitted" (the fitted pose and shape's sensors, when `fit` runs)
     # or "network" (the prior's own); its offset sigmas stay the prior's either way. Development scenes (a network
     # trained without the clips kick, spin and crawl: pairs of those, seeds 30001-30002; and
@@ -138,11 +139,16 @@ class PoseFitConfig:
     # axis (Huber at huber_k). With the true sensors that residual is 4-8 mm rms at lag 12 under
     # gipdb and realistic noise, against 22-42 mm for the fitted pose without the term
     # (development seeds). It needs more iterations (L-BFGS converges slowly on it: `iterations`
-    # 150). Off by default: the pose and offsets come out better, but on procedural gipdb scenes
-    # the graph's trajectories get worse. The default fit's offsets are bent by the same-person
-    # ranges' through-body excess, and that bend happens to offset the between-person ranges'
-    # own excess; the term straightens them (docs/realistic_noise.md, its last two sections).
-    acc_sigma_m: float = 0.0
+    # 150). Without it the fit's offsets are bent by the same-person ranges' through-body excess,
+    # a bend that happens to offset part of the between-person ranges' own excess; the term
+    # straightens them (docs/realistic_noise.md, its last sections). Development figures without /
+    # with it (0 and 60 iterations against 0.005 and 150), network prior, graph rel_rmse cm:
+    # procedural 2 x 20 s, seeds 30001-30024 (scripts/noise_presets.py) gipdb 6.94 / 6.96 (paired
+    # +0.02 +- 0.18 se, 9 of 24 better), realistic 14.00 / 12.67 (-1.33 +- 0.48, 19 of 24); the
+    # development network's unseen clips (kick, spin, crawl pairs, seeds 30001-30002,
+    # scripts/pose_fit_dev.py) gipdb 14.67 / 13.23, realistic 20.10 / 18.64, SIP error 10.21 /
+    # 7.36 deg (gipdb). The fit takes about twice as long (2.5 -> 5.0 s for a 12 s pair).
+    acc_sigma_m: float = 0.005
     acc_lag: int = 12
     # How the accelerations were made: as second differences of positions over +- acc_smooth
     # frames, which smooths them (pose_fit's docstring). 4: IMU data synthesised from motion
