@@ -29,7 +29,7 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    with a Gaussian prior on o; the graph's sensor offsets include it. Fitted together with the
    pose, the shifts made the pose worse (the development network's unseen clips: SIP 10.2 ->
    17.7 deg).
-   Optionally (`acc_sigma_m`, off by default: config.py has the measurements) the IMUs'
+   By default (`acc_sigma_m`, 0 switches it off: config.py has the measurements) the IMUs'
    accelerations join the sum: each bone sensor's free acceleration less the pelvis sensor's,
    integrated twice over frames n - L .. n + L (`sensor_motion`), is what its position from the
    pelvis sensor, q = s - s_pelvis, moved in that time,

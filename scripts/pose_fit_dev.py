@@ -21,7 +21,7 @@ scripts/noise_presets.py (`gipdb:imu.mount_rot_deg=5;imu.mount_offset_m=0.01`):
 A seventh, '|'-separated, gives solver variants for the graph, each a comma-separated list of
 `--set KEY=VALUE` overrides ('' = the defaults; one rel_rmse column each):
 
-    python scripts/pose_fit_dev.py dev.pt kick+spin 30001 "" graph gipdb "|body_shadow_m=0.03"
+    python scripts/pose_fit_dev.py dev.pt kick+spin 30001 "" graph gipdb "|range_quantile=0.5"
 
 SCENES: pairs of clips of ../shared/motions played to 12 s and placed as the real-motion study
 places them, or `proc` (procedural, 2 people x 30 s; `procD` with every sensor misaligned on its

@@ -147,7 +147,8 @@ class PoseFitConfig:
     # +0.02 +- 0.18 se, 9 of 24 better), realistic 14.00 / 12.67 (-1.33 +- 0.48, 19 of 24); the
     # development network's unseen clips (kick, spin, crawl pairs, seeds 30001-30002,
     # scripts/pose_fit_dev.py) gipdb 14.67 / 13.23, realistic 20.10 / 18.64, SIP error 10.21 /
-    # 7.36 deg (gipdb). The fit takes about twice as long (2.5 -> 5.0 s for a 12 s pair).
+    # 7.36 deg (gipdb). The fit takes about three times as long: 2 people x 30 s, 2.5 -> 7.1-8.4 s
+    # (seeds 30001, 30002, alone on this machine).
     acc_sigma_m: float = 0.005
     acc_lag: int = 12
     # How the accelerations were made: as second differences of positions over +- acc_smooth
