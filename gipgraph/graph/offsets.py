@@ -58,9 +58,18 @@ def _score(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k: 
     return _huber(pred - d[None], k).sum(axis=1)
 
 
-def _refine(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k: float, iters: int = 15) -> np.ndarray:
-    """Gauss-Newton with Huber weights from each start x (C, 3), vectorised over starts."""
+def _refine(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k: float, iters: int = 15,
+            halvings: int = 4) -> np.ndarray:
+    """Gauss-Newton with Huber weights from each start x (C, 3), vectorised over starts.
+
+    A step is kept only where it lowers the robust cost, halved up to `halvings` times where it
+    does not: reweighted Gauss-Newton alone can climb. On a development scene whose priors drift
+    2 m in a 5 s window (seed 30018, realistic without NLOS persistence) one window's track went
+    from a cost of 100 to 305, where the true offset costs 35. Over 24 development scenes (2
+    people x 20 s, seeds 30001-30024, the shipped network) graph rel_rmse barely moved: gipdb
+    6.96 -> 6.96, realistic 12.67 -> 12.64 cm."""
     x = x.copy()
+    cost = _score(x, own, other, d, k)
     for _ in range(iters):
         diff = own[None] + x[:, None] - other[None]  # (C, M, 3)
         dist = np.maximum(np.sqrt(np.einsum("cmi,cmi->cm", diff, diff)), 1e-6)
@@ -70,7 +79,18 @@ def _refine(x: np.ndarray, own: np.ndarray, other: np.ndarray, d: np.ndarray, k:
         wj = jac * w[..., None]
         h = np.swapaxes(wj, 1, 2) @ jac + 1e-6 * np.eye(3)
         g = np.einsum("cmi,cm->ci", wj, r)
-        x -= np.linalg.solve(h, g[..., None])[..., 0]
+        step = np.linalg.solve(h, g[..., None])[..., 0]
+        pending = np.ones(len(x), dtype=bool)
+        for _ in range(halvings + 1):
+            trial = x[pending] - step[pending]
+            new = _score(trial, own, other, d, k)
+            better = new <= cost[pending]
+            idx = np.flatnonzero(pending)[better]
+            x[idx], cost[idx] = trial[better], new[better]
+            pending[idx] = False
+            if not pending.any():
+                break
+            step[pending] *= 0.5
     return x
 
 

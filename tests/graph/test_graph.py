@@ -61,6 +61,19 @@ def test_offset_search_finds_the_true_offset(sep, rng):
     np.testing.assert_allclose(found, true, atol=0.1)
 
 
+def test_offset_refinement_never_raises_the_cost():
+    # Reweighted Gauss-Newton alone climbs on some of these small, inconsistent problems (from a
+    # cost of 2.6 to 144 on one of them); each kept step must lower the robust cost.
+    from gipgraph.graph.offsets import _refine, _score
+
+    for seed in range(1000):
+        rng = np.random.default_rng(seed)
+        own, other = rng.normal(0, 0.3, (12, 3)), rng.normal(0, 0.3, (12, 3))
+        d, start = rng.uniform(0.2, 2.0, 12), rng.normal(0, 1.0, (1, 3))
+        before = _score(start, own, other, d, 0.3)[0]
+        assert _score(_refine(start, own, other, d, 0.3, iters=8), own, other, d, 0.3)[0] <= before, seed
+
+
 def test_offset_track_follows_a_drifting_prior(gipdb_session, body):
     import copy
 
