@@ -225,6 +225,28 @@ class ClockConfig:
 
 
 @dataclass(frozen=True)
+class RangeBiasConfig:
+    """Each radio's range bias, estimated from the batch solution's residuals and taken off its
+    ranges before the next solve (graph/range_bias.py has the estimate); the solver's
+    `[range_bias]` table. The online tracker takes its warm-up solve's estimate off every later row."""
+
+    # m, the prior std of one radio's bias (0: not estimated): the P330 manual's +-2-3 cm of a
+    # DW1000 radio's range after calibration, per range, is about 1.8 cm a radio. On by default
+    # because no real radio is free of it; set 0 where the ranges are known to carry none (a
+    # simulation): there it costs a little (graph/range_bias.py has the measurements).
+    sigma_m: float = 0.018
+    # estimate and re-solve this many times (development scenes, as in range_bias.py: realistic
+    # -0.88 / -1.09 cm at 3 / 6 rounds, gipdb +0.17 / +0.26)
+    rounds: int = 3
+    # m, the reweighting's Geman-McClure scale (0.08: realistic -0.96, gipdb +0.23 cm)
+    scale_m: float = 0.04
+
+    def __post_init__(self) -> None:
+        if self.sigma_m < 0 or self.rounds < 0 or self.scale_m <= 0:
+            raise ValueError("range_bias needs sigma_m >= 0, rounds >= 0 and scale_m > 0")
+
+
+@dataclass(frozen=True)
 class SolverConfig:
     """Every setting of the graph and the online tracker (the keys of a solver TOML, each
     commented where it is declared). Build one with `load_solver_config(path, overrides)` or
@@ -337,6 +359,7 @@ class SolverConfig:
     relative_error_tol: float = 1e-3  # LM stops when the cost falls by less than this fraction
     offsets: OffsetSearchConfig = field(default_factory=OffsetSearchConfig)
     prior_check: PriorCheckConfig = field(default_factory=PriorCheckConfig)
+    range_bias: RangeBiasConfig = field(default_factory=RangeBiasConfig)
     pose: PoseFitConfig = field(default_factory=PoseFitConfig)
     clock: ClockConfig = field(default_factory=ClockConfig)
 

@@ -16,6 +16,7 @@ from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
 from gipgraph.graph.prior_check import prior_scales
 from gipgraph.graph.problem import Problem, Stage, build_problem, motion_terms, to_frames
+from gipgraph.graph.range_bias import less_bias, solution_bias
 from gipgraph.graph.schur import Estimate, SchurLM
 from gipgraph.graph.ranges import Ranges
 
@@ -153,6 +154,7 @@ class LocalSolve:
     result: "gtsam.Values | Estimate"  # `full_values` makes it a gtsam Values
     iterations: int
     build_s: float
+    bias: np.ndarray | None = None  # each radio's range bias taken off its rows (graph/range_bias.py), or None
 
 
 def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray,
@@ -160,9 +162,10 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     """LM from `start`, then up to `cfg.prior_check.rounds` re-solves with each person's prior
     sigmas scaled per window by how far the ranges pulled the solution from them
     (graph/prior_check.py), each from the last solution, until the scales settle
-    (`prior_check.settle`). The re-solves keep the first build's
-    range rows (moving and reducing every row again was a third of an 8 people x 120 s solve
-    that re-solved three times: 6.6 s a build against 0.5 s)."""
+    (`prior_check.settle`); then, with `range_bias.sigma_m`, `range_bias.rounds` re-solves with
+    each radio's range bias (graph/range_bias.py) taken off the rows. The re-solves keep the first
+    build's range rows (moving and reducing every row again was a third of an 8 people x 120 s
+    solve that re-solved three times: 6.6 s a build against 0.5 s)."""
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
@@ -184,7 +187,17 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         build_s += time.perf_counter() - t
         result, more, convex, stage = _robust_solve(problem, cfg)
         iterations += more
-    return LocalSolve(problem, result, iterations, build_s)
+    bias = None
+    measured = problem
+    for _ in range(cfg.range_bias.rounds if cfg.range_bias.sigma_m > 0 else 0):
+        bias = solution_bias(measured, problem, result, cfg.range_bias)
+        t = time.perf_counter()
+        problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=used,
+                                rows_of=less_bias(measured, bias))
+        build_s += time.perf_counter() - t
+        result, more, _, _ = _robust_solve(problem, cfg)
+        iterations += more
+    return LocalSolve(problem, result, iterations, build_s, bias)
 
 
 def _settled(scales, used, tol: float) -> bool:
@@ -240,4 +253,6 @@ def _solve_graph(priors, ranges: Ranges, anchors: np.ndarray, cfg: SolverConfig,
              "ranges_used": problem.n_rows, "range_factors": len(problem.final.rows),
              "outliers": final.terms.outliers(solved[1]),
              "error_initial": final.error(*start), "error_final": final.error(*solved)}
+    if local.bias is not None:
+        stats["range_bias_rms_cm"] = 100.0 * float(np.sqrt(np.mean(local.bias**2)))
     return Solution(trans, covs, offsets, stats)

@@ -40,6 +40,7 @@ from gipgraph.buffers import Growing
 from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.offsets import UnplacedPersonError
 from gipgraph.graph.problem import Keyframes, ReducedRanges, active_at, keyframe_factors, keyframe_rows, to_frames
+from gipgraph.graph.range_bias import rows_less_bias
 from gipgraph.graph.ranges import RANGE_FIELDS, Ranges, ranges_reach
 from gipgraph.priors import PRIOR_FIELDS, PersonPrior, PriorFrame
 
@@ -206,6 +207,7 @@ class GroupTracker:
         self.anchors = np.zeros((0, 3)) if anchors is None else np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
         self.streams = [_Stream(i) for i in self.ids]
         self.rows = _Rows()
+        self.bias: np.ndarray | None = None  # each radio's range bias from the warm-up solve (range_bias), or None
         self.isam: _Smoother | None = None
         self.live_from = 0  # keyframes before this one have left the graph (online_lag_s)
         self.kf_cov = np.zeros((len(self.ids), 0, 3, 3))  # their root covariances, as they left
@@ -434,6 +436,7 @@ class GroupTracker:
             start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
             local = local_solve(batch, ranges, start, self.anchors, self.cfg)
         problem, result = local.problem, full_values(local.result)
+        self.bias = local.bias  # taken off every later row too (`_build`)
         kf = problem.keyframes
         self._grow(len(kf.t))
         self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too
@@ -564,6 +567,8 @@ class GroupTracker:
         rows = self.rows.take_before(self._time(k) + self._half(),
                                      (lambda r: active_at(r, k, stride)) if stride > 1 else None)
         reduced, used = keyframe_rows(priors, rows, self._keyframes(), k, self.sensors, self.anchors, self.cfg)
+        if self.bias is not None:
+            reduced = rows_less_bias(reduced, self.bias, len(self.ids))
         return _Keyframe(k, reduced, used)
 
     def _make(self, built: "_Keyframe") -> None:
