@@ -22,8 +22,8 @@ blockage that a sensor meets more often than the others (the pelvis sensor, behi
 comes out as a few millimetres of bias, and taking that off costs a little where the radios
 have no bias at all. Development scenes, 2 people x 20 s, seeds 30001-30024, the shipped
 network, graph rel_rmse cm without / with: realistic (radio biases of 2.5 cm per range)
-12.64 -> 11.76 (paired -0.88 +- 0.41 standard error, 16 of 24 better), gipdb (no radio bias)
-6.96 -> 7.12 (+0.17 +- 0.05, 6 of 24 better). Six rounds: -1.09 and +0.26.
+12.64 -> 11.71 (paired -0.92 +- 0.42 standard error, 16 of 24 better), gipdb (no radio bias)
+6.96 -> 7.12 (+0.16 +- 0.04, 6 of 24 better). Six rounds: -1.16 and +0.24.
 """
 
 from __future__ import annotations
@@ -73,7 +73,6 @@ def solution_bias(measured, problem, result, cfg: RangeBiasConfig) -> np.ndarray
     same rows less an earlier estimate)."""
     rows = concat_rows(measured.own, measured.between)
     sigma = row_noise(rows, problem.cfg)[0]
-
     if isinstance(result, Estimate):
         sensors = result.sensors
     else:

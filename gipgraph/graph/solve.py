@@ -195,7 +195,8 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=used,
                                 rows_of=less_bias(measured, bias))
         build_s += time.perf_counter() - t
-        result, more, _, _ = _robust_solve(problem, cfg)
+        # from the last solution, already in the robust kernel's basin: no convex stage first
+        result, more = optimise(problem, problem.final, problem.start, cfg)
         iterations += more
     return LocalSolve(problem, result, iterations, build_s, bias)
 
