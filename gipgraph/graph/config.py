@@ -236,7 +236,7 @@ class RangeBiasConfig:
     # simulation): there it costs a little (graph/range_bias.py has the measurements).
     sigma_m: float = 0.018
     # estimate and re-solve this many times (development scenes, as in range_bias.py: realistic
-    # -0.92 / -1.16 cm at 3 / 6 rounds, gipdb +0.16 / +0.24)
+    # -0.96 / -1.16 cm at 3 / 6 rounds, gipdb +0.18 / +0.24)
     rounds: int = 3
     # m, the reweighting's Geman-McClure scale (0.08: realistic -0.96, gipdb +0.23 cm)
     scale_m: float = 0.04

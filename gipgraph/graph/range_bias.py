@@ -22,8 +22,9 @@ blockage that a sensor meets more often than the others (the pelvis sensor, behi
 comes out as a few millimetres of bias, and taking that off costs a little where the radios
 have no bias at all. Development scenes, 2 people x 20 s, seeds 30001-30024, the shipped
 network, graph rel_rmse cm without / with: realistic (radio biases of 2.5 cm per range)
-12.64 -> 11.71 (paired -0.92 +- 0.42 standard error, 16 of 24 better), gipdb (no radio bias)
-6.96 -> 7.12 (+0.16 +- 0.04, 6 of 24 better). Six rounds: -1.16 and +0.24.
+12.64 -> 11.67 (paired -0.96 +- 0.37 standard error, 16 of 24 better), gipdb (no radio bias)
+6.96 -> 7.14 (+0.18 +- 0.06, 8 of 24 better). Six rounds (with the convex stage in each
+re-solve, which did not change the three rounds' figures beyond 0.04 cm): -1.16 and +0.24.
 """
 
 from __future__ import annotations
