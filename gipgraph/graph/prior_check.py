@@ -88,10 +88,8 @@ def prior_scales(priors, problem, result: "gtsam.Values | Estimate", motion_sigm
     window = (np.arange(n_k) * dt / check.window_s).astype(np.int64)
     n_w = int(window.max()) + 1
     needed = problem.sensor_points  # (M, 3) person, keyframe, sensor
-    if isinstance(result, Estimate):  # the Schur LM's: its sensors are `needed`, in that order
-        rest, all_sensors = result.rest, result.sensors
-    else:
-        rest, all_sensors = result, keys.points_at(result, keys.sensor_array(*needed.T)).reshape(-1, 3)  # (M, 3)
+    rest = result.rest if isinstance(result, Estimate) else result
+    all_sensors = problem.sensors_at(result)  # (M, 3), in the order of `needed`
     all_roots = keys.points_at(rest, problem.root_keys().ravel()).reshape(len(priors), n_k, 3)
     out = []
     for p, prior in enumerate(priors):

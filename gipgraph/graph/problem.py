@@ -187,13 +187,25 @@ class Problem:
         rows = stage.rows
         order = np.argsort(rows.k, kind="stable")
         rows = rows.select(order)
+        a, b, far = self.row_ends(rows)
+        return SensorTerms(self.sensor_points, self.offsets, self.offset_sigma, a, b, far, rows.d,
+                           stage.sigma[order], stage.kernel[order], stage.k[order])
+
+    def row_ends(self, rows: ReducedRanges) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each row's ends: a, the index in sensor_points of end a; b, that of end b, or -1 where
+        it is an anchor; far (M, 3), that anchor's position (zeros elsewhere)."""
         anchor_end = rows.pb == ANCHOR
         far = np.zeros((len(rows), 3))
         far[anchor_end] = self.anchors[rows.jb[anchor_end]]
         a = self._point_index(rows.pa, rows.k, rows.ja)
         b = np.where(anchor_end, -1, self._point_index(np.where(anchor_end, 0, rows.pb), rows.k, rows.jb))
-        return SensorTerms(self.sensor_points, self.offsets, self.offset_sigma, a, b, far, rows.d,
-                           stage.sigma[order], stage.kernel[order], stage.k[order])
+        return a, b, far
+
+    def sensors_at(self, values: "gtsam.Values | Estimate") -> np.ndarray:
+        """(M, 3) a solution's sensor points, in the order of sensor_points."""
+        if isinstance(values, Estimate):
+            return values.sensors
+        return keys.points_at(values, keys.sensor_array(*self.sensor_points.T))
 
     def _point_index(self, p: np.ndarray, k: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Index in sensor_points of each (person, keyframe, sensor)."""

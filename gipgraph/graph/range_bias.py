@@ -34,11 +34,9 @@ import dataclasses
 import numpy as np
 
 from gipgraph.constants import N_SENSORS
-from gipgraph.graph import keys
 from gipgraph.graph.config import RangeBiasConfig
 from gipgraph.graph.problem import concat_rows, row_noise
 from gipgraph.graph.ranges import ANCHOR
-from gipgraph.graph.schur import Estimate
 
 
 def radios(pa: np.ndarray, ja: np.ndarray, pb: np.ndarray, jb: np.ndarray, people: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,19 +72,12 @@ def solution_bias(measured, problem, result, cfg: RangeBiasConfig) -> np.ndarray
     same rows less an earlier estimate)."""
     rows = concat_rows(measured.own, measured.between)
     sigma = row_noise(rows, problem.cfg)[0]
-    if isinstance(result, Estimate):
-        sensors = result.sensors
-    else:
-        sensors = keys.points_at(result, keys.sensor_array(*problem.sensor_points.T))
-    anchor_end = rows.pb == ANCHOR
-    end_a = sensors[problem._point_index(rows.pa, rows.k, rows.ja)]
-    person = ~anchor_end
-    end_b = np.empty((len(rows), 3))
-    end_b[anchor_end] = problem.anchors[rows.jb[anchor_end]]
-    end_b[person] = sensors[problem._point_index(rows.pb[person], rows.k[person], rows.jb[person])]
+    sensors = problem.sensors_at(result)
+    ia, ib, far = problem.row_ends(rows)
+    point_b = np.where((ib >= 0)[:, None], sensors[np.maximum(ib, 0)], far)
     people = len(problem.keyframes.frames)
     a, b = radios(rows.pa, rows.ja, rows.pb, rows.jb, people)
-    residual = rows.d - np.linalg.norm(end_a - end_b, axis=1)
+    residual = rows.d - np.linalg.norm(sensors[ia] - point_b, axis=1)
     return estimate(residual, a, b, sigma, people * N_SENSORS + len(problem.anchors), cfg)
 
 
