@@ -240,7 +240,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     shift = torch.zeros(len(SENSOR_ORIENTATION_JOINTS), 3, dtype=torch.float64)
     Gs = G[:, list(SENSOR_ORIENTATION_JOINTS)]  # (N, 6, 3, 3)
     opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=iterations or cfg.iterations,
-                            line_search_fn="strong_wolfe")
+                            history_size=cfg.lbfgs_history, line_search_fn="strong_wolfe")
 
     def sensors_and_levers():
         """(the sensors at zero corrections (N, 3, 6), the levers (N, F, 3, 6)) at the shape betas."""
@@ -294,7 +294,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             delta.requires_grad_(False)
             betas.requires_grad_(False)
             shift.requires_grad_(True)
-            torch.optim.LBFGS([shift], max_iter=cfg.iterations, line_search_fn="strong_wolfe").step(cost)
+            torch.optim.LBFGS([shift], max_iter=cfg.iterations, history_size=cfg.lbfgs_history,
+                              line_search_fn="strong_wolfe").step(cost)
     finally:
         torch.set_num_threads(threads)
     out = glob.copy()

@@ -97,6 +97,13 @@ class PoseFitConfig:
     # 60 / 30 / 20 (two seeds of kick + spin, without the accelerations' term), for 3.3 / 1.1 /
     # 0.7 s; the term (acc_sigma_m) converges slowly and needs 150
     iterations: int = 150
+    # L-BFGS's memory (pairs of steps kept): torch's default of 100 spent a third of the fit's
+    # time in its own two-loop recursion over small tensors. Development, 100 / 20 (python
+    # scripts/pose_fit_dev.py, "";"lbfgs_history=20", graph, two jobs side by side): procedural
+    # (shipped network, seeds 30001-30004, 2 x 30 s) SIP 2.41 / 2.40 deg, rel_rmse 5.53 / 5.52
+    # cm, fit 13.2 / 9.8 s; the development network's unseen clips (kick, spin, crawl pairs,
+    # seeds 30001-30002) SIP 7.36 / 7.38, rel_rmse 13.64 / 13.61, fit 7.2 / 5.5 s.
+    lbfgs_history: int = 20
     # The graph's sensor offsets: "fitted" (the fitted pose and shape's sensors, when `fit` runs)
     # or "network" (the prior's own); its offset sigmas stay the prior's either way. Development scenes (a network
     # trained without the clips kick, spin and crawl: pairs of those, seeds 30001-30002; and
@@ -177,8 +184,8 @@ class PoseFitConfig:
                self.smooth_sigma_deg, self.fitted_offset_sigma) <= 0:
             raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma, "
                              "smooth_sigma_deg and fitted_offset_sigma must be > 0")
-        if self.iterations < 1:
-            raise ValueError("iterations must be >= 1")
+        if self.iterations < 1 or self.lbfgs_history < 1:
+            raise ValueError("iterations and lbfgs_history must be >= 1")
         if self.sensor_offsets not in ("fitted", "network"):
             raise ValueError("sensor_offsets must be 'fitted' or 'network'")
 
