@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# `make test` runs the tests this many at a time (pytest-xdist; the CI machines have 2 cores)
+TEST_WORKERS ?= 2
 
 .PHONY: demo test bench notebooks clean
 
@@ -18,7 +20,7 @@ demo: $(STAMP)
 	$(BIN)/gipgraph demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/gipgraph bench

@@ -1,9 +1,17 @@
+import os
+
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
-from gipgraph.runtime import configure_torch
+from gipgraph.runtime import configure_torch, workers
 
-configure_torch()
+# `make test` runs the tests in pytest-xdist workers side by side (Makefile): each takes its
+# share of the cores for torch and BLAS.
+_side_by_side = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+configure_torch(max(1, workers() // _side_by_side))
+if _side_by_side > 1:
+    threadpool_limits(max(1, (os.cpu_count() or 1) // _side_by_side))
 
 
 @pytest.fixture(scope="session")
