@@ -97,12 +97,13 @@ class PoseFitConfig:
     # 60 / 30 / 20 (two seeds of kick + spin, without the accelerations' term), for 3.3 / 1.1 /
     # 0.7 s; the term (acc_sigma_m) converges slowly and needs 150
     iterations: int = 150
-    # L-BFGS's memory (pairs of steps kept): torch's default of 100 spent a third of the fit's
-    # time in its own two-loop recursion over small tensors. Development, 100 / 20 (python
-    # scripts/pose_fit_dev.py, "";"lbfgs_history=20", graph, two jobs side by side): procedural
-    # (shipped network, seeds 30001-30004, 2 x 30 s) SIP 2.41 / 2.40 deg, rel_rmse 5.53 / 5.52
-    # cm, fit 13.2 / 9.8 s; the development network's unseen clips (kick, spin, crawl pairs,
-    # seeds 30001-30002) SIP 7.36 / 7.38, rel_rmse 13.64 / 13.61, fit 7.2 / 5.5 s.
+    # L-BFGS's memory (pairs of steps kept; torch's default is 100, whose two-loop recursion
+    # over small tensors is many tiny ops a step). Development, 100 / 20: procedural (shipped
+    # network, seeds 30001-30004, 2 x 30 s; scripts/pose_fit_dev.py with "";"lbfgs_history=20",
+    # graph) SIP 2.41 / 2.40 deg, rel_rmse 5.53 / 5.52 cm; the development network's unseen clips
+    # (kick, spin, crawl pairs, seeds 30001-30002) SIP 7.36 / 7.38, rel_rmse 13.64 / 13.61; the
+    # 24 development seeds' graph (2 x 20 s) gipdb 7.14 / 7.14, realistic 11.67 / 11.66. The fit
+    # of 2 people x 30 s (seeds 30001-30002, three runs each, alternating, alone) 7.83 / 7.00 s.
     lbfgs_history: int = 20
     # The graph's sensor offsets: "fitted" (the fitted pose and shape's sensors, when `fit` runs)
     # or "network" (the prior's own); its offset sigmas stay the prior's either way. Development scenes (a network
