@@ -205,6 +205,8 @@ def test_pose_fit_settings_are_checked():
         PoseFitConfig(sensor_offsets="both")
     with pytest.raises(ValueError, match="acc_lag"):
         PoseFitConfig(acc_lag=0)
+    with pytest.raises(ValueError, match="lbfgs_history"):
+        PoseFitConfig(lbfgs_history=0)
     for key in ("angle_sigma_deg", "hinge_sigma_deg", "shape_sigma"):
         with pytest.raises(ValueError, match="must be > 0"):
             dataclasses.replace(PoseFitConfig(), **{key: 0.0})
