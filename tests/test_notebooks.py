@@ -5,7 +5,11 @@ from pathlib import Path
 
 import pytest
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+# Slowest first (imu_drift is about half of their time): on `make test`'s workers the long ones
+# start early rather than finish the run alone.
+_SLOWEST = ("imu_drift", "uwb_noise", "clocks")
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"),
+                   key=lambda p: (_SLOWEST.index(p.stem) if p.stem in _SLOWEST else len(_SLOWEST), p.name))
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
