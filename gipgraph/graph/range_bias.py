@@ -37,6 +37,7 @@ from gipgraph.constants import N_SENSORS
 from gipgraph.graph.config import RangeBiasConfig
 from gipgraph.graph.problem import concat_rows, row_noise
 from gipgraph.graph.ranges import ANCHOR
+from gipgraph.graph.schur import far_ends
 
 
 def radios(pa: np.ndarray, ja: np.ndarray, pb: np.ndarray, jb: np.ndarray, people: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,10 +75,9 @@ def solution_bias(measured, problem, result, cfg: RangeBiasConfig) -> np.ndarray
     sigma = row_noise(rows, problem.cfg)[0]
     sensors = problem.sensors_at(result)
     ia, ib, far = problem.row_ends(rows)
-    point_b = np.where((ib >= 0)[:, None], sensors[np.maximum(ib, 0)], far)
     people = len(problem.keyframes.frames)
     a, b = radios(rows.pa, rows.ja, rows.pb, rows.jb, people)
-    residual = rows.d - np.linalg.norm(sensors[ia] - point_b, axis=1)
+    residual = rows.d - np.linalg.norm(sensors[ia] - far_ends(sensors, ib, far), axis=1)
     return estimate(residual, a, b, sigma, people * N_SENSORS + len(problem.anchors), cfg)
 
 

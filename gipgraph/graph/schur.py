@@ -64,6 +64,11 @@ def robust_loss(e: np.ndarray, kernel: np.ndarray, k: np.ndarray) -> tuple[np.nd
     return rho, w
 
 
+def far_ends(sensors: np.ndarray, b: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+    """(R, 3) the far end of each range: sensors[b], or its fixed anchor (R, 3) where b is -1."""
+    return np.where((b >= 0)[:, None], sensors[np.maximum(b, 0)], anchor)
+
+
 @dataclass(frozen=True)
 class SensorTerms:
     """The offset priors and ranges on a problem's sensor points, as arrays.
@@ -106,7 +111,7 @@ class SensorTerms:
         def part(lo: int) -> None:
             r = slice(lo, lo + _RANGE_ROWS)
             a, b = self.a[r], self.b[r]
-            diff = sensors[a] - np.where((b >= 0)[:, None], sensors[np.maximum(b, 0)], self.anchor[r])
+            diff = sensors[a] - far_ends(sensors, b, self.anchor[r])
             dist = np.sqrt(np.einsum("ri,ri->r", diff, diff))
             e[r] = (dist - self.d[r]) / self.sigma[r]
             rho[r], w[r] = robust_loss(e[r], self.kernel[r], self.k[r])
