@@ -9,9 +9,10 @@ from gipgraph.runtime import configure_torch, workers
 # `make test` runs the tests in pytest-xdist workers side by side (Makefile): each takes its
 # share of the cores for torch and BLAS.
 _side_by_side = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-configure_torch(max(1, workers() // _side_by_side))
+_share = max(1, workers() // _side_by_side)
+configure_torch(_share)
 if _side_by_side > 1:
-    threadpool_limits(max(1, (os.cpu_count() or 1) // _side_by_side))
+    threadpool_limits(_share)
 
 
 @pytest.fixture(scope="session")
