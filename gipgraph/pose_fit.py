@@ -202,23 +202,22 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     frame = torch.as_tensor(nearest_index(t, rt))
     ra, rb, rd = torch.as_tensor(ra), torch.as_tensor(rb), T(rd)
     fit = list(FIT_JOINTS)
+    rest = [k for k in range(len(SMPL_PARENTS)) if k not in fit]
     g = T(glob[:, fit])  # (N, F, 3, 3)
-    # sensors minus J_0 = base(beta) + sum_k (Exp(d_k) - I) lever_k(beta), both linear in beta
+    # sensors minus J_0 = sum_{k not fitted} G_k c_k(beta) + sum_{k fitted} Exp(d_k) G_k c_k(beta),
+    # c linear in beta. Sums over joints of R_k x_sk as matmuls: torch.einsum costs ~0.3 ms a
+    # call on small tensors. Coefficients x (6, K, 3) go in as (3K, 6); a sum over all K is one
+    # product of the rotations side by side (N, 3, 3K) and x, a single mm whose backward to x
+    # (the shape) is one more. (Formed as the guess's sensors plus (Exp(d_k) - I) times a lever
+    # per frame, the levers' gradient was a batched product per frame: twice the fit's time.)
     G, c, dc = T(glob), T(shape.c), T(shape.dc)
-    # Sums over joints k of G_k x_sk as matmuls: torch.einsum costs ~0.3 ms a call on small
-    # tensors. Coefficients x (6, K, 3) go in as (K, 3, 6); a sum over all K as one product of
-    # G (N, 3, 3K) and x (3K, 6).
-    along = lambda x: x.permute(1, 2, 0)  # noqa: E731
+    along = lambda x: x.permute(1, 2, 0).reshape(-1, x.shape[0])  # noqa: E731  (6, K, 3) -> (3K, 6)
+    side = lambda r: r.permute(0, 2, 1, 3).reshape(len(r), 3, -1)  # noqa: E731  (N, K, 3, 3) -> (N, 3, 3K)
     shaped = lambda b, d: (b @ d.reshape(nb, -1)).reshape(d.shape[1:])  # noqa: E731  sum_i beta_i d_i
-    rows = G.permute(0, 2, 1, 3).reshape(n, 3, -1)  # (N, 3, 3K)
-    over = lambda x: rows @ along(x).reshape(-1, x.shape[0])  # noqa: E731  (N, 3, 6)
-    base = over(c)
-    lever = g @ along(c[:, fit])  # (N, F, 3, 6)
-    # What the shape adds to both, G_k sum_i beta_i dc_ik, is formed from the shape's sum (6, K, 3)
-    # each call, not read from the sensors and levers of every shape direction (B, N, F, 6, 3):
-    # 10 MB a chunk, read twice a call, had been most of the fit's time.
-    dc_fit = dc[:, :, fit]
-    eye = torch.eye(3, dtype=torch.float64)
+    rows = side(G[:, rest])  # (N, 3, 3(24 - F))
+    # What the shape adds, sum_i beta_i dc_ik, is formed from the shape's sum (6, K, 3) each
+    # call, not read from the sensors of every shape direction (B, N, 6, 3).
+    c_rest, c_fit, dc_rest, dc_fit = c[:, rest], c[:, fit], dc[:, :, rest], dc[:, :, fit]
     # hinge axis of each child as its own bone holds it (u) and as the fitted joint does (w): the
     # child's local rotation R_k^T G_child keeps its axis iff Exp(d)^T u = w
     u = T(np.einsum("nkab,kb->nka", glob[:, list(HINGES)], HINGE_AXES))[..., None]  # (N, F, 3, 1)
@@ -242,11 +241,12 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=iterations or cfg.iterations,
                             history_size=cfg.lbfgs_history, line_search_fn="strong_wolfe")
 
-    def sensors_and_levers():
-        """(the sensors at zero corrections (N, 3, 6), the levers (N, F, 3, 6)) at the shape betas."""
-        return base + over(shaped(betas, dc)), lever + g @ along(shaped(betas, dc_fit))
+    def unfitted_and_coefficients():
+        """(the sensors' sum over the joints not fitted (N, 3, 6), the fitted joints'
+        coefficients (3F, 6)) at the shape betas."""
+        return rows @ along(c_rest + shaped(betas, dc_rest)), along(c_fit + shaped(betas, dc_fit))
 
-    held = None if free_shape else sensors_and_levers()  # a held shape: formed once
+    held = None if free_shape else unfitted_and_coefficients()  # a held shape: formed once
     moved = None  # the accelerations' term: none where it is off or the frames are too few for one window
     if acc is not None and cfg.acc_sigma_m > 0:
         motion, usable = sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)
@@ -262,9 +262,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         for v in (delta, betas, shift):
             v.grad = None
         rot = batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3)  # (N, F, 3, 3)
-        at_zero, lev = held or sensors_and_levers()
-        turned = (rot - eye).permute(0, 2, 1, 3).reshape(n, 3, -1) @ lev.reshape(n, -1, lev.shape[-1])  # sum over F
-        s = (at_zero + turned).transpose(-1, -2)  # (N, 6, 3)
+        unfitted, coefficients = held or unfitted_and_coefficients()
+        s = (unfitted + side(rot @ g) @ coefficients).transpose(-1, -2)  # (N, 6, 3)
         prior_shift = 0.0
         if shifted:
             s = s + (Gs @ shift[..., None])[..., 0]
