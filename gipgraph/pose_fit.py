@@ -63,7 +63,7 @@ from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
-from gipgraph.runtime import one_blas_thread
+from gipgraph.runtime import one_blas_thread, thread_map
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 # The hinge below each fitted joint (knees, elbows: SMPL 4, 5, 18, 19) and its axis in the joint's
@@ -285,8 +285,11 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         total.backward()
         return total
 
+    # Small tensors: 2 people x 30 s took 4.9 s on one thread, 11.0 on two, beside another job.
+    # The setting is the calling thread's once it has run torch (OpenMP's), so people fitted
+    # side by side (`fitted_priors`) each set and put back their own.
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # small tensors: 2 people x 30 s took 4.9 s on one thread, 11.0 on two, beside another job
+    torch.set_num_threads(1)
     try:
         opt.step(cost)
         if shifted:
@@ -580,8 +583,9 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     if not cfg.enabled:
         return priors
     shape = shape_basis(body)
-    out = []
-    for prior, person, own in zip(priors, session.people, session.own_ranges()):
+
+    def fitted(person_prior):
+        prior, person, own = person_prior
         ori = quat_to_matrix(np.asarray(person.ori, dtype=np.float64))
         pose, betas, shifts = fit_pose(prior.pose, ori, prior.t, own, shape, cfg, acc=person.acc)
         extra = {}
@@ -589,8 +593,12 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
             extra["sensor_offsets"] = shape.sensors(glob, betas) + shifts
             extra["offset_sigma"] = prior.offset_sigma * cfg.fitted_offset_sigma
-        out.append(with_pose(prior, pose, body, **extra))
-    return out
+        return with_pose(prior, pose, body, **extra)
+
+    # People side by side, one a thread: a fit is thousands of small torch ops, which let go of
+    # Python's lock while they run (4 people x 20 s, realistic: 13.1 / 8.1 s one after another,
+    # 7.0 / 4.4 s on two threads, the same poses to the bit), each on one torch thread (fit_joints).
+    return thread_map(fitted, list(zip(priors, session.people, session.own_ranges())))
 
 
 def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np.ndarray:

@@ -200,6 +200,30 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
                for a, b in zip(raw, kept))
 
 
+def test_people_fitted_side_by_side_give_what_one_thread_gives(gipdb_session, body, monkeypatch):
+    """`fitted_priors` fits people on `runtime.thread_map`'s threads: the same priors to the bit,
+    and the caller's torch thread setting is what it was before (each fit sets one thread for
+    itself, in its own thread)."""
+    import torch
+
+    from gipgraph.pipeline import make_priors
+
+    session = gipdb_session[0]
+    raw = make_priors(session, "mean", 0, body, pose=PoseFitConfig(enabled=False))
+    before = torch.get_num_threads()
+    fits = {}
+    try:
+        torch.set_num_threads(2)  # not one already (a test worker's share may be one)
+        for threads in ("1", "2"):
+            monkeypatch.setenv("GIPGRAPH_THREADS", threads)
+            fits[threads] = fitted_priors(raw, session, body, PoseFitConfig(iterations=10))
+            assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    for a, b in zip(fits["1"], fits["2"]):
+        assert np.array_equal(a.pose, b.pose) and np.array_equal(a.sensor_offsets, b.sensor_offsets)
+
+
 def test_pose_fit_settings_are_checked():
     with pytest.raises(ValueError, match="sensor_offsets"):
         PoseFitConfig(sensor_offsets="both")
