@@ -596,9 +596,18 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
         return with_pose(prior, pose, body, **extra)
 
     # People side by side, one a thread: a fit is thousands of small torch ops, which let go of
-    # Python's lock while they run (4 people x 20 s, realistic: 13.1 / 8.1 s one after another,
-    # 7.0 / 4.4 s on two threads, the same poses to the bit), each on one torch thread (fit_joints).
-    return thread_map(fitted, list(zip(priors, session.people, session.own_ranges())))
+    # Python's lock while they run (4 people x 20 s, realistic: 11.05 s one after another, 6.98 s
+    # on two threads, three runs each alternating; the same poses to the bit). Each fit runs
+    # torch on one thread (fit_joints sets its own thread's); set here too, the setting that
+    # threads new to torch start from is one throughout, and the caller's comes back after.
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return thread_map(fitted, list(zip(priors, session.people, session.own_ranges())))
+    finally:
+        torch.set_num_threads(threads)
 
 
 def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np.ndarray:
