@@ -63,7 +63,7 @@ from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
-from gipgraph.runtime import one_blas_thread, thread_map
+from gipgraph.runtime import one_blas_thread, thread_map, torch_threads
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 # The hinge below each fitted joint (knees, elbows: SMPL 4, 5, 18, 19) and its axis in the joint's
@@ -286,11 +286,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         return total
 
     # Small tensors: 2 people x 30 s took 4.9 s on one thread, 11.0 on two, beside another job.
-    # The setting is the calling thread's once it has run torch (OpenMP's), so people fitted
-    # side by side (`fitted_priors`) each set and put back their own.
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    # The setting is this thread's (people fitted side by side each set their own).
+    with torch_threads(1):
         opt.step(cost)
         if shifted:
             delta.requires_grad_(False)
@@ -298,8 +295,6 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             shift.requires_grad_(True)
             torch.optim.LBFGS([shift], max_iter=cfg.iterations, history_size=cfg.lbfgs_history,
                               line_search_fn="strong_wolfe").step(cost)
-    finally:
-        torch.set_num_threads(threads)
     out = glob.copy()
     with torch.no_grad():
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
@@ -600,14 +595,8 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     # on two threads, three runs each alternating; the same poses to the bit). Each fit runs
     # torch on one thread (fit_joints sets its own thread's); set here too, the setting that
     # threads new to torch start from is one throughout, and the caller's comes back after.
-    import torch
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with torch_threads(1):
         return thread_map(fitted, list(zip(priors, session.people, session.own_ranges())))
-    finally:
-        torch.set_num_threads(threads)
 
 
 def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np.ndarray:

@@ -4,6 +4,7 @@ step shows."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import threading
@@ -28,6 +29,21 @@ def configure_torch(threads: int | None = None) -> None:
 
     torch.set_num_threads(threads or workers())
     _optimizers_uncompiled()
+
+
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """A context with torch's intra-op threads set to n, and what they were put back after.
+    The setting is the calling thread's once it has run torch (OpenMP's), and also the one that
+    threads new to torch start from (the process's): threads side by side each set their own."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _optimizers_uncompiled() -> None:
