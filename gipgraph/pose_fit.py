@@ -209,7 +209,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     # call on small tensors. Coefficients x (6, K, 3) go in as (3K, 6); a sum over all K is one
     # product of the rotations side by side (N, 3, 3K) and x, a single mm whose backward to x
     # (the shape) is one more. (Formed as the guess's sensors plus (Exp(d_k) - I) times a lever
-    # per frame, the levers' gradient was a batched product per frame: twice the fit's time.)
+    # per frame, the levers' gradient was a batched product per frame: 2 people x 30 s took
+    # 10.3 s of CPU against 7.1.)
     G, c, dc = T(glob), T(shape.c), T(shape.dc)
     along = lambda x: x.permute(1, 2, 0).reshape(-1, x.shape[0])  # noqa: E731  (6, K, 3) -> (3K, 6)
     side = lambda r: r.permute(0, 2, 1, 3).reshape(len(r), 3, -1)  # noqa: E731  (N, K, 3, 3) -> (N, 3, 3K)
@@ -238,8 +239,9 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     shifted = cfg.shift_fit_sigma_m > 0
     shift = torch.zeros(len(SENSOR_ORIENTATION_JOINTS), 3, dtype=torch.float64)
     Gs = G[:, list(SENSOR_ORIENTATION_JOINTS)]  # (N, 6, 3, 3)
-    opt = torch.optim.LBFGS([delta, betas] if free_shape else [delta], max_iter=iterations or cfg.iterations,
-                            history_size=cfg.lbfgs_history, line_search_fn="strong_wolfe")
+    lbfgs = lambda params, steps: torch.optim.LBFGS(params, max_iter=steps, history_size=cfg.lbfgs_history,  # noqa: E731
+                                                    line_search_fn="strong_wolfe")
+    opt = lbfgs([delta, betas] if free_shape else [delta], iterations or cfg.iterations)
 
     def unfitted_and_coefficients():
         """(the sensors' sum over the joints not fitted (N, 3, 6), the fitted joints'
@@ -293,8 +295,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             delta.requires_grad_(False)
             betas.requires_grad_(False)
             shift.requires_grad_(True)
-            torch.optim.LBFGS([shift], max_iter=cfg.iterations, history_size=cfg.lbfgs_history,
-                              line_search_fn="strong_wolfe").step(cost)
+            lbfgs([shift], cfg.iterations).step(cost)
     out = glob.copy()
     with torch.no_grad():
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
@@ -484,7 +485,8 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
         glob, betas = global_rotations(local, SMPL_PARENTS), None
         frame = nearest_index(t, np.asarray(ranges[0]))
         # In chunks of FIT_CHUNK frames, so that memory stays flat over a long recording (the
-        # L-BFGS history holds 100 copies of the variables); the shape comes from the first.
+        # L-BFGS history holds cfg.lbfgs_history copies of the variables, and people are fitted
+        # side by side); the shape comes from the first.
         # Each chunk's random walk starts from the last frame of the one before.
         walk_from = None
         for lo in range(0, len(t), FIT_CHUNK):

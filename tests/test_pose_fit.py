@@ -207,19 +207,16 @@ def test_people_fitted_side_by_side_give_what_one_thread_gives(gipdb_session, bo
     import torch
 
     from gipgraph.pipeline import make_priors
+    from gipgraph.runtime import torch_threads
 
     session = gipdb_session[0]
     raw = make_priors(session, "mean", 0, body, pose=PoseFitConfig(enabled=False))
-    before = torch.get_num_threads()
     fits = {}
-    try:
-        torch.set_num_threads(2)  # not one already (a test worker's share may be one)
+    with torch_threads(2):  # not one already (a test worker's share may be one)
         for threads in ("1", "2"):
             monkeypatch.setenv("GIPGRAPH_THREADS", threads)
             fits[threads] = fitted_priors(raw, session, body, PoseFitConfig(iterations=10))
             assert torch.get_num_threads() == 2
-    finally:
-        torch.set_num_threads(before)
     for a, b in zip(fits["1"], fits["2"]):
         assert np.array_equal(a.pose, b.pose) and np.array_equal(a.sensor_offsets, b.sensor_offsets)
 
