@@ -7,12 +7,14 @@ from threadpoolctl import threadpool_limits
 from gipgraph.runtime import configure_torch, workers
 
 # `make test` runs the tests in pytest-xdist workers side by side (Makefile): each takes its
-# share of the cores for torch and BLAS.
+# share of the cores for torch, BLAS and `runtime.thread_map` (GIPGRAPH_THREADS, which the
+# commands that tests run in subprocesses inherit).
 _side_by_side = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 _share = max(1, workers() // _side_by_side)
 configure_torch(_share)
 if _side_by_side > 1:
     threadpool_limits(_share)
+    os.environ["GIPGRAPH_THREADS"] = str(_share)
 
 
 @pytest.fixture(scope="session")
