@@ -16,7 +16,7 @@ What `without_dead` does with one:
   died (the limb is taken to keep its pose on the body: a frozen orientation in the world would
   twist it as the person turns), and its free acceleration is the pelvis sensor's.
 - **The head** is left as it reads. Held on the pelvis it did worse than frozen on 3 of 4
-  development seeds (19.43 against 17.38 cm: README "A sensor that dies").
+  development seeds (19.43 against 17.38 cm: docs/pipeline.md, "A sensor that dies").
 Its ranges need nothing: a silent radio has none.
 
 Live (`net/live.LivePriors`), `DeadWatch` makes the same test as the frames come: a sensor is

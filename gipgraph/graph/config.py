@@ -331,7 +331,7 @@ class SolverConfig:
     # banded on gtsam's linearisation of the rest (graph/schur.py: the same cost, damping and
     # optimum, the ranges and offset priors never built as gtsam factors); "gtsam" runs gtsam's
     # LM on the whole graph of range factors.
-    # 4 people x 30 s (`gipgraph bench`, oracle): see the README's timing table.
+    # 4 people x 30 s (`gipgraph bench`, oracle): see docs/measured.md's timing tables.
     optimiser: str = "schur"
     online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
     warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve

@@ -122,8 +122,8 @@ NETWORK_DRIFT_FRACTION = 0.3
 # bones (forearms, shins, head) and their IMUs' orientations (its own variance and MC dropout stay
 # small there). The persistent velocity sigma (PersonPrior.vel_bias_sigma) is this many m/s per
 # radian of that angle. Chosen on development data only (scripts/velocity_sigma_dev.py: the
-# development network, pairs of its unseen clips and procedural scenes, seeds 30001-30002, README
-# "Real motion"): a keyframe step's error 0.62-0.78 m/s at a median angle of 15-24 deg on the
+# development network, pairs of its unseen clips and procedural scenes, seeds 30001-30002,
+# docs/real_motion.md): a keyframe step's error 0.62-0.78 m/s at a median angle of 15-24 deg on the
 # clips, 0.11 m/s at 2.4 deg on procedural motion; 1 m/s per rad with the drift fraction kept at
 # 0.3 put 70 % of the clips' step errors inside 1 sigma (35 % before) and gave the lowest
 # rel_rmse on both kinds of scene (14.67 / 5.83 cm against 15.38 / 5.97 before).

@@ -335,7 +335,7 @@ def test_ranges_that_come_late_are_waited_for(gipdb_session, body):
     """Every range row handed over 0.5 s after the frames of its time (a UWB link of its own):
     the keyframes wait for them, so the smoothed trajectories are those of ranges on time; without
     the wait (online_range_wait_s 0) later keyframes take the rows and the trajectories differ
-    (with this oracle prior by a little; with the network's, 5.09 -> 24.29 cm, README)."""
+    (with this oracle prior by a little; with the network's, 5.09 -> 24.29 cm, docs/live.md)."""
     import dataclasses
 
     from gipgraph.graph.replay import PriorFeed, replay
