@@ -95,7 +95,10 @@ class PoseFitConfig:
     smooth_sigma_deg: float = 15.0  # deg per sqrt(s): how fast the correction may change
     # L-BFGS iterations per person: the unseen development clips' SIP 11.8 / 13.9 / 15.1 deg at
     # 60 / 30 / 20 (two seeds of kick + spin, without the accelerations' term), for 3.3 / 1.1 /
-    # 0.7 s; the term (acc_sigma_m) converges slowly and needs 150
+    # 0.7 s; the term (acc_sigma_m) converges slowly and needs 150. With it, 100 / 120 / 150 / 300
+    # (2026-12-24, scripts/pose_fit_dev.py on the development network, gipdb): unseen clips SIP
+    # 7.48 / 7.44 / 7.38 / 7.48 deg, rel_rmse 14.02 / 13.77 / 13.66 / 14.30 cm; procedural SIP
+    # 2.29 / 2.34 / 2.37 / 2.46, rel_rmse 5.41 / 5.39 / 5.35 / 5.40: a longer fit is no better
     iterations: int = 150
     # L-BFGS's memory (pairs of steps kept; torch's default is 100, whose two-loop recursion
     # over small tensors is many tiny ops a step). Development, 100 / 20: procedural (shipped
