@@ -22,7 +22,8 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    hinge term: a knee's local rotation G_hip^T G_shin keeps its axis a (HINGE_AXES) fixed iff
    Exp(d)^T u = w with u = G_shin a and w = G_hip^guess a. Under a measured shin that leaves the
    hip one free angle, which the ranges (and the guess) pick. The shape matters as much: fitted
-   to the mean body's sensors, people of other shapes get bent joints (measured in docs/pipeline.md).
+   to the mean body's sensors, people of other shapes get bent joints (docs/pipeline.md has the
+   figures).
    Optionally (`shift_fit_sigma_m`, off by default: config.py has why), with the pose then held,
    each sensor's shift off its model point (a strap sits a centimetre or two away from where the
    model puts it, a constant o_s in its IMU's frame) is fitted to the same rows, s_a + G_a o_a,

@@ -142,7 +142,9 @@ class PoseFitConfig:
     # the evaluation seeds 20001-20010 (2 people x 20 s) gave gipdb 7.08 -> 6.88 and realistic
     # 11.58 -> 11.48; the validation clips' pair scenes (`gipgraph study network --motion`)
     # 12.19 -> 14.02 cm on the mean, four people 8.31 -> 10.53, offsets inside 1 sigma 0.72 ->
-    # 0.66. Set it (0.015) for straps that sit off the model's points on familiar motion.
+    # 0.66. Set it (0.015) for straps that sit off the model's points on familiar motion. All of
+    # that was before the accelerations' term (acc_sigma_m); with it (2026-12-24, seeds
+    # 30001-30024) 0.01 and 0.015 gave gipdb +0.07 and realistic -0.27 +- 0.20 cm (paired).
     shift_fit_sigma_m: float = 0.0
     # The IMUs' accelerations in step 2 (0: off; pose_fit.py's docstring has the term): each bone
     # sensor's free acceleration less the pelvis sensor's, integrated twice over +- acc_lag

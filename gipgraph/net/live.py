@@ -128,8 +128,8 @@ class LivePriors:
     the gap are blind). A person's sensor that is dead (`dead_s`, the solver's key: its IMU
     repeats itself and its radio is silent) is dealt with from the frame it is found, as offline
     (gipgraph/dead_sensors.py): while the pelvis is dead the network still steps through the
-    person's frames, so that it need not start afresh when the pelvis is back (docs/pipeline.md, "A sensor
-    that dies"), but none is emitted, from its death on as far as those are not yet out, so the
+    person's frames, so that it need not start afresh when the pelvis is back
+    (docs/pipeline.md, "A sensor that dies"), but none is emitted, from its death on as far as those are not yet out, so the
     tracker sees a gap; a dead wrist or knee is held on the pelvis sensor. `dead_found` lists
     (person id, sensor name, stamp of the reading it repeats, stamp where it was found; as
     pushed) of each. `clock`: the settings of each person's IMU clock estimate (the `[clock]`
