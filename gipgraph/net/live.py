@@ -129,10 +129,10 @@ class LivePriors:
     repeats itself and its radio is silent) is dealt with from the frame it is found, as offline
     (gipgraph/dead_sensors.py): while the pelvis is dead the network still steps through the
     person's frames, so that it need not start afresh when the pelvis is back
-    (docs/pipeline.md, "A sensor that dies"), but none is emitted, from its death on as far as those are not yet out, so the
-    tracker sees a gap; a dead wrist or knee is held on the pelvis sensor. `dead_found` lists
-    (person id, sensor name, stamp of the reading it repeats, stamp where it was found; as
-    pushed) of each. `clock`: the settings of each person's IMU clock estimate (the `[clock]`
+    (docs/pipeline.md, "A sensor that dies"), but none is emitted, from its death on as far as
+    those are not yet out, so the tracker sees a gap; a dead wrist or knee is held on the pelvis
+    sensor. `dead_found` lists (person id, sensor name, stamp of the reading it repeats, stamp
+    where it was found; as pushed) of each. `clock`: the settings of each person's IMU clock estimate (the `[clock]`
     table; None, or estimate off: the stamps as pushed). `resample`: IMU frames may come at any
     rate and are put on the network's (`Regrid`; steps over `gap_s` are gaps); without it,
     frames at another rate than 60 Hz are refused. `range_wait_s`: same-person ranges that come
