@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 
-def main(seeds: list[int], presets: list[str]) -> None:
+def main(seeds: list[int], presets: list[str], variants: list[str] | None = None) -> None:
     from gipgraph.body import load_body_model
     from gipgraph.graph.config import load_solver_config
     from gipgraph.motion import generate_scene
@@ -42,13 +42,20 @@ def main(seeds: list[int], presets: list[str]) -> None:
             rng = np.random.default_rng(seed)
             los = u.d.copy()
             los[blocked] = rows.d_true[blocked] + rng.normal(0.0, noise.uwb.between.sigma, blocked.sum())
+            within = nlos & ~between
+            los_within = u.d.copy()
+            los_within[within] = rows.d_true[within] + rng.normal(0.0, noise.uwb.same.sigma, within.sum())
+            los_all = los.copy()
+            los_all[within] = los_within[within]
             one = u.d.copy()
             one[blocked] -= np.median(u.d[blocked] - rows.d_true[blocked])
             row = {}
             every = np.ones(len(nlos), dtype=bool)
             for name, keep, d in (("base", every, u.d), ("no_nlos_between", ~blocked, u.d), ("los_between", every, los),
                                   ("one_bias_between", every, one),
-                                  ("no_nlos", ~nlos, u.d)):
+                                  ("no_nlos", ~nlos, u.d), ("los_within", every, los_within), ("los_all", every, los_all)):
+                if variants and name not in variants:
+                    continue
                 cut = copy.copy(session)
                 cut.uwb = type(u)(u.t[keep], u.a[keep], u.b[keep], d[keep], u.sensors)
                 synced, priors, _ = synchronised_priors(cut, "network", 0, body, None, cfg)
@@ -61,4 +68,5 @@ def main(seeds: list[int], presets: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main([int(s) for s in sys.argv[1].split(",")], sys.argv[2].split(","))
+    main([int(s) for s in sys.argv[1].split(",")], sys.argv[2].split(","),
+         sys.argv[3].split(",") if len(sys.argv) > 3 else None)
