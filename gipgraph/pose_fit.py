@@ -44,6 +44,17 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    they are the second differences of the positions smoothed by a triangle of 2k - 1 frames,
    and q is smoothed the same way: fitted as if they were the instantaneous accelerations, the
    limbs' swing came out smaller than it is and the sensors about a centimetre low.
+   The spine, neck and collars (`TORSO`) carry no sensor either, but the shoulders and the head
+   hang from them. With `torso_sigma_deg` (on by default; config.py has the measurements) their
+   global rotations turn together by one more correction per frame, Exp(d_T) G_k^guess, with a
+   prior and the same random walk as the others':
+
+     + |d_T|^2 / (2 torso_sigma^2) + |d_T(n+1) - d_T(n)|^2 / (2 smooth_sigma^2 dt)
+
+   On motion the network knows its torso is the better one; on motion it does not, the torso it
+   guesses bends the shoulders and the head out of place, and the head's and wrists'
+   accelerations against the pelvis say by how much (before the accelerations' term, a torso
+   fitted to the ranges alone made unseen motion worse: docs/realistic_noise.md).
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -73,6 +84,9 @@ FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
 HINGES: tuple[int, ...] = (4, 5, 18, 19)
 HINGE_AXES = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0], [0, 1.0, 0]])
 FIT_CHUNK = 3600  # frames per fit (60 s at 60 Hz)
+# The spine, neck and collars: no sensor, but the shoulders and the head hang from them. With
+# cfg.torso_sigma_deg they turn together, by one correction per frame (the module docstring).
+TORSO: tuple[int, ...] = (3, 6, 9, 12, 13, 14)
 IMU_BONES: tuple[int, ...] = SENSOR_ORIENTATION_JOINTS[:5]  # forearms, shins, head (the root is already the pelvis IMU's)
 
 
@@ -184,11 +198,12 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
                betas: np.ndarray | None = None, walk_from: tuple[np.ndarray, float] | None = None,
                iterations: int | None = None,
                acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, the body shape betas (B,), each
-    sensor's shift off its model point (N, 6, 3), world frame) to the same-person ranges (t,
-    sensor a, sensor b, d) (step 2 of the module docstring); glob the rotations to start from,
-    t (N,) the frames' times; `betas` given: that shape, held fixed. The shifts are zero unless
-    `cfg.shift_fit_sigma_m`. `walk_from`: (the corrections d (F, 3) of the frame before these,
+    """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, and with cfg.torso_sigma_deg the
+    TORSO turned, the body shape betas (B,), each sensor's shift off its model point (N, 6, 3),
+    world frame) to the same-person ranges (t, sensor a, sensor b, d) (step 2 of the module
+    docstring); glob the rotations to start from, t (N,) the frames' times; `betas` given: that
+    shape, held fixed. The shifts are zero unless `cfg.shift_fit_sigma_m`. `walk_from`: (the
+    corrections d (F, 3) of the frame before these, or (F + 1, 3) with the torso's d_T last, and
     its time): the random walk starts from it, and so does the search (`fitted_corrections`
     gives a fit's; the frames that follow a fit are fitted on from it). `iterations`: L-BFGS's
     (default cfg.iterations)."""
@@ -203,7 +218,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     frame = torch.as_tensor(nearest_index(t, rt))
     ra, rb, rd = torch.as_tensor(ra), torch.as_tensor(rb), T(rd)
     fit = list(FIT_JOINTS)
-    rest = [k for k in range(len(SMPL_PARENTS)) if k not in fit]
+    torso = list(TORSO) if cfg.torso_sigma_deg > 0 else []  # turned together by Exp(d_T)
+    rest = [k for k in range(len(SMPL_PARENTS)) if k not in fit and k not in torso]
     g = T(glob[:, fit])  # (N, F, 3, 3)
     # sensors minus J_0 = sum_{k not fitted} G_k c_k(beta) + sum_{k fitted} Exp(d_k) G_k c_k(beta),
     # c linear in beta. Sums over joints of R_k x_sk as matmuls: torch.einsum costs ~0.3 ms a
@@ -220,17 +236,22 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     # What the shape adds, sum_i beta_i dc_ik, is formed from the shape's sum (6, K, 3) each
     # call, not read from the sensors of every shape direction (B, N, 6, 3).
     c_rest, c_fit, dc_rest, dc_fit = c[:, rest], c[:, fit], dc[:, :, rest], dc[:, :, fit]
+    rows_torso, c_torso, dc_torso = side(G[:, torso]), c[:, torso], dc[:, :, torso]
     # hinge axis of each child as its own bone holds it (u) and as the fitted joint does (w): the
     # child's local rotation R_k^T G_child keeps its axis iff Exp(d)^T u = w
     u = T(np.einsum("nkab,kb->nka", glob[:, list(HINGES)], HINGE_AXES))[..., None]  # (N, F, 3, 1)
     w = T(np.einsum("nkab,kb->nka", glob[:, fit], HINGE_AXES))[..., None]  # (N, F, 3, 1)
     dt = T(np.maximum(np.diff(t), 1e-3))[:, None, None]  # (N-1, 1, 1)
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
+    torso_sigma = np.radians(cfg.torso_sigma_deg)
     delta = torch.zeros(n, fk, 3, dtype=torch.float64)
+    delta_torso = torch.zeros(n, 3, dtype=torch.float64)
     if walk_from is not None:
         before, dt0 = T(walk_from[0]), T(max(float(t[0] - walk_from[1]), 1e-3))
-        delta[:] = before
+        before, before_torso = before[:fk], (before[fk] if torso and len(before) > fk else torch.zeros(3, dtype=torch.float64))
+        delta[:], delta_torso[:] = before, before_torso
     delta.requires_grad_(True)
+    delta_torso.requires_grad_(bool(torso))
     free_shape = cfg.fit_shape and betas is None
     betas = torch.zeros(nb, dtype=torch.float64) if betas is None else T(betas)
     betas.requires_grad_(free_shape)
@@ -242,14 +263,19 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     Gs = G[:, list(SENSOR_ORIENTATION_JOINTS)]  # (N, 6, 3, 3)
     lbfgs = lambda params, steps: torch.optim.LBFGS(params, max_iter=steps, history_size=cfg.lbfgs_history,  # noqa: E731
                                                     line_search_fn="strong_wolfe")
-    opt = lbfgs([delta, betas] if free_shape else [delta], iterations or cfg.iterations)
+    opt = lbfgs([delta] + [delta_torso] * bool(torso) + [betas] * free_shape, iterations or cfg.iterations)
 
     def unfitted_and_coefficients():
         """(the sensors' sum over the joints not fitted (N, 3, 6), the fitted joints'
         coefficients (3F, 6)) at the shape betas."""
         return rows @ along(c_rest + shaped(betas, dc_rest)), along(c_fit + shaped(betas, dc_fit))
 
+    def torso_sensors():
+        """(N, 3, 6) the torso joints' share of the sensors at the shape betas."""
+        return rows_torso @ along(c_torso + shaped(betas, dc_torso))
+
     held = None if free_shape else unfitted_and_coefficients()  # a held shape: formed once
+    held_torso = None if free_shape or not torso else torso_sensors()
     moved = None  # the accelerations' term: none where it is off or the frames are too few for one window
     if acc is not None and cfg.acc_sigma_m > 0:
         motion, usable = sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)
@@ -262,11 +288,19 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         return torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k))
 
     def cost():
-        for v in (delta, betas, shift):
+        for v in (delta, betas, shift, delta_torso):
             v.grad = None
         rot = batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3)  # (N, F, 3, 3)
         unfitted, coefficients = held or unfitted_and_coefficients()
-        s = (unfitted + side(rot @ g) @ coefficients).transpose(-1, -2)  # (N, 6, 3)
+        s = unfitted + side(rot @ g) @ coefficients
+        prior_torso = 0.0
+        if torso:  # the torso's share turned by its correction, the guess as a prior, a random walk
+            s = s + batch_rodrigues(delta_torso) @ (torso_sensors() if held_torso is None else held_torso)
+            walk_torso = ((delta_torso[1:] - delta_torso[:-1]) ** 2 / dt[:, :, 0]).sum()
+            if walk_from is not None:
+                walk_torso = walk_torso + ((delta_torso[0] - before_torso) ** 2).sum() / dt0
+            prior_torso = (delta_torso**2).sum() / (2 * torso_sigma**2) + walk_torso / (2 * smooth**2)
+        s = s.transpose(-1, -2)  # (N, 6, 3)
         prior_shift = 0.0
         if shifted:
             s = s + (Gs @ shift[..., None])[..., 0]
@@ -278,7 +312,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         walk = walk / (2 * smooth**2)
         bent = ((rot.transpose(-1, -2) @ u - w) ** 2).sum() / (2 * hinge**2)
         total = (huber(r).sum() + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
-                 + prior_shift)
+                 + prior_shift + prior_torso)
         if moved is not None:
             q = s[:, :PELVIS] - s[:, PELVIS:]  # (N, 5, 3) each sensor from the pelvis sensor
             kept = len(q) - len(smoothing) + 1
@@ -300,6 +334,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     out = glob.copy()
     with torch.no_grad():
         out[:, fit] = (batch_rodrigues(delta.reshape(-1, 3)).reshape(n, fk, 3, 3) @ g).numpy()
+        if torso:
+            out[:, torso] = (batch_rodrigues(delta_torso)[:, None] @ G[:, torso]).numpy()
         shifts = (Gs @ shift[..., None])[..., 0].numpy()
     return out, betas.detach().numpy(), shifts
 
@@ -463,10 +499,11 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     return out
 
 
-def fitted_corrections(guess: np.ndarray, fitted: np.ndarray) -> np.ndarray:
+def fitted_corrections(guess: np.ndarray, fitted: np.ndarray, torso: bool = False) -> np.ndarray:
     """(F, 3) the corrections d_k (module docstring, G_k = Exp(d_k) G_k^guess) that took one
-    frame's global rotations guess (24, 3, 3) to fitted ones."""
-    fit = list(FIT_JOINTS)
+    frame's global rotations guess (24, 3, 3) to fitted ones; `torso`: (F + 1, 3), the torso's
+    d_T last."""
+    fit = list(FIT_JOINTS) + [TORSO[0]] * torso  # the torso's joints all turned by d_T
     return _log(fitted[fit] @ np.swapaxes(guess[fit], -1, -2))
 
 
@@ -497,7 +534,7 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
             glob[lo:hi], betas, shifts[lo:hi] = fit_joints(
                 guess, t[lo:hi], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas, walk_from,
                 acc=None if acc is None else acc[lo:hi])
-            walk_from = (fitted_corrections(guess[-1], glob[hi - 1]), float(t[hi - 1]))
+            walk_from = (fitted_corrections(guess[-1], glob[hi - 1], cfg.torso_sigma_deg > 0), float(t[hi - 1]))
         local = to_local(glob)
     return matrix_to_aa(local), betas, shifts
 
@@ -520,11 +557,15 @@ class LivePoseFit:
     person's first shape their hops are not fitted: the mean body's sensors fitted to people of
     other shapes are worse placed than the network's own (procedural development seeds, live:
     gipdb 5.61 -> 5.01 cm, realistic 16.16 -> 13.97, against 5.21 and 11.72 without the fit).
-    The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live, nor is the accelerations'
-    term (cfg.acc_sigma_m) used."""
+    The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live, nor the torso
+    (cfg.torso_sigma_deg), nor is the accelerations' term (cfg.acc_sigma_m) used; the fitted
+    offsets' sigmas are cfg.live_offset_sigma of the network's."""
 
     def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
-        self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0)
+        # no shifts, no torso (without the accelerations' term it bends unseen motion) and the
+        # live fit's own offset sigmas
+        self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0, torso_sigma_deg=0.0,
+                                                          fitted_offset_sigma=cfg.live_offset_sigma)
         self.betas = np.zeros((people, len(shape.dc)))
         self.walk_from: list[tuple[np.ndarray, float] | None] = [None] * people
         first = min(SHAPE_FIRST_S, cfg.live_shape_s) if cfg.fit_shape else np.inf

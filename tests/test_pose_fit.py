@@ -6,7 +6,7 @@ import pytest
 
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
-from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, fit_blocks, fit_joints, fit_pose, fitted_priors,
+from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, TORSO, fit_blocks, fit_joints, fit_pose, fitted_priors,
                                sensor_motion, shape_basis, smoothing_weights, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
 from gipgraph.synth.imu import second_difference_acc
@@ -104,7 +104,8 @@ def test_sensors_that_sit_off_their_model_points_are_found(scene, body, rng):
         return points - points[:, 5:]  # against the pelvis sensor (the root's place is the graph's to find)
 
     truth = moved - moved[:, 5:]
-    plain, found = placed(PoseFitConfig(shift_fit_sigma_m=0.0)), placed(PoseFitConfig(shift_fit_sigma_m=0.02))
+    # without accelerations here, so without the torso (fitted to the ranges alone it takes up the shifts)
+    plain, found = (placed(PoseFitConfig(shift_fit_sigma_m=s, torso_sigma_deg=0.0)) for s in (0.0, 0.02))
     err = lambda p: np.linalg.norm(p - truth, axis=-1)[:, :5].mean()  # noqa: E731
     assert err(found) < 0.8 * err(plain)  # 2.0 -> 1.4 cm here
 
@@ -114,8 +115,8 @@ def test_gauss_newton_blocks_find_the_minimum_of_lbfgs(scene, body, rng):
     the frame before it) and `fit_joints` (L-BFGS, one person) minimise the same cost: from hips
     and shoulders turned 20 deg, at each person's true shape, with noisy ranges, their fits agree
     to under a degree (Gauss-Newton takes the walk's gradient in the rotation vector), and undo
-    most of the turn."""
-    n, shape, cfg = 11, shape_basis(body), PoseFitConfig()
+    most of the turn. (The live fit turns no torso: neither does the L-BFGS fit here.)"""
+    n, shape, cfg = 11, shape_basis(body), PoseFitConfig(torso_sigma_deg=0.0)
     globs, ts, rows, betas, walks, truths = [], [], [], [], [], []
     for person in range(2):
         pose, true_betas, ori, sensors = _truth(scene, body, person, frames=n)
@@ -228,9 +229,11 @@ def test_pose_fit_settings_are_checked():
         PoseFitConfig(acc_lag=0)
     with pytest.raises(ValueError, match="lbfgs_history"):
         PoseFitConfig(lbfgs_history=0)
-    for key in ("angle_sigma_deg", "hinge_sigma_deg", "shape_sigma"):
+    for key in ("angle_sigma_deg", "hinge_sigma_deg", "shape_sigma", "live_offset_sigma"):
         with pytest.raises(ValueError, match="must be > 0"):
             dataclasses.replace(PoseFitConfig(), **{key: 0.0})
+    with pytest.raises(ValueError, match="torso_sigma_deg"):
+        PoseFitConfig(torso_sigma_deg=-1.0)
 
 
 def test_a_long_recording_is_fitted_in_chunks_with_one_shape(scene, body, rng, monkeypatch):
@@ -332,3 +335,37 @@ def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, bo
         fitted, _, _ = fit_joints(glob, t, _NO_RANGES, shape, cfg, betas=betas, acc=acc)
         sip[sigma] = _sip(matrix_to_aa(to_local(fitted)), pose)
     assert sip[0.0] > 8.0 and sip[0.005] < sip[0.0] / 3, sip
+
+
+def _torso_error(pose, truth):
+    """Mean geodesic error (deg) of the torso joints' global rotations."""
+    g, gt = (global_rotations(aa_to_matrix(p), SMPL_PARENTS)[:, list(TORSO)] for p in (pose, truth))
+    return float(geodesic_deg(g, gt).mean())
+
+
+def test_a_turned_torso_comes_back_and_a_true_one_stays(scene, body, rng, monkeypatch):
+    """The spine, neck and collars turned together by 15 deg (one turn, world frame): with
+    `torso_sigma_deg` the fit (exact ranges and accelerations) turns them about half way back
+    (7.7 deg left here: a turn about the pelvis keeps every distance to the pelvis sensor, so
+    the ranges to the knees and the accelerations see it, against a prior of 10 deg), in one
+    chunk or three (the torso's walk goes on from chunk to chunk); without it they stay turned.
+    The true pose's torso stays where it is."""
+    import gipgraph.pose_fit as pose_fit
+
+    pose, betas, ori, sensors = _truth(scene, body)
+    t = np.arange(len(pose)) / 60.0
+    axis = rng.normal(size=3)
+    glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+    glob[:, list(TORSO)] = aa_to_matrix(np.radians(15.0) * axis / np.linalg.norm(axis)) @ glob[:, list(TORSO)]
+    guess = matrix_to_aa(to_local(glob))
+    shape, ranges, acc = shape_basis(body), _exact_ranges(sensors, t), _accelerations(sensors, 1 / 60.0)
+
+    def fitted(start, deg):
+        cfg = PoseFitConfig(torso_sigma_deg=deg, acc_smooth=1)
+        return _torso_error(fit_pose(start, ori, t, ranges, shape, cfg, acc=acc)[0], pose)
+
+    before, off, on = _torso_error(guess, pose), fitted(guess, 0.0), fitted(guess, 10.0)
+    assert before > 14.0 and off > 12.0 and on < 0.6 * before, (before, off, on)
+    assert fitted(pose, 10.0) < 1.5
+    monkeypatch.setattr(pose_fit, "FIT_CHUNK", 100)  # 240 frames: three chunks (9.5 deg left)
+    assert fitted(guess, 10.0) < 0.7 * before

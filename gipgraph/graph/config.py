@@ -118,7 +118,13 @@ class PoseFitConfig:
     # development network; pairs of its unseen clips and procedural, seeds 30001-30002,
     # scripts/pose_fit_dev.py), offsets inside 1 sigma / rel_rmse cm at 1.0 / 0.8 / 0.65: clips
     # 0.79 / 0.72 / 0.65 and 14.67 / 14.69 / 14.87, procedural 0.93 / 0.87 / 0.79 and 5.83 / 5.79 / 5.76.
-    fitted_offset_sigma: float = 0.8
+    # With the torso fitted (torso_sigma_deg 10; 2026-12-24, the same scripts and scenes, seeds
+    # 30001-30002 unseen and 30001-30004 procedural) the fitted offsets are much nearer the truth
+    # than that says, at 0.8 / 0.6 / 0.45 / 0.35 / 0.3: unseen clips 0.98 / 0.93 / 0.86 / 0.77 /
+    # 0.71 inside 1 sigma, rel_rmse 10.98 / 10.89 / 10.90 / 10.92 / 10.94; procedural 0.96 / 0.87
+    # / 0.76 / 0.63 / 0.54, rel_rmse 5.82 / 5.77 / 5.77 / 5.80 / 5.82. The graph barely minds; the
+    # sigmas should say what they are (the real-motion issue: 55-80 % inside 1 sigma).
+    fitted_offset_sigma: float = 0.35
     # Each bone sensor's mount (its rotation against the bone) estimated from the guessed pose
     # and taken out of its orientation before step 1, with this prior std in deg (0: the
     # orientation is the bone's as it is; pose_fit.estimate_mounts). Off by default: on motion
@@ -146,6 +152,20 @@ class PoseFitConfig:
     # that was before the accelerations' term (acc_sigma_m); with it (2026-12-24, seeds
     # 30001-30024) 0.01 and 0.015 gave gipdb +0.07 and realistic -0.27 +- 0.20 cm (paired).
     shift_fit_sigma_m: float = 0.0
+    # The torso (spine, neck and collars: pose_fit.TORSO) turned in step 2 by one correction per
+    # frame, with this prior std in deg and the hips' random walk (0: the network's torso as it
+    # is). Development, 2026-12-24 (scripts/pose_fit_dev.py, the development network), at 0 / 5 /
+    # 10 / 20: its unseen clips (kick, spin, crawl pairs, seeds 30001-30002, gipdb) SIP 7.38 / 4.14
+    # / 3.98 / 4.01 deg, angle 5.37 / 3.71 / 3.39 / 3.37, joints 4.97 / 2.73 / 2.08 / 1.89 cm,
+    # graph rel_rmse 13.66 / 12.33 / 10.98 / 10.61 cm; procedural (seeds 30001-30004, 30 s), at 0 /
+    # 10 / 20: SIP 2.37 / 1.85 / 1.88, angle 1.30 / 1.53 / 1.66, rel_rmse 5.35 / 5.82 / 5.99. A
+    # slower walk for it (20 deg, at 5 / 2 / 1 deg per sqrt(s) against smooth_sigma_deg's 15):
+    # unseen 10.94 / 11.37 / 14.51, procedural 5.97 / 5.89 / 5.62. On motion the network knows,
+    # its torso is the better one (about 0.5 cm of rel_rmse there); on motion it does not, the
+    # fit's, with the accelerations' term (without it, 2026-12-20, the torso fitted to the ranges
+    # made the unseen clips worse: docs/realistic_noise.md). The validation clips decided it
+    # (`gipgraph study network --motion`, at 10): docs/real_motion.md.
+    torso_sigma_deg: float = 10.0
     # The IMUs' accelerations in step 2 (0: off; pose_fit.py's docstring has the term): each bone
     # sensor's free acceleration less the pelvis sensor's, integrated twice over +- acc_lag
     # frames, against the fitted sensors' second difference at that lag, sigma acc_sigma_m per
@@ -178,18 +198,21 @@ class PoseFitConfig:
     live_fit: bool = True
     live_iterations: int = 3
     live_shape_s: float = 16.0
+    # The live fit's offsets' sigmas as a fraction of the network's (fitted_offset_sigma's
+    # measurements before the torso: the live fit turns no torso and has no accelerations' term)
+    live_offset_sigma: float = 0.8
 
     def __post_init__(self) -> None:
         if self.live_iterations < 1 or self.live_shape_s <= 0:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
         if self.acc_sigma_m < 0 or self.acc_lag < 1 or self.acc_smooth < 1:
             raise ValueError("acc_sigma_m must be >= 0, acc_lag and acc_smooth >= 1")
-        if min(self.mount_sigma_deg, self.shift_fit_sigma_m) < 0:
-            raise ValueError("mount_sigma_deg and shift_fit_sigma_m must be >= 0")
+        if min(self.mount_sigma_deg, self.shift_fit_sigma_m, self.torso_sigma_deg) < 0:
+            raise ValueError("mount_sigma_deg, shift_fit_sigma_m and torso_sigma_deg must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
-               self.smooth_sigma_deg, self.fitted_offset_sigma) <= 0:
+               self.smooth_sigma_deg, self.fitted_offset_sigma, self.live_offset_sigma) <= 0:
             raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma, "
-                             "smooth_sigma_deg and fitted_offset_sigma must be > 0")
+                             "smooth_sigma_deg, fitted_offset_sigma and live_offset_sigma must be > 0")
         if self.iterations < 1 or self.lbfgs_history < 1:
             raise ValueError("iterations and lbfgs_history must be >= 1")
         if self.sensor_offsets not in ("fitted", "network"):

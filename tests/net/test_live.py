@@ -325,7 +325,7 @@ def test_live_pose_fit_places_the_sensors_as_the_offline_fit_does(gipdb_session,
         true = body.forward_np(truth.pose, None, truth.betas, mesh=False).sensors[nearest_index(truth.t, prior.t)]
         return 100 * np.linalg.norm(on_pelvis(prior.sensor_offsets) - on_pelvis(true), axis=-1).mean()
 
-    no_acc = PoseFitConfig(acc_sigma_m=0.0, iterations=60)
+    no_acc = PoseFitConfig(acc_sigma_m=0.0, iterations=60, torso_sigma_deg=0.0)  # what the live fit fits
     got = [live(None), live(PoseFitConfig()), make_priors(session, "network", 0, body, pose=no_acc)]
     step1, fitted, offline = (np.mean([error(priors[k], p.truth) for k, p in enumerate(session.people)]) for priors in got)
     # 4.69, 3.78 and 3.30 cm here; the offline fit with the term 2.33
