@@ -248,7 +248,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     delta_torso = torch.zeros(n, 3, dtype=torch.float64)
     if walk_from is not None:
         before, dt0 = T(walk_from[0]), T(max(float(t[0] - walk_from[1]), 1e-3))
-        before, before_torso = before[:fk], (before[fk] if torso and len(before) > fk else torch.zeros(3, dtype=torch.float64))
+        carried = bool(torso) and len(before) > fk  # the torso's d_T, where the frame before had one
+        before, before_torso = before[:fk], before[fk] if carried else torch.zeros(3, dtype=torch.float64)
         delta[:], delta_torso[:] = before, before_torso
     delta.requires_grad_(True)
     delta_torso.requires_grad_(bool(torso))

@@ -53,7 +53,8 @@ def main(seeds: list[int], presets: list[str], variants: list[str] | None = None
             every = np.ones(len(nlos), dtype=bool)
             for name, keep, d in (("base", every, u.d), ("no_nlos_between", ~blocked, u.d), ("los_between", every, los),
                                   ("one_bias_between", every, one),
-                                  ("no_nlos", ~nlos, u.d), ("los_within", every, los_within), ("los_all", every, los_all)):
+                                  ("no_nlos", ~nlos, u.d), ("los_within", every, los_within),
+                                  ("los_all", every, los_all)):
                 if variants and name not in variants:
                     continue
                 cut = copy.copy(session)
