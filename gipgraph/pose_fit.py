@@ -246,6 +246,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     torso_sigma = np.radians(cfg.torso_sigma_deg)
     delta = torch.zeros(n, fk, 3, dtype=torch.float64)
     delta_torso = torch.zeros(n, 3, dtype=torch.float64)
+    before = before_torso = None  # where the walks start: the frame before these, if any
     if walk_from is not None:
         before, dt0 = T(walk_from[0]), T(max(float(t[0] - walk_from[1]), 1e-3))
         carried = bool(torso) and len(before) > fk  # the torso's d_T, where the frame before had one
@@ -284,6 +285,13 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             moved, moving = T(motion), T(usable.astype(np.float64))[..., None]  # (M, 5, 3), (M, 5, 1)
             lag, smoothing = cfg.acc_lag, T(smoothing_weights(cfg.acc_smooth))
 
+    def walked(d, start):
+        """sum_n |d(n+1) - d(n)|^2 / dt (and |d(0) - start|^2 / dt0 after a frame before) of
+        corrections d (N, ...): a random walk's cost times 2 smooth^2."""
+        steps = dt if d.dim() == 3 else dt[:, :, 0]  # (N-1, 1, 1) for the hips', (N-1, 1) for the torso's
+        total = ((d[1:] - d[:-1]) ** 2 / steps).sum()
+        return total if walk_from is None else total + ((d[0] - start) ** 2).sum() / dt0
+
     def huber(r):  # Huber's rho at cfg.huber_k of each whitened residual r
         a = r.abs()
         return torch.where(a < cfg.huber_k, 0.5 * r**2, cfg.huber_k * (a - 0.5 * cfg.huber_k))
@@ -297,9 +305,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         prior_torso = 0.0
         if torso:  # the torso's share turned by its correction, the guess as a prior, a random walk
             s = s + batch_rodrigues(delta_torso) @ (torso_sensors() if held_torso is None else held_torso)
-            walk_torso = ((delta_torso[1:] - delta_torso[:-1]) ** 2 / dt[:, :, 0]).sum()
-            if walk_from is not None:
-                walk_torso = walk_torso + ((delta_torso[0] - before_torso) ** 2).sum() / dt0
+            walk_torso = walked(delta_torso, before_torso)  # (formed first: autograd sums in that order)
             prior_torso = (delta_torso**2).sum() / (2 * torso_sigma**2) + walk_torso / (2 * smooth**2)
         s = s.transpose(-1, -2)  # (N, 6, 3)
         prior_shift = 0.0
@@ -307,10 +313,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
             s = s + (Gs @ shift[..., None])[..., 0]
             prior_shift = (shift**2).sum() / (2 * cfg.shift_fit_sigma_m**2)
         r = (torch.linalg.norm(s[frame, ra] - s[frame, rb], dim=-1) - rd) / cfg.range_sigma  # (M,)
-        walk = ((delta[1:] - delta[:-1]) ** 2 / dt).sum()
-        if walk_from is not None:
-            walk = walk + ((delta[0] - before) ** 2).sum() / dt0
-        walk = walk / (2 * smooth**2)
+        walk = walked(delta, before) / (2 * smooth**2)
         bent = ((rot.transpose(-1, -2) @ u - w) ** 2).sum() / (2 * hinge**2)
         total = (huber(r).sum() + (delta**2).sum() / (2 * angle**2) + walk + bent + (betas**2).sum() / (2 * cfg.shape_sigma**2)
                  + prior_shift + prior_torso)
@@ -563,10 +566,8 @@ class LivePoseFit:
     offsets' sigmas are cfg.live_offset_sigma of the network's."""
 
     def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
-        # no shifts, no torso (without the accelerations' term it bends unseen motion) and the
-        # live fit's own offset sigmas
-        self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0, torso_sigma_deg=0.0,
-                                                          fitted_offset_sigma=cfg.live_offset_sigma)
+        # no shifts and no torso (without the accelerations' term it bends unseen motion)
+        self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0, torso_sigma_deg=0.0)
         self.betas = np.zeros((people, len(shape.dc)))
         self.walk_from: list[tuple[np.ndarray, float] | None] = [None] * people
         first = min(SHAPE_FIRST_S, cfg.live_shape_s) if cfg.fit_shape else np.inf

@@ -344,7 +344,7 @@ class LivePriors:
         fit on the new frames, everybody's at once: each fitted to their same-person rows after
         the hop before, up to their last frame (those the network has read; a row just after it
         goes to the next hop's first frame), their sensor offsets those of the fitted pose and
-        shape (with `sensor_offsets` "fitted", at `fitted_offset_sigma`), as
+        shape (with `sensor_offsets` "fitted", at `live_offset_sigma`), as
         `pose_fit.fitted_priors` does offline."""
         t = np.stack([prior.t[-hop:] for prior in priors])
         glob = global_rotations(aa_to_matrix(np.concatenate([prior.pose[-hop:] for prior in priors])),
@@ -369,7 +369,7 @@ class LivePriors:
                 extra["sensor_offsets"] = prior.sensor_offsets.copy()
                 extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[i], self.fitter.betas[stepped[n]])
                 extra["offset_sigma"] = prior.offset_sigma.copy()
-                extra["offset_sigma"][-hop:] *= cfg.fitted_offset_sigma
+                extra["offset_sigma"][-hop:] *= cfg.live_offset_sigma
             out[n] = with_pose(prior, poses[i], self.body, joints[i], **extra)
         return out
 
