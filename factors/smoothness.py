@@ -22,11 +22,18 @@ def second_difference(keys: tuple[int, int, int], accel: np.ndarray, sigma: floa
                       weights: tuple[float, float, float] = (1.0, -2.0, 1.0)) -> gtsam.NonlinearFactor:
     """Exact linear prior on w0 r_{k-1} + w1 r_k + w2 r_{k+1} = accel, linearised at x0 (three
     Point3s)."""
-    w0, w1, w2 = (float(v) for v in weights)
-    b = np.asarray(accel, dtype=float) - (w0 * x0[0] + w1 * x0[1] + w2 * x0[2])
-    w = 1.0 / sigma
-    jf = gtsam.JacobianFactor(keys[0], w * w0 * _I, keys[1], w * w1 * _I, keys[2], w * w2 * _I, w * b,
-                              gtsam.noiseModel.Unit.Create(3))
+    return weighted_sum(keys, weights, accel, sigma, x0)
+
+
+def weighted_sum(keys: tuple[int, ...], weights: tuple[float, ...], target: np.ndarray, sigma: float,
+                 x0: tuple[np.ndarray, ...]) -> gtsam.NonlinearFactor:
+    """Exact linear prior sum_i w_i x_i = target on two or three Point3s (keys), isotropic
+    sigma, linearised at x0 (one Point3 per key) as the module's docstring says."""
+    w = [float(v) for v in weights]
+    b = np.asarray(target, dtype=float) - sum(wi * np.asarray(x, dtype=float) for wi, x in zip(w, x0))
+    s = 1.0 / sigma
+    blocks = [a for key, wi in zip(keys, w) for a in (key, s * wi * _I)]
+    jf = gtsam.JacobianFactor(*blocks, s * b, gtsam.noiseModel.Unit.Create(3))
     values = gtsam.Values()
     for k, x in zip(keys, x0):
         values.insert(k, np.asarray(x, dtype=float))

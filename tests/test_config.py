@@ -18,6 +18,8 @@ def test_wrong_type_is_named():
 def test_invalid_value_is_rejected():
     with pytest.raises(ConfigError, match="kernel"):
         from_dict(SolverConfig, {"between": {"kernel": "magic"}})
+    with pytest.raises(ConfigError, match="vel_bias_tau_s"):
+        from_dict(SolverConfig, {"vel_bias_tau_s": -1.0})
 
 
 def test_resolved_config_round_trips(tmp_path):

@@ -322,6 +322,17 @@ class SolverConfig:
     # displacement-prior sigma grows by this fraction of the distance at least; a prior may
     # state more (PersonPrior.drift_fraction: the network's is net.infer.NETWORK_DRIFT_FRACTION)
     drift_fraction: float = 0.02
+    # s, the time constant of a velocity-bias state per person and keyframe: the part of the
+    # prior's persistent velocity error (PersonPrior.vel_bias_sigma, m/s) beyond vel_bias_white
+    # (in quadrature) as a first-order Gauss-Markov process v[k] = exp(-dt / tau) v[k-1] + noise
+    # that each displacement prior carries (r[k] - r[k-1] - dt v[k-1] = the prior's step), in
+    # place of stating it in every step as if its errors were independent; vel_bias_white m/s of
+    # it stays in the steps. A person whose prior never states more than that (the oracle, and
+    # the network on motion it knows) gets no state. 0: no state for anybody. Off by default:
+    # at 1 s the development network's unseen clips went 10.92 -> 10.59 cm, the validation
+    # clips' pairs 9.86 -> 9.86 (docs/real_motion.md, "A velocity-bias state in the graph").
+    vel_bias_tau_s: float = 0.0
+    vel_bias_white: float = 0.1
     # A step longer than gap_s in a person's IMU stream is a gap (a sensor dropped out, an app
     # restarted): no prior, contact or IMU factor across it, only a zero displacement at
     # gap_speed m/s per keyframe step and a smooth second difference, so the ranges place the
@@ -412,6 +423,8 @@ class SolverConfig:
             raise ValueError("gap_s, gap_speed, gap_offset_sigma and gap_accel_sigma must be > 0")
         if self.dead_s < 0:
             raise ValueError("dead_s must be >= 0 (0: dead sensors are not looked for)")
+        if self.vel_bias_tau_s < 0 or self.vel_bias_white < 0:
+            raise ValueError("vel_bias_tau_s (0: no velocity-bias state) and vel_bias_white must be >= 0")
         if self.imu_sigma < 0:
             raise ValueError("imu_sigma must be >= 0 (0: the prior's second differences only)")
         if self.floor_sigma < 0:

@@ -30,14 +30,15 @@ _KF_MASK = (1 << _PERSON_SHIFT) - 1
 
 def _columns(gfg: gtsam.GaussianFactorGraph, values: gtsam.Values):
     """Per sorted key of the linear graph (the column order of sparseJacobian_): its first
-    column and dimension, and what it is: ('r', person, keyframe), ('s', keyframe) or ('b',)."""
+    column and dimension, and what it is: ('r', person, keyframe), ('v', person, keyframe) (a
+    root's velocity bias), ('s', keyframe) or ('b',)."""
     zero = values.zeroVectors()
     out, col = [], 0
     for key in sorted(gfg.keys()):
         dim = zero.at(key).shape[0]
         sym = gtsam.Symbol(key)
         ch, idx = chr(sym.chr()), sym.index()
-        kind = (("r", idx >> _PERSON_SHIFT, idx & _KF_MASK) if ch == "r" else
+        kind = ((ch, idx >> _PERSON_SHIFT, idx & _KF_MASK) if ch in ("r", "v") else
                 ("s", (idx & _KF_MASK) >> 3) if ch == "s" else ("b",))
         out.append((col, dim, kind))
         col += dim
@@ -76,6 +77,7 @@ def root_moments(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, valu
     per person ((K, 3, 3) Cov(r_k), (K - 1, 3, 3) Cov(r_k, r_k+1)), or None."""
     cols, n = _columns(gfg, values)
     roots = np.full((n_keyframes, n_people), -1, dtype=np.int64)
+    biases: dict[int, np.ndarray] = {}  # person -> (K,) first column of each keyframe's velocity bias
     sensors: list[list[int]] = [[] for _ in range(n_keyframes)]
     border: list[int] = []
     keyframe_of = np.full(n, -1, dtype=np.int64)  # per column: its keyframe (-1: border)
@@ -84,14 +86,19 @@ def root_moments(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, valu
         if kind[0] == "r":
             roots[kind[2], kind[1]] = start
             keyframe_of[span] = kind[2]
+        elif kind[0] == "v":
+            biases.setdefault(kind[1], np.full(n_keyframes, -1, dtype=np.int64))[kind[2]] = start
+            keyframe_of[span] = kind[2]
         elif kind[0] == "s":
             sensors[kind[1]] += span
             keyframe_of[span] = kind[1]
         else:
             border += span
-    if (roots < 0).any():
+    if (roots < 0).any() or any((b < 0).any() for b in biases.values()):
         return None
     h = _information(gfg, n, blocks, (roots[..., None] + np.arange(3)).reshape(n_keyframes, -1))
+    # the band: each keyframe's roots, then the velocity biases of those people who have them
+    roots = np.column_stack([roots] + [biases[p] for p in sorted(biases)])
     coo = h.tocoo()
     is_root = np.zeros(n, dtype=bool)
     is_root[(roots[..., None] + np.arange(3)).ravel()] = True
@@ -103,9 +110,10 @@ def root_moments(gfg: gtsam.GaussianFactorGraph, blocks: np.ndarray | None, valu
     rr = both & is_root[a] & is_root[b]
     width = max(1, int(np.abs(keyframe_of[a[rr]] - keyframe_of[b[rr]]).max(initial=0)))
     try:
-        return _solve(h, roots, sensors, np.array(border, dtype=np.int64), width)
+        covs, cross = _solve(h, roots, sensors, np.array(border, dtype=np.int64), width)
     except np.linalg.LinAlgError:
         return None
+    return covs[:n_people], cross[:n_people]
 
 
 def _band_blocks(h: sp.csr_matrix, root_cols: np.ndarray, width: int,
@@ -199,4 +207,4 @@ def _solve(h: sp.csr_matrix, roots: np.ndarray, sensors: list[list[int]], border
     per_person = blocks.reshape(k_count, people, 3, people, 3)
     pairs = following.reshape(k_count - 1, people, 3, people, 3)
     return ([np.ascontiguousarray(per_person[:, p, :, p, :]) for p in range(people)],
-            [np.ascontiguousarray(pairs[:, p, :, p, :]) for p in range(people)])
+            [np.ascontiguousarray(pairs[:, p, :, p, :]) for p in range(people)])  # roots first, then biases

@@ -1,6 +1,7 @@
 """The one owner of (person, keyframe, variable kind) -> gtsam Key.
 
-Roots are r[p, k], sensor points s[p, k, j] (j in the sensor column order), fixed anchors a[i].
+Roots are r[p, k], sensor points s[p, k, j] (j in the sensor column order), each root's
+velocity bias v[p, k] (where the graph has that state), fixed anchors a[i].
 Nothing else in the project builds raw integer keys.
 """
 
@@ -14,6 +15,10 @@ _PERSON_SHIFT = 36  # keyframes < 2^33 (with 3 bits of sensor index below them)
 
 def root(person: int, keyframe: int) -> int:
     return gtsam.symbol("r", (person << _PERSON_SHIFT) | keyframe)
+
+
+def velocity_bias(person: int, keyframe: int) -> int:
+    return gtsam.symbol("v", (person << _PERSON_SHIFT) | keyframe)
 
 
 def sensor(person: int, keyframe: int, j: int) -> int:
@@ -36,6 +41,21 @@ def points_at(values: gtsam.Values, key_list) -> np.ndarray:
     return points[np.searchsorted(order, np.asarray(key_list, dtype=np.uint64))]
 
 
+def velocity_bias_grid(key_list, n_keyframes: int) -> np.ndarray:
+    """(B, K) the velocity-bias keys among key_list, one row per person who has one at each of
+    the K keyframes (in person order); (0, K) where there are none or some person's are not
+    complete (they are then no band of the batch's solve, graph/schur.py)."""
+    code = np.asarray(list(key_list), dtype=np.uint64)
+    code = np.sort(code[(code >> np.uint64(56)) == np.uint64(ord("v"))])
+    index = code & np.uint64((1 << 56) - 1)
+    person = (index >> np.uint64(_PERSON_SHIFT)).astype(np.int64)
+    keyframe = (index & np.uint64((1 << _PERSON_SHIFT) - 1)).astype(np.int64)
+    people = np.unique(person)
+    if not len(code) or len(code) != len(people) * n_keyframes or (keyframe != np.tile(np.arange(n_keyframes), len(people))).any():
+        return np.zeros((0, n_keyframes), dtype=np.uint64)
+    return code.reshape(len(people), n_keyframes)
+
+
 def floor() -> int:
     """The shared floor (its height: factors/floor.py)."""
     return gtsam.symbol("f", 0)
@@ -46,11 +66,11 @@ def anchor(index: int) -> int:
 
 
 def keyframe_of(key: int) -> int | None:
-    """The keyframe a root or sensor key belongs to; None for the floor and anchors."""
+    """The keyframe a root, velocity-bias or sensor key belongs to; None for the floor and anchors."""
     s = gtsam.Symbol(key)
     rest = s.index() & ((1 << _PERSON_SHIFT) - 1)
     ch = chr(s.chr())
-    return rest if ch == "r" else rest >> 3 if ch == "s" else None
+    return rest if ch in "rv" else rest >> 3 if ch == "s" else None
 
 
 def describe(key: int) -> str:
@@ -60,6 +80,8 @@ def describe(key: int) -> str:
     p, rest = idx >> _PERSON_SHIFT, idx & ((1 << _PERSON_SHIFT) - 1)
     if ch == "r":
         return f"root[person {p}, keyframe {rest}]"
+    if ch == "v":
+        return f"velocity bias[person {p}, keyframe {rest}]"
     if ch == "s":
         return f"sensor[person {p}, keyframe {rest >> 3}, {rest & 7}]"
     if ch == "f":

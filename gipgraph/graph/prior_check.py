@@ -23,7 +23,8 @@ followed the prior. For a displacement prior with sigma s (as the solve
 weighted it) it is 3 - tr Cov(r_k+1 - r_k) / s^2, from the roots' covariance under the stage
 that gave the residuals (graph/covariance.root_moments); without it (`redundancy` off, or a
 singular system) and for the offset priors, whose sensor points many ranges hold, it is taken as
-3. Dividing by 3 where the solution took much of a prior underestimates the scale, and the
+3. A person with a velocity-bias state (`vel_bias_tau_s`) has each step's residual net of
+dt times the solved bias; its redundancy still counts the roots' covariance only. Dividing by 3 where the solution took much of a prior underestimates the scale, and the
 rounds then creep towards theirs. Honest sigmas give chi2 near 1 and pass the test, so a right
 prior keeps its weight and costs no re-solve; only a prior the ranges contradict loses it.
 Scales never go below 1: the check only ever trusts a prior less than it says.
@@ -105,7 +106,11 @@ def prior_scales(priors, problem, result: "gtsam.Values | Estimate", motion_sigm
             before = tuple(np.bincount(window, weights=u - 1.0, minlength=n_w) > 0 for u in used[p])
         off_scale = _window_scale(chi_off, np.full(len(mine), 3.0), window[mine[:, 1]], n_w, check, before[0])
         disp, dsig = motion_sigmas(prior, f)
-        chi_disp = np.sum((np.diff(roots, axis=0) - disp) ** 2, axis=1) / dsig**2
+        step = np.diff(roots, axis=0) - disp
+        if rest.exists(keys.velocity_bias(p, 0)):  # the step carries the bias at its start (problem._add_motion)
+            bias = keys.points_at(rest, [keys.velocity_bias(p, k) for k in range(n_k - 1)])
+            step -= np.diff(kf.t)[:, None] * bias
+        chi_disp = np.sum(step**2, axis=1) / dsig**2
         dof = np.full(len(disp), 3.0)
         if moments is not None:
             dof = displacement_redundancy(*moments[p], dsig * (1.0 if used is None else used[p][1][1:]))

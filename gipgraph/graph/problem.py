@@ -28,7 +28,7 @@ from gipgraph.factors import noise as fnoise
 from gipgraph.factors.floor import floor_anchor, floor_factor, floor_noise
 from gipgraph.factors.priors import contact_prior, displacement_prior, gauge, offset_prior
 from gipgraph.factors.range import anchor_prior, sensor_range
-from gipgraph.factors.smoothness import second_difference
+from gipgraph.factors.smoothness import second_difference, weighted_sum
 from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig, between_stride
 from gipgraph.graph.ranges import ANCHOR, Ranges, bin_runs, frame_positions
@@ -405,25 +405,55 @@ def blind_steps(prior, frames: np.ndarray, gap_s: float) -> np.ndarray:
     return (np.diff(frames) == 0) | (longest > gap_s)
 
 
-def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig,
-                 blind: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def motion_terms(prior, frames: np.ndarray, cfg: SolverConfig, blind: np.ndarray | None = None,
+                 white: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
     """The displacement priors of one person between consecutive keyframes (frames (K,)):
     (displacements (K-1, 3), sigmas (K-1,)). disp_sigma[n] is the sigma of the displacement
     into frame n, so the step k-1 -> k sums frames f[k-1]+1 .. f[k] (their variances; the
-    persistent error vel_bias_sigma * dt linearly, then in quadrature); the sigma grows by
-    drift fraction of the distance (the prior's own at the step's end frame, at least the
-    solver's drift_fraction), plus 1 mm. Across a gap in the stream (`blind_steps`) the
-    displacement is zero with sigma gap_speed times the keyframe step: whatever the person did
-    (`blind`: those steps, where the caller has them already)."""
+    persistent error vel_bias_sigma * dt, at most `white` m/s of it where the graph's
+    velocity-bias state carries the rest (`step_white`), linearly, then in quadrature); the
+    sigma grows by drift fraction of the distance (the prior's own at the step's end frame, at
+    least the solver's drift_fraction), plus 1 mm. Across a gap in the stream (`blind_steps`)
+    the displacement is zero with sigma gap_speed times the keyframe step: whatever the person
+    did (`blind`: those steps, where the caller has them already)."""
     disp = np.diff(prior.trans[frames], axis=0)
     step_sum = lambda per_frame: np.diff(np.concatenate([[0.0], np.cumsum(per_frame)])[frames + 1])  # noqa: E731
     var = np.maximum(step_sum(prior.disp_sigma**2), 0.0)
-    bias = step_sum(prior.vel_bias_sigma * np.diff(prior.t, prepend=prior.t[0]))
+    bias = step_sum(np.minimum(prior.vel_bias_sigma, white) * np.diff(prior.t, prepend=prior.t[0]))
     drift = np.maximum(prior.drift_fraction[frames[1:]], cfg.drift_fraction)
     sigma = np.sqrt(var + bias**2) + drift * np.linalg.norm(disp, axis=1) + 1e-3
     blind = blind_steps(prior, frames, cfg.gap_s) if blind is None else blind
     disp[blind], sigma[blind] = 0.0, cfg.gap_speed / cfg.keyframe_hz
     return disp, sigma
+
+
+def has_bias_state(prior, cfg: SolverConfig) -> bool:
+    """Whether the person gets a velocity-bias state: cfg.vel_bias_tau_s > 0 and a prior whose
+    persistent velocity sigma exceeds cfg.vel_bias_white somewhere."""
+    return cfg.vel_bias_tau_s > 0 and bool(np.any(prior.vel_bias_sigma > cfg.vel_bias_white))
+
+
+def step_white(prior, cfg: SolverConfig) -> float:
+    """m/s, the most of the prior's persistent velocity sigma that its displacement priors state
+    as independent per step (`motion_terms`' white): cfg.vel_bias_white where the person has a
+    velocity-bias state, all of it (inf) where not."""
+    return cfg.vel_bias_white if has_bias_state(prior, cfg) else np.inf
+
+
+# m/s, the least sigma of a velocity-bias state (where the prior's sigma is within the white part)
+_MIN_BIAS_SIGMA = 1e-3
+
+
+def _add_bias_walk(graph, p: int, k: int, dt: float, sigma: float, cfg: SolverConfig) -> None:
+    """The velocity bias v[p, k] from v[p, k-1] (first-order Gauss-Markov: v[k] = phi v[k-1] +
+    w, phi = exp(-dt / tau), w of variance sigma^2 (1 - phi^2), sigma the stationary sigma), or
+    its prior N(0, sigma^2) at k = 0."""
+    if k == 0:
+        graph.add(gtsam.PriorFactorPoint3(keys.velocity_bias(p, 0), np.zeros(3), fnoise.isotropic(3, sigma)))
+        return
+    phi = float(np.exp(-dt / cfg.vel_bias_tau_s))
+    graph.add(weighted_sum((keys.velocity_bias(p, k - 1), keys.velocity_bias(p, k)), (-phi, 1.0), np.zeros(3),
+                           sigma * float(np.sqrt(1.0 - phi * phi)), (np.zeros(3), np.zeros(3))))
 
 
 def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig,
@@ -443,25 +473,44 @@ def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, c
 
 
 def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, first: int = 1,
-                scales: list | None = None) -> None:
+                scales: list | None = None, biased: list[bool] | None = None) -> None:
     """Motion priors into keyframes first..K-1: displacement and contacts on each step k-1 -> k,
-    the second difference on each triple ending at k. scales: per person (offset, displacement)
-    sigma scales per keyframe (`prior_check`), or None. Only the prior's frames from keyframe
-    first-2 on are read, so that a tracker adding one keyframe to a long stream pays for one."""
+    the second difference on each triple ending at k, and where the person has a velocity-bias
+    state (`has_bias_state`) its walk into k (and its prior at keyframe 0, with first <= 1),
+    each displacement carrying the bias at the step's start. scales: per person (offset,
+    displacement) sigma scales per keyframe (`prior_check`), or None. biased: per person whether
+    they have the state (None: `has_bias_state` of their prior; a tracker keeps what its
+    warm-up had). Only the prior's frames from keyframe first-2 on are read, so that a tracker
+    adding one keyframe to a long stream pays for one."""
     contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
     lo = max(first - 2, 0)  # local index i = k - lo
     for p, prior in enumerate(priors):
         f = kf.frames[p][lo:]
+        has_state = has_bias_state(prior, cfg) if biased is None else biased[p]
+        white = cfg.vel_bias_white if has_state else np.inf
         if lo:
             prior, f = prior.cut(int(f[0])), f - f[0]
         blind = blind_steps(prior, f, cfg.gap_s)
-        disp, sigma = motion_terms(prior, f, cfg, blind)
+        disp, sigma = motion_terms(prior, f, cfg, blind, white)
         if scales is not None:
             sigma = sigma * scales[p][1][lo + 1:]
+        if has_state:
+            # the state's stationary sigma: what the steps do not state, in quadrature
+            bias_sigma = np.sqrt(np.maximum(prior.vel_bias_sigma[f] ** 2 - white**2, _MIN_BIAS_SIGMA**2))
+            if first <= 1:
+                _add_bias_walk(graph, p, 0, 0.0, float(bias_sigma[0]), cfg)
         for i in range(max(first, 1) - lo, len(f)):
             k = i + lo
-            graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp[i - 1],
-                                         fnoise.isotropic(3, float(sigma[i - 1]))))
+            dt = float(kf.t[k] - kf.t[k - 1])
+            if has_state and not blind[i - 1]:
+                graph.add(weighted_sum((keys.root(p, k - 1), keys.root(p, k), keys.velocity_bias(p, k - 1)),
+                                       (-1.0, 1.0, -dt), disp[i - 1], float(sigma[i - 1]),
+                                       (roots0[p, k - 1], roots0[p, k], np.zeros(3))))
+            else:
+                graph.add(displacement_prior(keys.root(p, k - 1), keys.root(p, k), disp[i - 1],
+                                             fnoise.isotropic(3, float(sigma[i - 1]))))
+            if has_state:
+                _add_bias_walk(graph, p, k, dt, float(bias_sigma[i]), cfg)
             for foot in range(2):
                 if not blind[i - 1] and prior.contacts[f[i - 1]:f[i] + 1, foot].all():
                     graph.add(contact_prior(keys.root(p, k - 1), keys.root(p, k), prior.foot_offsets[f[i - 1], foot],
@@ -526,20 +575,23 @@ def keyframe_rows(priors, ranges: Ranges, kf: Keyframes, k: int, sensors0: np.nd
 
 
 def keyframe_factors(priors, rows: ReducedRanges, kf: Keyframes, k: int, roots0: np.ndarray, sensors0: np.ndarray,
-                     cfg: SolverConfig) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+                     cfg: SolverConfig, biased: list[bool]) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
     """What keyframe k (the newest of kf) adds to a growing graph: its range rows (`keyframe_rows`),
     the offset priors of the sensor points they touch, and the motion priors into it. Returns
     (factors, new values: root and sensor points of keyframe k). roots0 (P, >k+1, 3) and sensors0
-    (P, >k+1, 6, 3) hold the current estimates of the keyframes up to k."""
+    (P, >k+1, 6, 3) hold the current estimates of the keyframes up to k; biased: per person
+    whether they have a velocity-bias state (`has_bias_state` of the graph's first keyframes)."""
     graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
     _add_ranges(graph, rows, cfg)
     needed = rows.sensor_points()
     sigmas, offsets = offset_terms(priors, kf, needed, cfg)
     _add_offset_priors(graph, needed, offsets, sigmas)
-    _add_motion(graph, priors, kf, roots0, cfg, first=k)
+    _add_motion(graph, priors, kf, roots0, cfg, first=k, biased=biased)
     _add_floor(graph, priors, kf, cfg, first=k)
     for p in range(len(priors)):
         values.insert(keys.root(p, k), roots0[p, k])
+        if biased[p]:
+            values.insert(keys.velocity_bias(p, k), np.zeros(3))
     for p, kk_, j in needed.tolist():
         values.insert(keys.sensor(p, kk_, j), sensors0[p, kk_, j])
     return graph, values
@@ -572,9 +624,11 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     rest = gtsam.NonlinearFactorGraph()
     _add_motion(rest, priors, kf, roots0, cfg, scales=scales)
     initial = gtsam.Values()  # the rest's: roots, anchors, floor (the sensor points stay an array)
-    for p in range(len(priors)):
+    for p, prior in enumerate(priors):
         for kk in range(len(kf.t)):
             initial.insert(keys.root(p, kk), roots0[p, kk])
+            if has_bias_state(prior, cfg):
+                initial.insert(keys.velocity_bias(p, kk), np.zeros(3))
     if len(anchors):
         for a, pos in enumerate(anchors):
             rest.add(anchor_prior(keys.anchor(a), pos))

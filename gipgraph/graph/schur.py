@@ -195,10 +195,10 @@ def _jacobian(lin: gtsam.GaussianFactorGraph, index: np.ndarray, n: int) -> tupl
 
 
 def _solve_roots(h: sp.spmatrix, rhs: np.ndarray, roots: np.ndarray) -> np.ndarray:
-    """x with h x = rhs, h symmetric positive definite; roots (K, P) the variable index of each
-    keyframe's roots. The roots in keyframe order make h banded (motion priors reach two
-    keyframes on, the eliminated sensor points couple a keyframe's own roots), so a banded
-    Cholesky solves them; every other
+    """x with h x = rhs, h symmetric positive definite; roots (K, B) the variable index of each
+    keyframe's roots (and velocity biases, where the graph has them). The roots in keyframe
+    order make h banded (motion priors reach two keyframes on, the eliminated sensor points
+    couple a keyframe's own roots), so a banded Cholesky solves them; every other
     variable (the floor, anchors: few, each touching many keyframes) is a border eliminated by
     its Schur complement."""
     n = h.shape[0]
@@ -231,12 +231,15 @@ def _solve_roots(h: sp.spmatrix, rhs: np.ndarray, roots: np.ndarray) -> np.ndarr
 
 
 class SchurLM:
-    """LM over `rest` (a graph on the roots, the floor and the anchors: everything but the
-    sensor terms) and `terms`; root_keys (P, K): the gtsam key of each root."""
+    """LM over `rest` (a graph on the roots, their velocity biases where it has them, the floor
+    and the anchors: everything but the sensor terms) and `terms`; root_keys (P, K): the gtsam
+    key of each root."""
 
     def __init__(self, rest: gtsam.NonlinearFactorGraph, terms: SensorTerms, root_keys: np.ndarray):
         self.rest, self.terms, self.root_keys = rest, terms, root_keys.astype(np.uint64)
         self.people, self.keyframes = root_keys.shape
+        # the banded solve's variables per keyframe: the roots, then the velocity biases
+        self.band_keys = np.concatenate([self.root_keys, keys.velocity_bias_grid(rest.keys(), self.keyframes)])
         n = self.people * N_SENSORS
         # at most _CHUNK_FLOATS a chunk, and as many chunks as threads to work them where each
         # still has _MIN_CHUNK_FLOATS (smaller ones lose more to the threads than they gain)
@@ -375,7 +378,7 @@ class SchurLM:
         info = (jac.T @ jac).tocsr() + sp.csr_matrix((h.ravel(), (rows, columns)), shape=(n, n))
         info = info + lam * sp.identity(n, format="csr")
         rhs = jac.T @ b - np.bincount(cols.ravel(), g.ravel(), n)
-        x = _solve_roots(info, rhs, roots).reshape(-1, 3)
+        x = _solve_roots(info, rhs, np.searchsorted(names, self.band_keys).T).reshape(-1, 3)
         delta = gtsam.VectorValues()
         for key, dx in zip(names.tolist(), x):
             delta.insert(key, dx)

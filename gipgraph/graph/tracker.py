@@ -208,6 +208,7 @@ class GroupTracker:
         self.streams = [_Stream(i) for i in self.ids]
         self.rows = _Rows()
         self.bias: np.ndarray | None = None  # each radio's range bias from the warm-up solve (range_bias), or None
+        self.biased = [False] * len(self.ids)  # per person: has a velocity-bias state (set by the warm-up)
         self.isam: _Smoother | None = None
         self.live_from = 0  # keyframes before this one have left the graph (online_lag_s)
         self.kf_cov = np.zeros((len(self.ids), 0, 3, 3))  # their root covariances, as they left
@@ -437,6 +438,8 @@ class GroupTracker:
             local = local_solve(batch, ranges, start, self.anchors, self.cfg)
         problem, result = local.problem, full_values(local.result)
         self.bias = local.bias  # taken off every later row too (`_build`)
+        # who has a velocity-bias state: as the warm-up's problem had it, for the whole session
+        self.biased = [result.exists(keys.velocity_bias(p, 0)) for p in range(len(self.ids))]
         kf = problem.keyframes
         self._grow(len(kf.t))
         self.kf_count = len(kf.t)  # make_keyframes puts keyframe k at _time(k) too
@@ -575,7 +578,7 @@ class GroupTracker:
         """The factors and new values of a built keyframe, from its rows."""
         priors = [s.prior() for s in self.streams]
         built.graph, built.values = keyframe_factors(priors, built.rows, self._keyframes(), built.k, self.roots,
-                                                     self.sensors, self.cfg)
+                                                     self.sensors, self.cfg, self.biased)
 
     def _apply(self, built: "_Keyframe") -> None:
         """A built keyframe into iSAM2 (the keyframes older than the lag leave first); `_read`

@@ -1,7 +1,10 @@
 """The structured root covariances equal gtsam.Marginals' (with the floor as a border)."""
 
+import dataclasses
+
 import gtsam
 import numpy as np
+import pytest
 
 from gipgraph.graph import keys
 from gipgraph.graph import solve as graph_solve
@@ -11,9 +14,14 @@ from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.priors import PriorNoise, oracle_priors
 
 
-def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatch):
+@pytest.mark.parametrize("biased", [False, True])
+def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatch, biased):
+    """Biased: the priors state a persistent velocity error, and the graph's velocity-bias
+    state joins the roots' band."""
     session, _ = gipdb_session
     priors = oracle_priors(session, PriorNoise(), 0, body)
+    if biased:
+        priors = [dataclasses.replace(p, vel_bias_sigma=np.full(len(p.t), 0.2)) for p in priors]
     ranges = resolve_ranges(session, session.ids)
     seen = {}
 
@@ -22,7 +30,7 @@ def test_root_covariances_equal_gtsams_marginals(gipdb_session, body, monkeypatc
         return None
 
     monkeypatch.setattr(graph_solve, "_covariances", keep)
-    cfg = load_solver_config()
+    cfg = load_solver_config(overrides=["vel_bias_tau_s=1"] if biased else [])
     assert cfg.floor_sigma > 0  # the floor is the border variable the method must handle
     graph_solve.solve_graph(priors, ranges, np.zeros((0, 3)), cfg)
     problem, result = seen["problem"], graph_solve.full_values(seen["result"])

@@ -44,6 +44,7 @@ def test_keys_name_their_keyframe():
     from gipgraph.graph import keys
 
     assert keys.keyframe_of(keys.root(3, 1234)) == 1234 and keys.keyframe_of(keys.sensor(2, 77, 5)) == 77
+    assert keys.keyframe_of(keys.velocity_bias(1, 42)) == 42 and "velocity bias" in keys.describe(keys.velocity_bias(1, 42))
     assert keys.keyframe_of(keys.floor()) is None and keys.keyframe_of(keys.anchor(2)) is None
 
 
@@ -280,3 +281,33 @@ def test_a_persistent_velocity_error_adds_up_over_a_keyframe_step(gipdb_session,
     biased = dataclasses.replace(plain, vel_bias_sigma=np.full(n, 0.5))
     _, sigma = motion_terms(biased, frames, cfg)
     np.testing.assert_allclose(sigma, np.hypot(0.004 * np.sqrt(m), 0.5 * step_s) + 1e-3)
+
+
+def test_the_velocity_bias_state_finds_a_persistent_velocity_error(gipdb_session, body):
+    """Person 2's prior walks 0.3 m/s too fast along x over 3-9 s (a misread motion) and states a
+    persistent velocity error of 0.3 m/s: with `vel_bias_tau_s` the graph's velocity-bias state
+    of that person holds -0.3 m/s along x there (it carries r[k] - r[k-1] - dt v[k-1] = the
+    prior's step) and about nothing after it; the other person, stating none, has no state."""
+    import dataclasses
+
+    from gipgraph.graph import keys
+    from gipgraph.graph import solve as graph_solve
+    from gipgraph.graph.ranges import resolve_ranges
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    t = priors[1].t
+    wrong = 0.3 * np.clip(t - 3.0, 0.0, 6.0)  # m
+    priors[1] = dataclasses.replace(priors[1], trans=priors[1].trans + np.outer(wrong, [1.0, 0.0, 0.0]),
+                                    vel_bias_sigma=np.full(len(t), 0.3))
+    cfg = load_solver_config(overrides=["vel_bias_tau_s=1", "prior_check.rounds=0", "range_bias.rounds=0"])
+    ranges, anchors = resolve_ranges(session, session.ids), np.zeros((0, 3))
+    start, _ = graph_solve.start_positions(priors, ranges, anchors, cfg)
+    solved = graph_solve.local_solve(priors, ranges, start, anchors, cfg)
+    values = graph_solve.full_values(solved.result)
+    kt = solved.problem.keyframes.t - t[0]
+    v = np.array([values.atPoint3(keys.velocity_bias(1, k)) for k in range(len(kt))])
+    inside, after = (kt > 4.0) & (kt < 8.5), kt > 10.0
+    assert np.median(v[inside, 0]) == pytest.approx(-0.3, abs=0.05)
+    assert np.abs(np.median(v[inside, 1:], axis=0)).max() < 0.05 and np.abs(np.median(v[after], axis=0)).max() < 0.05
+    assert not values.exists(keys.velocity_bias(0, 0))

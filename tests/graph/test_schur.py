@@ -30,8 +30,13 @@ def test_robust_loss_is_gtsams(kernel, rng):
         assert wi == pytest.approx(est.weight(ei), rel=1e-12, abs=1e-14)
 
 
-def _problem(session, body, anchors=np.zeros((0, 3)), **overrides):
+def _problem(session, body, anchors=np.zeros((0, 3)), biased=False, **overrides):
+    """The session's oracle-prior problem, moved off its optimum; biased: the priors state a
+    persistent velocity error (0.2 m/s) and the graph has its velocity-bias state (tau 1 s)."""
     priors = oracle_priors(session, PriorNoise(), 0, body)
+    if biased:
+        priors = [dataclasses.replace(p, vel_bias_sigma=np.full(len(p.t), 0.2)) for p in priors]
+        overrides = {"vel_bias_tau_s": 1.0, **overrides}
     ranges = resolve_ranges(session, session.ids)
     cfg = load_solver_config(overrides=[f"{k}={v}" for k, v in overrides.items()])
     start, _ = graph_solve.start_positions(priors, ranges, anchors, cfg)
@@ -46,13 +51,16 @@ def _with_anchors(gipdb_session, body):
     return session, np.stack(list(session.anchors.values()))
 
 
-@pytest.mark.parametrize("anchored", [False, True])
-def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored):
+@pytest.mark.parametrize("anchored, biased", [(False, False), (True, False), (False, True)])
+def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored, biased):
     """The sensor terms' cost is the gtsam graph's error, and the undamped step of the reduced
-    system (sensor points eliminated in numpy, the roots solved banded with the floor as a
-    border) is gtsam's Gauss-Newton step on the whole graph, roots and sensor points."""
+    system (sensor points eliminated in numpy, the roots, and the velocity biases where the
+    graph has them, solved banded with the floor as a border) is gtsam's Gauss-Newton step on
+    the whole graph, roots and sensor points."""
     session, anchors = _with_anchors(gipdb_session, body) if anchored else (gipdb_session[0], np.zeros((0, 3)))
-    problem, _ = _problem(session, body, anchors)
+    problem, _ = _problem(session, body, anchors, biased)
+    n_keyframes = len(problem.keyframes.t)
+    assert keys.velocity_bias_grid(problem.rest.keys(), n_keyframes).shape == ((2, n_keyframes) if biased else (0, n_keyframes))
     for stage in (problem.final, problem.stage(thin=3, floor=False)):
         graph, _ = problem.factor_graph(stage)
         lm = graph_solve._schur(problem, stage)
@@ -62,7 +70,8 @@ def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored
         delta, dsens = lm._step(lm.rest.linearize(values), values, sensors, 0.0)
         # the gtsam graph pins each anchor variable with a 0.1 mm prior, the sensor terms take it as fixed
         tol = 1e-5 if anchored else 1e-9
-        for key in problem.root_keys().ravel().tolist() + [keys.floor()] * stage.floor:
+        biases = [keys.velocity_bias(p, k) for p in range(2) for k in range(n_keyframes)] if biased else []
+        for key in problem.root_keys().ravel().tolist() + [keys.floor()] * stage.floor + biases:
             np.testing.assert_allclose(delta.at(key), full.at(key), atol=tol)
         sensor_keys = keys.sensor_array(*lm.terms.points.T)
         np.testing.assert_allclose(dsens, np.stack([full.at(k) for k in sensor_keys]), atol=tol)
@@ -93,9 +102,11 @@ def test_banded_root_solve_is_a_dense_solve(rng):
                                rtol=1e-9, atol=1e-10)
 
 
-def test_schur_lm_reaches_gtsams_optimum(gipdb_session, body):
-    """Both stages of the robust solve, each optimiser: the same solution and iterations."""
-    problem, cfg = _problem(gipdb_session[0], body)
+@pytest.mark.parametrize("biased", [False, True])
+def test_schur_lm_reaches_gtsams_optimum(gipdb_session, body, biased):
+    """Both stages of the robust solve, each optimiser: the same solution and iterations (with
+    and without the velocity-bias state)."""
+    problem, cfg = _problem(gipdb_session[0], body, biased=biased)
     got = {}
     for optimiser in ("schur", "gtsam"):
         c = dataclasses.replace(cfg, optimiser=optimiser)

@@ -352,3 +352,28 @@ def test_ranges_that_come_late_are_waited_for(gipdb_session, body):
     for a, b in zip(runs["on time"], runs["late"]):
         np.testing.assert_allclose(a, b, atol=1e-6)
     assert max(np.abs(a - b).max() for a, b in zip(runs["on time"], runs["late, no wait"])) > 0.005
+
+
+def test_the_tracker_keeps_the_velocity_bias_state_its_warm_up_had(gipdb_session, body):
+    """vel_bias_tau_s on: a person whose prior states a persistent velocity error beyond
+    vel_bias_white in the warm-up has the state at every keyframe; one who states it only later
+    (it flips after the warm-up) gets none, rather than a chain with no start."""
+    import dataclasses
+
+    from gipgraph.graph import keys
+    from gipgraph.graph.replay import PriorFeed, replay
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    t = priors[0].t - priors[0].t[0]
+    ranges = resolve_ranges(session, session.ids)
+    cfg = load_solver_config(overrides=["vel_bias_tau_s=1"])
+    for late, want in ((0.0, [False, True]), (cfg.warmup_s + 2.0, [False, False])):
+        stated = [priors[0], dataclasses.replace(priors[1], vel_bias_sigma=np.where(t >= late, 0.3, 0.0))]
+        tracker = GroupTracker(session.ids, cfg, covariances=False)
+        replay(priors[0].t, PriorFeed(stated), ranges, tracker)
+        trans = tracker.finish()
+        assert tracker.biased == want and np.isfinite(np.concatenate(trans)).all()
+        newest = tracker.isam.estimate()
+        assert newest.exists(keys.velocity_bias(1, tracker.kf_count - 1)) == want[1]
+        assert not newest.exists(keys.velocity_bias(0, tracker.kf_count - 1))
