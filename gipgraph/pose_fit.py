@@ -54,7 +54,11 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    On motion the network knows its torso is the better one; on motion it does not, the torso it
    guesses bends the shoulders and the head out of place, and the head's and wrists'
    accelerations against the pelvis say by how much (before the accelerations' term, a torso
-   fitted to the ranges alone made unseen motion worse: docs/realistic_noise.md).
+   fitted to the ranges alone made unseen motion worse: docs/realistic_noise.md). Which of the
+   two a frame is, the network's misreading says (`misreading_deg`: the mean angle between its
+   sensor bones and their IMUs, a few degrees on motion it knows, 15-25 on motion it does not):
+   with `torso_gate_deg` the torso's prior sigma is torso_sigma times min(1, m / torso_gate_deg)
+   (at least TORSO_GATE_FLOOR of it), m that angle averaged over about a second.
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -74,7 +78,7 @@ from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINT
 from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
-from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa
+from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
 from gipgraph.runtime import one_blas_thread, thread_map, torch_threads
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
@@ -160,6 +164,15 @@ def bone_to_imu(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
     return np.swapaxes(bones, -1, -2) @ ori[:, :5]
 
 
+TORSO_GATE_FLOOR = 0.1  # the least share of torso_sigma_deg the gate leaves (pose.torso_gate_deg)
+
+
+def misreading_deg(local: np.ndarray, ori: np.ndarray) -> np.ndarray:
+    """(N,) how far a pose misreads the motion: the mean angle (deg) between its sensor bones
+    (local rotations (N, 24, 3, 3)) and their IMUs (ori (N, 6, 3, 3))."""
+    return geodesic_deg(bone_to_imu(local, ori), np.eye(3)).mean(axis=1)
+
+
 MOUNT_TAU_S = 1.0  # s: how long the network's error on a bone stays correlated (one sample per this)
 
 
@@ -196,8 +209,8 @@ def to_local(glob: np.ndarray) -> np.ndarray:
 
 def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: PoseFitConfig,
                betas: np.ndarray | None = None, walk_from: tuple[np.ndarray, float] | None = None,
-               iterations: int | None = None,
-               acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               iterations: int | None = None, acc: np.ndarray | None = None,
+               torso_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(global rotations (N, 24, 3, 3) with FIT_JOINTS fitted, and with cfg.torso_sigma_deg the
     TORSO turned, the body shape betas (B,), each sensor's shift off its model point (N, 6, 3),
     world frame) to the same-person ranges (t, sensor a, sensor b, d) (step 2 of the module
@@ -244,6 +257,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     dt = T(np.maximum(np.diff(t), 1e-3))[:, None, None]  # (N-1, 1, 1)
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
     torso_sigma = np.radians(cfg.torso_sigma_deg)
+    if torso_scale is not None:  # per frame (N, 1)
+        torso_sigma = T(torso_sigma * np.asarray(torso_scale, dtype=np.float64))[:, None]
     delta = torch.zeros(n, fk, 3, dtype=torch.float64)
     delta_torso = torch.zeros(n, 3, dtype=torch.float64)
     before = before_torso = None  # where the walks start: the frame before these, if any
@@ -306,7 +321,10 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         if torso:  # the torso's share turned by its correction, the guess as a prior, a random walk
             s = s + batch_rodrigues(delta_torso) @ (torso_sensors() if held_torso is None else held_torso)
             walk_torso = walked(delta_torso, before_torso)  # (formed first: autograd sums in that order)
-            prior_torso = (delta_torso**2).sum() / (2 * torso_sigma**2) + walk_torso / (2 * smooth**2)
+            if torso_scale is None:
+                prior_torso = (delta_torso**2).sum() / (2 * torso_sigma**2) + walk_torso / (2 * smooth**2)
+            else:
+                prior_torso = (delta_torso**2 / (2 * torso_sigma**2)).sum() + walk_torso / (2 * smooth**2)
         s = s.transpose(-1, -2)  # (N, 6, 3)
         prior_shift = 0.0
         if shifted:
@@ -521,6 +539,13 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     if cfg.mount_sigma_deg > 0:  # the IMUs as their bones would read them, without each mount
         ori = ori.copy()
         ori[:, :5] = ori[:, :5] @ np.swapaxes(estimate_mounts(local, ori, t, cfg.mount_sigma_deg), -1, -2)
+    gate = None  # the torso's prior sigma per frame, as a share of cfg.torso_sigma_deg
+    if cfg.torso_gate_deg > 0:  # the network's misreading over about a second, against the gate
+        from scipy.ndimage import uniform_filter1d
+
+        width = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
+        misread = uniform_filter1d(misreading_deg(local, ori), width, mode="nearest")
+        gate = np.clip(misread / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
     if cfg.imu_bones:
         local = with_imu_bones(local, ori)
     if cfg.fit:
@@ -537,7 +562,7 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
             guess = glob[lo:hi].copy()
             glob[lo:hi], betas, shifts[lo:hi] = fit_joints(
                 guess, t[lo:hi], tuple(np.asarray(x)[rows] for x in ranges), shape, cfg, betas, walk_from,
-                acc=None if acc is None else acc[lo:hi])
+                acc=None if acc is None else acc[lo:hi], torso_scale=None if gate is None else gate[lo:hi])
             walk_from = (fitted_corrections(guess[-1], glob[hi - 1], cfg.torso_sigma_deg > 0), float(t[hi - 1]))
         local = to_local(glob)
     return matrix_to_aa(local), betas, shifts

@@ -234,6 +234,8 @@ def test_pose_fit_settings_are_checked():
             dataclasses.replace(PoseFitConfig(), **{key: 0.0})
     with pytest.raises(ValueError, match="torso_sigma_deg"):
         PoseFitConfig(torso_sigma_deg=-1.0)
+    with pytest.raises(ValueError, match="torso_gate_deg"):
+        PoseFitConfig(torso_gate_deg=-1.0)
 
 
 def test_a_long_recording_is_fitted_in_chunks_with_one_shape(scene, body, rng, monkeypatch):
@@ -360,12 +362,15 @@ def test_a_turned_torso_comes_back_and_a_true_one_stays(scene, body, rng, monkey
     guess = matrix_to_aa(to_local(glob))
     shape, ranges, acc = shape_basis(body), _exact_ranges(sensors, t), _accelerations(sensors, 1 / 60.0)
 
-    def fitted(start, deg):
-        cfg = PoseFitConfig(torso_sigma_deg=deg, acc_smooth=1)
+    def fitted(start, deg, gate=0.0):
+        cfg = PoseFitConfig(torso_sigma_deg=deg, acc_smooth=1, torso_gate_deg=gate)
         return _torso_error(fit_pose(start, ori, t, ranges, shape, cfg, acc=acc)[0], pose)
 
     before, off, on = _torso_error(guess, pose), fitted(guess, 0.0), fitted(guess, 10.0)
     assert before > 14.0 and off > 12.0 and on < 0.6 * before, (before, off, on)
+    # the guess's sensor bones are the IMUs' (only the torso was turned, its children held): it
+    # misreads nothing, so `torso_gate_deg` takes the guess's torso as right, and it stays turned
+    assert fitted(guess, 10.0, gate=6.0) > 0.9 * before
     assert fitted(pose, 10.0) < 1.5
     monkeypatch.setattr(pose_fit, "FIT_CHUNK", 100)  # 240 frames: three chunks (9.5 deg left)
     assert fitted(guess, 10.0) < 0.7 * before

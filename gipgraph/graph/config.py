@@ -166,6 +166,17 @@ class PoseFitConfig:
     # made the unseen clips worse: docs/realistic_noise.md). The validation clips decided it
     # (`gipgraph study network --motion`, at 10): docs/real_motion.md.
     torso_sigma_deg: float = 10.0
+    # deg; > 0: the torso's prior sigma per frame is torso_sigma_deg times min(1, m / torso_gate_deg)
+    # (at least pose_fit.TORSO_GATE_FLOOR of it), m the network's misreading there (the mean angle
+    # between its sensor bones and their IMUs, over about a second: a few deg on motion it knows,
+    # 15-25 on motion it does not), so that the network keeps its torso where it reads the motion
+    # right; 0: no gate. Development, 2026-12-24 (scripts/pose_fit_dev.py, the development
+    # network; 0 / 6 / 10): unseen clips rel_rmse 10.92 / 10.92 / 10.92 cm (the gate stays open
+    # there), procedural (seeds 30001-30004) 5.80 / 5.55 / 5.57, angle 1.53 / 1.27 / 1.20 deg,
+    # joints 1.15 / 0.87 / 0.78 cm; the shipped network on development seeds 30001-30024 (2 people
+    # x 20 s, paired) at 6: gipdb 7.10 -> 6.81 (-0.29 +- 0.06, 21 of 24 better), realistic 10.96
+    # -> 10.95. The validation clips, looked at once: unchanged (docs/real_motion.md).
+    torso_gate_deg: float = 6.0
     # The IMUs' accelerations in step 2 (0: off; pose_fit.py's docstring has the term): each bone
     # sensor's free acceleration less the pelvis sensor's, integrated twice over +- acc_lag
     # frames, against the fitted sensors' second difference at that lag, sigma acc_sigma_m per
@@ -207,8 +218,8 @@ class PoseFitConfig:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
         if self.acc_sigma_m < 0 or self.acc_lag < 1 or self.acc_smooth < 1:
             raise ValueError("acc_sigma_m must be >= 0, acc_lag and acc_smooth >= 1")
-        if min(self.mount_sigma_deg, self.shift_fit_sigma_m, self.torso_sigma_deg) < 0:
-            raise ValueError("mount_sigma_deg, shift_fit_sigma_m and torso_sigma_deg must be >= 0")
+        if min(self.mount_sigma_deg, self.shift_fit_sigma_m, self.torso_sigma_deg, self.torso_gate_deg) < 0:
+            raise ValueError("mount_sigma_deg, shift_fit_sigma_m, torso_sigma_deg and torso_gate_deg must be >= 0")
         if min(self.range_sigma, self.huber_k, self.angle_sigma_deg, self.hinge_sigma_deg, self.shape_sigma,
                self.smooth_sigma_deg, self.fitted_offset_sigma, self.live_offset_sigma) <= 0:
             raise ValueError("range_sigma, huber_k, angle_sigma_deg, hinge_sigma_deg, shape_sigma, "

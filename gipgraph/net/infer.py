@@ -18,9 +18,9 @@ from gipgraph.geometry import floor_height, runs_at
 from gipgraph.graph.config import SolverConfig
 from gipgraph.inertial import with_imu
 from gipgraph.net.output import NetOutput
-from gipgraph.pose_fit import bone_to_imu, with_imu_bones
+from gipgraph.pose_fit import misreading_deg, with_imu_bones
 from gipgraph.priors import PersonPrior
-from gipgraph.rotations import geodesic_deg, matrix_to_aa
+from gipgraph.rotations import matrix_to_aa
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pt"
 
@@ -157,7 +157,7 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     trans -= np.repeat(trans[starts], np.diff(np.append(starts, n)), axis=0)
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out.vel_logvar).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
-    misread = np.radians(geodesic_deg(bone_to_imu(local, ori), np.eye(3)).mean(axis=1))  # (N,) rad
+    misread = np.radians(misreading_deg(local, ori))  # (N,) rad
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out.contact > 0.0,
                        joints[:, list(FOOT_JOINTS)], floor_height(joints),
                        drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=NETWORK_VEL_BIAS * misread)
