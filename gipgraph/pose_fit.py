@@ -219,7 +219,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     corrections d (F, 3) of the frame before these, or (F + 1, 3) with the torso's d_T last, and
     its time): the random walk starts from it, and so does the search (`fitted_corrections`
     gives a fit's; the frames that follow a fit are fitted on from it). `iterations`: L-BFGS's
-    (default cfg.iterations)."""
+    (default cfg.iterations). `torso_scale` (N,): the torso's prior sigma per frame as a share
+    of cfg.torso_sigma_deg (`fit_pose`'s gate), or None: all of it."""
     import torch
     from smplx.lbs import batch_rodrigues
 
@@ -257,8 +258,8 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
     dt = T(np.maximum(np.diff(t), 1e-3))[:, None, None]  # (N-1, 1, 1)
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
     torso_sigma = np.radians(cfg.torso_sigma_deg)
-    if torso_scale is not None:  # per frame (N, 1)
-        torso_sigma = T(torso_sigma * np.asarray(torso_scale, dtype=np.float64))[:, None]
+    if torso_scale is not None:
+        torso_sigma = T(torso_sigma * np.asarray(torso_scale, dtype=np.float64))[:, None]  # (N, 1)
     delta = torch.zeros(n, fk, 3, dtype=torch.float64)
     delta_torso = torch.zeros(n, 3, dtype=torch.float64)
     before = before_torso = None  # where the walks start: the frame before these, if any
@@ -321,10 +322,7 @@ def fit_joints(glob: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis, cfg: 
         if torso:  # the torso's share turned by its correction, the guess as a prior, a random walk
             s = s + batch_rodrigues(delta_torso) @ (torso_sensors() if held_torso is None else held_torso)
             walk_torso = walked(delta_torso, before_torso)  # (formed first: autograd sums in that order)
-            if torso_scale is None:
-                prior_torso = (delta_torso**2).sum() / (2 * torso_sigma**2) + walk_torso / (2 * smooth**2)
-            else:
-                prior_torso = (delta_torso**2 / (2 * torso_sigma**2)).sum() + walk_torso / (2 * smooth**2)
+            prior_torso = (delta_torso**2 / (2 * torso_sigma**2)).sum() + walk_torso / (2 * smooth**2)
         s = s.transpose(-1, -2)  # (N, 6, 3)
         prior_shift = 0.0
         if shifted:

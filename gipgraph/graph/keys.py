@@ -51,7 +51,8 @@ def velocity_bias_grid(key_list, n_keyframes: int) -> np.ndarray:
     person = (index >> np.uint64(_PERSON_SHIFT)).astype(np.int64)
     keyframe = (index & np.uint64((1 << _PERSON_SHIFT) - 1)).astype(np.int64)
     people = np.unique(person)
-    if not len(code) or len(code) != len(people) * n_keyframes or (keyframe != np.tile(np.arange(n_keyframes), len(people))).any():
+    complete = len(code) == len(people) * n_keyframes and (keyframe == np.tile(np.arange(n_keyframes), len(people))).all()
+    if not len(code) or not complete:
         return np.zeros((0, n_keyframes), dtype=np.uint64)
     return code.reshape(len(people), n_keyframes)
 

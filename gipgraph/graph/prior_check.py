@@ -23,9 +23,10 @@ followed the prior. For a displacement prior with sigma s (as the solve
 weighted it) it is 3 - tr Cov(r_k+1 - r_k) / s^2, from the roots' covariance under the stage
 that gave the residuals (graph/covariance.root_moments); without it (`redundancy` off, or a
 singular system) and for the offset priors, whose sensor points many ranges hold, it is taken as
-3. A person with a velocity-bias state (`vel_bias_tau_s`) has each step's residual net of
-dt times the solved bias; its redundancy still counts the roots' covariance only. Dividing by 3 where the solution took much of a prior underestimates the scale, and the
-rounds then creep towards theirs. Honest sigmas give chi2 near 1 and pass the test, so a right
+3. Dividing by 3 where the solution took much of a prior underestimates the scale, and the
+rounds then creep towards theirs. A person with a velocity-bias state (`vel_bias_tau_s`) has
+each step's residual net of dt times the solved bias; its redundancy still counts the roots'
+covariance only. Honest sigmas give chi2 near 1 and pass the test, so a right
 prior keeps its weight and costs no re-solve; only a prior the ranges contradict loses it.
 Scales never go below 1: the check only ever trusts a prior less than it says.
 """

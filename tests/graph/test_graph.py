@@ -44,7 +44,8 @@ def test_keys_name_their_keyframe():
     from gipgraph.graph import keys
 
     assert keys.keyframe_of(keys.root(3, 1234)) == 1234 and keys.keyframe_of(keys.sensor(2, 77, 5)) == 77
-    assert keys.keyframe_of(keys.velocity_bias(1, 42)) == 42 and "velocity bias" in keys.describe(keys.velocity_bias(1, 42))
+    bias = keys.velocity_bias(1, 42)
+    assert keys.keyframe_of(bias) == 42 and keys.describe(bias) == "velocity bias[person 1, keyframe 42]"
     assert keys.keyframe_of(keys.floor()) is None and keys.keyframe_of(keys.anchor(2)) is None
 
 
