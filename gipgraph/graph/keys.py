@@ -41,22 +41,6 @@ def points_at(values: gtsam.Values, key_list) -> np.ndarray:
     return points[np.searchsorted(order, np.asarray(key_list, dtype=np.uint64))]
 
 
-def velocity_bias_grid(key_list, n_keyframes: int) -> np.ndarray:
-    """(B, K) the velocity-bias keys among key_list, one row per person who has one at each of
-    the K keyframes (in person order); (0, K) where there are none or some person's are not
-    complete (they are then no band of the batch's solve, graph/schur.py)."""
-    code = np.asarray(list(key_list), dtype=np.uint64)
-    code = np.sort(code[(code >> np.uint64(56)) == np.uint64(ord("v"))])
-    index = code & np.uint64((1 << 56) - 1)
-    person = (index >> np.uint64(_PERSON_SHIFT)).astype(np.int64)
-    keyframe = (index & np.uint64((1 << _PERSON_SHIFT) - 1)).astype(np.int64)
-    people = np.unique(person)
-    complete = len(code) == len(people) * n_keyframes and (keyframe == np.tile(np.arange(n_keyframes), len(people))).all()
-    if not len(code) or not complete:
-        return np.zeros((0, n_keyframes), dtype=np.uint64)
-    return code.reshape(len(people), n_keyframes)
-
-
 def floor() -> int:
     """The shared floor (its height: factors/floor.py)."""
     return gtsam.symbol("f", 0)

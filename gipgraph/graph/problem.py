@@ -224,6 +224,14 @@ class Problem:
         return np.array([[keys.root(p, k) for k in range(len(self.keyframes.t))]
                          for p in range(len(self.keyframes.frames))], dtype=np.uint64)
 
+    def bias_keys(self) -> np.ndarray:
+        """(B, K) the gtsam key of each velocity bias, one row per person who has the state
+        (`has_bias_state`: at every keyframe or none), in person order."""
+        k_count = len(self.keyframes.t)
+        people = [p for p in range(len(self.keyframes.frames)) if self.start.rest.exists(keys.velocity_bias(p, 0))]
+        return np.array([[keys.velocity_bias(p, k) for k in range(k_count)] for p in people],
+                        dtype=np.uint64).reshape(len(people), k_count)
+
 
 def make_keyframes(priors, hz: float) -> Keyframes:
     t0 = max(p.t[0] for p in priors)

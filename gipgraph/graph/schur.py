@@ -233,13 +233,15 @@ def _solve_roots(h: sp.spmatrix, rhs: np.ndarray, roots: np.ndarray) -> np.ndarr
 class SchurLM:
     """LM over `rest` (a graph on the roots, their velocity biases where it has them, the floor
     and the anchors: everything but the sensor terms) and `terms`; root_keys (P, K): the gtsam
-    key of each root."""
+    key of each root; bias_keys (B, K): those of the velocity biases (Problem.bias_keys), which
+    join the roots in the banded solve, or None."""
 
-    def __init__(self, rest: gtsam.NonlinearFactorGraph, terms: SensorTerms, root_keys: np.ndarray):
+    def __init__(self, rest: gtsam.NonlinearFactorGraph, terms: SensorTerms, root_keys: np.ndarray,
+                 bias_keys: np.ndarray | None = None):
         self.rest, self.terms, self.root_keys = rest, terms, root_keys.astype(np.uint64)
         self.people, self.keyframes = root_keys.shape
         # the banded solve's variables per keyframe: the roots, then the velocity biases
-        self.band_keys = np.concatenate([self.root_keys, keys.velocity_bias_grid(rest.keys(), self.keyframes)])
+        self.band_keys = self.root_keys if bias_keys is None else np.concatenate([self.root_keys, bias_keys])
         n = self.people * N_SENSORS
         # at most _CHUNK_FLOATS a chunk, and as many chunks as threads to work them where each
         # still has _MIN_CHUNK_FLOATS (smaller ones lose more to the threads than they gain)

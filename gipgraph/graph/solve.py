@@ -70,7 +70,7 @@ def _schur(problem: Problem, stage: Stage) -> SchurLM:
     rest.push_back(problem.rest)
     if stage.floor:
         rest.push_back(problem.floor)
-    return SchurLM(rest, problem.sensor_terms(stage), problem.root_keys())
+    return SchurLM(rest, problem.sensor_terms(stage), problem.root_keys(), problem.bias_keys())
 
 
 def full_values(values: "gtsam.Values | Estimate") -> gtsam.Values:

@@ -60,8 +60,7 @@ def test_cost_and_linear_step_are_the_whole_graphs(gipdb_session, body, anchored
     session, anchors = _with_anchors(gipdb_session, body) if anchored else (gipdb_session[0], np.zeros((0, 3)))
     problem, _ = _problem(session, body, anchors, biased)
     n_keyframes = len(problem.keyframes.t)
-    grid = keys.velocity_bias_grid(problem.rest.keys(), n_keyframes)
-    assert grid.shape == ((2 if biased else 0), n_keyframes)
+    assert problem.bias_keys().shape == ((2 if biased else 0), n_keyframes)
     for stage in (problem.final, problem.stage(thin=3, floor=False)):
         graph, _ = problem.factor_graph(stage)
         lm = graph_solve._schur(problem, stage)
