@@ -480,21 +480,20 @@ def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, c
     return second_difference(root_keys, x[0] - 2 * x[1] + x[2], cfg.accel_sigma, x0)
 
 
-def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, first: int = 1,
-                scales: list | None = None, biased: list[bool] | None = None) -> None:
+def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverConfig, biased: list[bool],
+                first: int = 1, scales: list | None = None) -> None:
     """Motion priors into keyframes first..K-1: displacement and contacts on each step k-1 -> k,
     the second difference on each triple ending at k, and where the person has a velocity-bias
-    state (`has_bias_state`) its walk into k (and its prior at keyframe 0, with first <= 1),
-    each displacement carrying the bias at the step's start. scales: per person (offset,
-    displacement) sigma scales per keyframe (`prior_check`), or None. biased: per person whether
-    they have the state (None: `has_bias_state` of their prior; a tracker keeps what its
-    warm-up had). Only the prior's frames from keyframe first-2 on are read, so that a tracker
-    adding one keyframe to a long stream pays for one."""
+    state (biased: per person, `has_bias_state`; a tracker keeps what its warm-up had) its walk
+    into k (and its prior at keyframe 0, with first <= 1), each displacement carrying the bias
+    at the step's start. scales: per person (offset, displacement) sigma scales per keyframe
+    (`prior_check`), or None. Only the prior's frames from keyframe first-2 on are read, so that
+    a tracker adding one keyframe to a long stream pays for one."""
     contact_noise = fnoise.isotropic(3, cfg.contact_sigma)
     lo = max(first - 2, 0)  # local index i = k - lo
     for p, prior in enumerate(priors):
         f = kf.frames[p][lo:]
-        has_state = has_bias_state(prior, cfg) if biased is None else biased[p]
+        has_state = biased[p]
         white = cfg.vel_bias_white if has_state else np.inf
         if lo:
             prior, f = prior.cut(int(f[0])), f - f[0]
@@ -594,7 +593,7 @@ def keyframe_factors(priors, rows: ReducedRanges, kf: Keyframes, k: int, roots0:
     needed = rows.sensor_points()
     sigmas, offsets = offset_terms(priors, kf, needed, cfg)
     _add_offset_priors(graph, needed, offsets, sigmas)
-    _add_motion(graph, priors, kf, roots0, cfg, first=k, biased=biased)
+    _add_motion(graph, priors, kf, roots0, cfg, biased, first=k)
     _add_floor(graph, priors, kf, cfg, first=k)
     for p in range(len(priors)):
         values.insert(keys.root(p, k), roots0[p, k])
@@ -630,12 +629,13 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         n_rows, own, between, needed = rows_of.n_rows, rows_of.own, rows_of.between, rows_of.sensor_points
     offset_sigma, offsets = offset_terms(priors, kf, needed, cfg, scales)
     rest = gtsam.NonlinearFactorGraph()
-    _add_motion(rest, priors, kf, roots0, cfg, scales=scales)
-    initial = gtsam.Values()  # the rest's: roots, anchors, floor (the sensor points stay an array)
-    for p, prior in enumerate(priors):
+    biased = [has_bias_state(prior, cfg) for prior in priors]
+    _add_motion(rest, priors, kf, roots0, cfg, biased, scales=scales)
+    initial = gtsam.Values()  # the rest's: roots, velocity biases, anchors, floor (the sensor points stay an array)
+    for p in range(len(priors)):
         for kk in range(len(kf.t)):
             initial.insert(keys.root(p, kk), roots0[p, kk])
-            if has_bias_state(prior, cfg):
+            if biased[p]:
                 initial.insert(keys.velocity_bias(p, kk), np.zeros(3))
     if len(anchors):
         for a, pos in enumerate(anchors):
