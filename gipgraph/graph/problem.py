@@ -139,6 +139,7 @@ class Problem:
     between: ReducedRanges
     cfg: SolverConfig
     anchors: np.ndarray  # (A, 3) fixed anchor positions
+    motion: gtsam.NonlinearFactorGraph | None = None  # the motion priors among rest (`build_problem`'s motion_of)
 
     def stage(self, cfg: SolverConfig | None = None, thin: int = 1, floor: bool = True) -> Stage:
         """The rows under cfg's noise (default: the problem's), every thin-th between-person
@@ -606,13 +607,15 @@ def keyframe_factors(priors, rows: ReducedRanges, kf: Keyframes, k: int, roots0:
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
                   keyframe_hz: float | None = None, scales: list | None = None,
-                  rows_of: Problem | None = None) -> Problem:
+                  rows_of: Problem | None = None, motion_of: Problem | None = None) -> Problem:
     """The whole problem, keyframes at keyframe_hz (default cfg's), initial values from `start`:
     per person, the trans (N, 3) in the shared frame on the prior's frames. scales: per person
     (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None. rows_of: a problem
     of the same priors, ranges and keyframes whose reduced range rows this one takes as they are
     (moved to their keyframes along the directions of that problem's start) instead of moving
-    and reducing `ranges` again."""
+    and reducing `ranges` again. motion_of: a problem of the same priors, keyframes and scales
+    whose motion priors this one takes as they are (they are linear in the roots, so exact from
+    any start; building them was 0.18 s a rebuild of 8 people x 120 s)."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
     roots0, sensors0 = _initial_points(priors, start, kf)
     if rows_of is None:
@@ -628,9 +631,13 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     else:
         n_rows, own, between, needed = rows_of.n_rows, rows_of.own, rows_of.between, rows_of.sensor_points
     offset_sigma, offsets = offset_terms(priors, kf, needed, cfg, scales)
-    rest = gtsam.NonlinearFactorGraph()
     biased = [has_bias_state(prior, cfg) for prior in priors]
-    _add_motion(rest, priors, kf, roots0, cfg, biased, scales=scales)
+    motion = None if motion_of is None else motion_of.motion
+    if motion is None:
+        motion = gtsam.NonlinearFactorGraph()
+        _add_motion(motion, priors, kf, roots0, cfg, biased, scales=scales)
+    rest = gtsam.NonlinearFactorGraph()
+    rest.push_back(motion)
     initial = gtsam.Values()  # the rest's: roots, velocity biases, anchors, floor (the sensor points stay an array)
     for p in range(len(priors)):
         for kk in range(len(kf.t)):
@@ -654,4 +661,4 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
         _add_floor(floor, priors, kf, cfg)
     start = Estimate(initial, sensors0[needed[:, 0], needed[:, 1], needed[:, 2]], needed)
     return Problem(kf, start, n_rows, rest, floor, needed, offsets, offset_sigma, own, between, cfg,
-                   np.asarray(anchors, dtype=float))
+                   np.asarray(anchors, dtype=float), motion)

@@ -53,15 +53,15 @@ def estimate(residual: np.ndarray, a: np.ndarray, b: np.ndarray, sigma: np.ndarr
     radios a, b and their sigmas, by the reweighted least squares in the module docstring."""
     bias = np.zeros(count)
     c2 = cfg.scale_m**2
+    # the normal matrix by bincounts: a row's (a, b) entry, mirrored, and its two diagonal ones
+    # (np.add.at on all four took 0.7 s of a 10 s solve of 8 people x 120 s)
+    pair = a * count + b
     for _ in range(iterations):
         e = residual - bias[a] - bias[b]
         w = (c2 / (c2 + e * e)) ** 2 / sigma**2
-        h = np.zeros((count, count))
-        np.add.at(h, (a, a), w)
-        np.add.at(h, (b, b), w)
-        np.add.at(h, (a, b), w)
-        np.add.at(h, (b, a), w)
-        h[np.diag_indices(count)] += 1.0 / cfg.sigma_m**2
+        h = np.bincount(pair, w, count * count).reshape(count, count)
+        h += h.T
+        h[np.diag_indices(count)] += np.bincount(a, w, count) + np.bincount(b, w, count) + 1.0 / cfg.sigma_m**2
         g = np.bincount(a, w * residual, count) + np.bincount(b, w * residual, count)
         bias = np.linalg.solve(h, g)
     return bias

@@ -193,7 +193,7 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         bias = solution_bias(measured, problem, result, cfg.range_bias)
         t = time.perf_counter()
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=used,
-                                rows_of=less_bias(measured, bias))
+                                rows_of=less_bias(measured, bias), motion_of=problem)
         build_s += time.perf_counter() - t
         # from the last solution, already in the robust kernel's basin: no convex stage first
         result, more = optimise(problem, problem.final, problem.start, cfg)
