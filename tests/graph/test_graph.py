@@ -123,6 +123,28 @@ def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
     assert len(np.unique(rows2.k)) == len(every.keyframes.t)
 
 
+def test_motion_priors_taken_from_another_start_cost_what_new_ones_cost(gipdb_session, body):
+    """The radio-bias rounds take the motion priors of the problem before them (`motion_of`):
+    linear in the roots, they give the error that priors built at the new start give, at any
+    values, and the same graph otherwise."""
+    from gipgraph.graph.problem import build_problem
+
+    session, _ = gipdb_session
+    priors = make_priors(session, "network", 0, body)
+    ranges, cfg, none = resolve_ranges(session, session.ids), load_solver_config(), np.zeros((0, 3))
+    first = build_problem(priors, ranges, [p.trans for p in priors], none, cfg)
+    moved = [p.trans + np.array([0.5 * k, -0.2, 0.1]) for k, p in enumerate(priors)]
+    taken = build_problem(priors, ranges, moved, none, cfg, rows_of=first, motion_of=first)
+    fresh = build_problem(priors, ranges, moved, none, cfg, rows_of=first)
+    assert taken.motion is first.motion and fresh.motion is not first.motion
+    assert taken.rest.size() == fresh.rest.size()
+    values = taken.initial
+    for key in values.keys():  # somewhere neither start is
+        values.update(key, values.atPoint3(key) + np.random.default_rng(key % 1000).normal(0.0, 0.3, 3))
+    assert abs(taken.rest.error(values) - fresh.rest.error(values)) <= 1e-9 * fresh.rest.error(values)
+    assert fresh.rest.error(values) > 10.0
+
+
 def test_range_factor_record_matches_the_graph(gipdb_session, body):
     """RangeFactors holds every robust range factor of the graph in order, and its vectorised
     outlier count is the count over the factors' own residuals."""
