@@ -129,6 +129,12 @@ NETWORK_DRIFT_FRACTION = 0.3
 # rel_rmse on both kinds of scene (14.67 / 5.83 cm against 15.38 / 5.97 before).
 NETWORK_VEL_BIAS = 1.0  # m/s per rad
 
+# The network's foot contacts are taken only at frames where it misreads the motion by less than
+# this (the angle above, per frame). On motion it knows that angle is a few degrees; on motion it
+# does not (12-24 deg on the development network's unseen clips) its contacts go wrong: a third of
+# a crawl's frames called contacts where the feet drag (3 % true), a kick's standing foot missed.
+NETWORK_CONTACT_GATE_DEG = 10.0
+
 
 def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
              sigma_scale: dict[str, float] | None = None, starts: np.ndarray | None = None,
@@ -157,8 +163,10 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     trans -= np.repeat(trans[starts], np.diff(np.append(starts, n)), axis=0)
     disp_sigma = scale["vel"] * np.sqrt(np.exp(out.vel_logvar).mean(axis=1)) * dt
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
-    misread = np.radians(misreading_deg(local, ori))  # (N,) rad
-    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, out.contact > 0.0,
+    misread = misreading_deg(local, ori)  # (N,) deg
+    contacts = (out.contact > 0.0) & (misread < NETWORK_CONTACT_GATE_DEG)[:, None]
+    misread = np.radians(misread)
+    return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, contacts,
                        joints[:, list(FOOT_JOINTS)], floor_height(joints),
                        drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=NETWORK_VEL_BIAS * misread)
 

@@ -130,3 +130,24 @@ def test_the_network_states_a_persistent_velocity_error_where_its_bones_disagree
     ori[:, 2] = aa_to_matrix(np.array([np.radians(50.0), 0.0, 0.0]))  # the left shin's IMU 50 deg off
     expected = NETWORK_VEL_BIAS * np.radians(50.0) / 5  # one of the five sensor bones
     np.testing.assert_allclose(to_prior("p", t, ori, out, body).vel_bias_sigma, expected, rtol=1e-6)
+
+
+def test_the_networks_contacts_are_dropped_where_it_misreads_the_motion(body):
+    """to_prior keeps the network's foot contacts only where its sensor bones and their IMUs
+    disagree by less than NETWORK_CONTACT_GATE_DEG on average."""
+    from gipgraph.net.infer import NETWORK_CONTACT_GATE_DEG, to_prior
+    from gipgraph.net.output import NetOutput
+
+    n = 20
+    rest = np.tile(rot_to_6d(np.eye(3)[None].repeat(23, 0)).reshape(1, -1), (n, 1))
+    contact = np.where(np.arange(n)[:, None] % 2 == 0, 1.0, -1.0).repeat(2, axis=1)  # every other frame
+    out = NetOutput(off=np.zeros((n, 18)), off_logvar=np.zeros((n, 18)), rot=rest, vel=np.zeros((n, 3)),
+                    vel_logvar=np.zeros((n, 3)), contact=contact)
+    t = np.arange(n) / 60.0
+    ori = np.broadcast_to(np.eye(3), (n, 6, 3, 3)).copy()
+    np.testing.assert_array_equal(to_prior("p", t, ori, out, body).contacts, contact > 0)
+    off = 5 * NETWORK_CONTACT_GATE_DEG * np.array([0.9] * 10 + [1.1] * 10)  # one bone of five: the mean just under, then over
+    ori[:, 2] = aa_to_matrix(np.radians(off)[:, None] * np.array([1.0, 0.0, 0.0]))
+    contacts = to_prior("p", t, ori, out, body).contacts
+    np.testing.assert_array_equal(contacts[:10], contact[:10] > 0)
+    assert not contacts[10:].any()
