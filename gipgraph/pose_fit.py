@@ -58,7 +58,7 @@ the sensors measure parts of the pose outright. Two steps, per person and frame:
    two a frame is, the network's misreading says (`misreading_deg`: the mean angle between its
    sensor bones and their IMUs, a few degrees on motion it knows, 15-25 on motion it does not):
    with `torso_gate_deg` the torso's prior sigma is torso_sigma times min(1, m / torso_gate_deg)
-   (at least TORSO_GATE_FLOOR of it), m that angle averaged over about a second.
+   (at least TORSO_GATE_FLOOR of it: `torso_shares`), m that angle averaged over about a second.
 
 Linear blend skinning makes this cheap: without pose correctives a sensor point is linear in the
 joints' global rotations, s = J_0 + sum_k G_k c_k with c_k fixed by the rest pose
@@ -527,6 +527,20 @@ def fitted_corrections(guess: np.ndarray, fitted: np.ndarray, torso: bool = Fals
     return _log(fitted[fit] @ np.swapaxes(guess[fit], -1, -2))
 
 
+def torso_shares(local: np.ndarray, ori: np.ndarray, t: np.ndarray, cfg: PoseFitConfig) -> np.ndarray | None:
+    """(N,) the torso's prior sigma per frame as a share of cfg.torso_sigma_deg: the network's
+    misreading (`misreading_deg` of its local rotations (N, 24, 3, 3) against the IMUs' ori (N,
+    6, 3, 3)) averaged over about a second, over cfg.torso_gate_deg, between TORSO_GATE_FLOOR and
+    1; None without a gate (all of it everywhere)."""
+    if cfg.torso_gate_deg <= 0:
+        return None
+    from scipy.ndimage import uniform_filter1d
+
+    width = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
+    misread = uniform_filter1d(misreading_deg(local, ori), width, mode="nearest")
+    return np.clip(misread / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
+
+
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
              cfg: PoseFitConfig, acc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One person's (pose (N, 24, 3) axis-angle, body shape betas, sensor shifts (N, 6, 3) off
@@ -537,13 +551,7 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     if cfg.mount_sigma_deg > 0:  # the IMUs as their bones would read them, without each mount
         ori = ori.copy()
         ori[:, :5] = ori[:, :5] @ np.swapaxes(estimate_mounts(local, ori, t, cfg.mount_sigma_deg), -1, -2)
-    gate = None  # the torso's prior sigma per frame, as a share of cfg.torso_sigma_deg
-    if cfg.torso_gate_deg > 0:  # the network's misreading over about a second, against the gate
-        from scipy.ndimage import uniform_filter1d
-
-        width = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
-        misread = uniform_filter1d(misreading_deg(local, ori), width, mode="nearest")
-        gate = np.clip(misread / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
+    gate = torso_shares(local, ori, t, cfg)
     if cfg.imu_bones:
         local = with_imu_bones(local, ori)
     if cfg.fit:

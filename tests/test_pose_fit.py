@@ -339,6 +339,23 @@ def test_the_accelerations_turn_hips_and_shoulders_back_without_ranges(scene, bo
     assert sip[0.0] > 8.0 and sip[0.005] < sip[0.0] / 3, sip
 
 
+def test_the_torsos_share_grows_with_the_misreading_between_its_floor_and_all_of_it():
+    """torso_shares: the misreading (one shin's IMU turned off its bone, so the mean over the
+    five sensor bones is a fifth of the turn) over torso_gate_deg, clipped to
+    [TORSO_GATE_FLOOR, 1]; no gate, no shares."""
+    from gipgraph.pose_fit import TORSO_GATE_FLOOR, torso_shares
+
+    n = 120
+    local = np.broadcast_to(np.eye(3), (n, 24, 3, 3)).copy()  # the rest pose
+    t = np.arange(n) / 60.0
+    cfg = PoseFitConfig(torso_gate_deg=6.0)
+    for turn, share in ((0.0, TORSO_GATE_FLOOR), (3.0, TORSO_GATE_FLOOR), (15.0, 0.5), (27.0, 0.9), (45.0, 1.0)):
+        ori = np.broadcast_to(np.eye(3), (n, 6, 3, 3)).copy()
+        ori[:, 2] = aa_to_matrix(np.array([np.radians(turn), 0.0, 0.0]))
+        np.testing.assert_allclose(torso_shares(local, ori, t, cfg), share, rtol=1e-6)
+    assert torso_shares(local, ori, t, dataclasses.replace(cfg, torso_gate_deg=0.0)) is None
+
+
 def _torso_error(pose, truth):
     """Mean geodesic error (deg) of the torso joints' global rotations."""
     g, gt = (global_rotations(aa_to_matrix(p), SMPL_PARENTS)[:, list(TORSO)] for p in (pose, truth))
