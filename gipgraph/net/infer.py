@@ -165,10 +165,10 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     joints = body.joints_np(pose)  # (N, 24, 3) minus the root translation, world
     misread = misreading_deg(local, ori)  # (N,) deg
     contacts = (out.contact > 0.0) & (misread < NETWORK_CONTACT_GATE_DEG)[:, None]
-    misread = np.radians(misread)
+    vel_bias_sigma = NETWORK_VEL_BIAS * np.radians(misread)
     return PersonPrior(pid, t, pose, trans, off, off_sigma, disp_sigma, contacts,
                        joints[:, list(FOOT_JOINTS)], floor_height(joints),
-                       drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=NETWORK_VEL_BIAS * misread)
+                       drift_fraction=np.full(n, NETWORK_DRIFT_FRACTION), vel_bias_sigma=vel_bias_sigma)
 
 
 def _at_rate(person, fps: float, gap_s: float = SolverConfig.gap_s):

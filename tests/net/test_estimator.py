@@ -146,7 +146,8 @@ def test_the_networks_contacts_are_dropped_where_it_misreads_the_motion(body):
     t = np.arange(n) / 60.0
     ori = np.broadcast_to(np.eye(3), (n, 6, 3, 3)).copy()
     np.testing.assert_array_equal(to_prior("p", t, ori, out, body).contacts, contact > 0)
-    off = 5 * NETWORK_CONTACT_GATE_DEG * np.array([0.9] * 10 + [1.1] * 10)  # one bone of five: the mean just under, then over
+    # one bone of five turned off its IMU: the mean just under the gate, then just over it
+    off = 5 * NETWORK_CONTACT_GATE_DEG * np.array([0.9] * 10 + [1.1] * 10)
     ori[:, 2] = aa_to_matrix(np.radians(off)[:, None] * np.array([1.0, 0.0, 0.0]))
     contacts = to_prior("p", t, ori, out, body).contacts
     np.testing.assert_array_equal(contacts[:10], contact[:10] > 0)
