@@ -531,8 +531,8 @@ def torso_shares(local: np.ndarray, ori: np.ndarray, t: np.ndarray, cfg: PoseFit
     """(N,) the torso's prior sigma per frame as a share of cfg.torso_sigma_deg: the network's
     misreading (`misreading_deg` of its local rotations (N, 24, 3, 3) against the IMUs' ori (N,
     6, 3, 3)) averaged over about a second, over cfg.torso_gate_deg, between TORSO_GATE_FLOOR and
-    1; None without a gate (all of it everywhere)."""
-    if cfg.torso_gate_deg <= 0:
+    1; None without a gate (all of it everywhere) or without a torso to fit."""
+    if cfg.torso_gate_deg <= 0 or cfg.torso_sigma_deg <= 0:
         return None
     from scipy.ndimage import uniform_filter1d
 
@@ -551,7 +551,7 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     if cfg.mount_sigma_deg > 0:  # the IMUs as their bones would read them, without each mount
         ori = ori.copy()
         ori[:, :5] = ori[:, :5] @ np.swapaxes(estimate_mounts(local, ori, t, cfg.mount_sigma_deg), -1, -2)
-    gate = torso_shares(local, ori, t, cfg)
+    gate = torso_shares(local, ori, t, cfg) if cfg.fit else None  # (of the network's bones, before step 1)
     if cfg.imu_bones:
         local = with_imu_bones(local, ori)
     if cfg.fit:

@@ -442,11 +442,12 @@ def has_bias_state(prior, cfg: SolverConfig) -> bool:
     return cfg.vel_bias_tau_s > 0 and bool(np.any(prior.vel_bias_sigma > cfg.vel_bias_white))
 
 
-def step_white(prior, cfg: SolverConfig) -> float:
-    """m/s, the most of the prior's persistent velocity sigma that its displacement priors state
+def step_white(has_state: bool, cfg: SolverConfig) -> float:
+    """m/s, the most of a prior's persistent velocity sigma that its displacement priors state
     as independent per step (`motion_terms`' white): cfg.vel_bias_white where the person has a
-    velocity-bias state, all of it (inf) where not."""
-    return cfg.vel_bias_white if has_bias_state(prior, cfg) else np.inf
+    velocity-bias state (has_state: `has_bias_state`, or what a tracker's warm-up decided), all
+    of it (inf) where not."""
+    return cfg.vel_bias_white if has_state else np.inf
 
 
 # m/s, the least sigma of a velocity-bias state (where the prior's sigma is within the white part)
@@ -495,7 +496,7 @@ def _add_motion(graph, priors, kf: Keyframes, roots0: np.ndarray, cfg: SolverCon
     for p, prior in enumerate(priors):
         f = kf.frames[p][lo:]
         has_state = biased[p]
-        white = cfg.vel_bias_white if has_state else np.inf
+        white = step_white(has_state, cfg)
         if lo:
             prior, f = prior.cut(int(f[0])), f - f[0]
         blind = blind_steps(prior, f, cfg.gap_s)

@@ -15,7 +15,7 @@ from gipgraph.graph import keys
 from gipgraph.graph.config import SolverConfig
 from gipgraph.graph.offsets import bin_ranges, initial_offsets, offset_track
 from gipgraph.graph.prior_check import prior_scales
-from gipgraph.graph.problem import Problem, Stage, build_problem, motion_terms, step_white, to_frames
+from gipgraph.graph.problem import Problem, Stage, build_problem, has_bias_state, motion_terms, step_white, to_frames
 from gipgraph.graph.range_bias import less_bias, solution_bias
 from gipgraph.graph.schur import Estimate, SchurLM
 from gipgraph.graph.ranges import Ranges
@@ -171,7 +171,8 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     build_s = time.perf_counter() - t
     result, iterations, convex, stage = _robust_solve(problem, cfg)
     check = cfg.prior_check
-    terms = lambda prior, frames: motion_terms(prior, frames, cfg, white=step_white(prior, cfg))  # noqa: E731
+    terms = lambda prior, frames: motion_terms(prior, frames, cfg,  # noqa: E731
+                                               white=step_white(has_bias_state(prior, cfg), cfg))
     used = None
     for _ in range(check.rounds):
         # Residuals where the ranges all pull (the convex stage): at the robust solution a wrong
