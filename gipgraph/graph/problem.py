@@ -115,6 +115,20 @@ class Stage:
     floor: bool
 
 
+@dataclass(frozen=True)
+class BuiltRows:
+    """The reduced range rows of a problem as `build_problem` made them, without its factors,
+    start or stages: what a rebuild takes (`build_problem`'s rows_of) and the radio-bias rounds
+    read (graph/range_bias.py), held without keeping the rest of that problem alive (at 8 people x
+    120 s the first problem's stages and factor graphs were ~60 MB of the solve's peak)."""
+
+    keyframes: Keyframes
+    n_rows: int
+    own: ReducedRanges
+    between: ReducedRanges
+    sensor_points: np.ndarray
+
+
 @dataclass
 class Problem:
     """One batch problem, kept as what its factors are built from, so that each stage of the
@@ -158,6 +172,9 @@ class Problem:
     @functools.cached_property
     def final(self) -> Stage:
         return self.stage()
+
+    def built_rows(self) -> BuiltRows:
+        return BuiltRows(self.keyframes, self.n_rows, self.own, self.between, self.sensor_points)
 
     def factor_graph(self, stage: Stage) -> tuple[gtsam.NonlinearFactorGraph, RangeFactors]:
         """The stage as gtsam factors: rest, floor (if the stage has it), offset priors and one
@@ -608,13 +625,13 @@ def keyframe_factors(priors, rows: ReducedRanges, kf: Keyframes, k: int, roots0:
 
 def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig,
                   keyframe_hz: float | None = None, scales: list | None = None,
-                  rows_of: Problem | None = None, motion_of: Problem | None = None) -> Problem:
+                  rows_of: "Problem | BuiltRows | None" = None, motion_of: Problem | None = None) -> Problem:
     """The whole problem, keyframes at keyframe_hz (default cfg's), initial values from `start`:
     per person, the trans (N, 3) in the shared frame on the prior's frames. scales: per person
     (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None. rows_of: a problem
-    of the same priors, ranges and keyframes whose reduced range rows this one takes as they are
-    (moved to their keyframes along the directions of that problem's start) instead of moving
-    and reducing `ranges` again. motion_of: a problem of the same priors, keyframes and scales
+    (or its `built_rows`) of the same priors, ranges and keyframes whose reduced range rows this
+    one takes as they are (moved to their keyframes along the directions of that problem's start)
+    instead of moving and reducing `ranges` again. motion_of: a problem of the same priors, keyframes and scales
     whose motion priors this one takes as they are (they are linear in the roots, so exact from
     any start; building them was 0.18 s a rebuild of 8 people x 120 s)."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)

@@ -69,8 +69,7 @@ def estimate(residual: np.ndarray, a: np.ndarray, b: np.ndarray, sigma: np.ndarr
 
 def solution_bias(measured, problem, result, cfg: RangeBiasConfig) -> np.ndarray:
     """The radio biases (6 P + A,) that `problem`'s solution `result` leaves in the rows of
-    `measured` (the problem as first built, its rows as they came in: `problem` itself, or the
-    same rows less an earlier estimate)."""
+    `measured` (the rows of the problem as first built, as they came in: `Problem.built_rows`)."""
     rows = concat_rows(measured.own, measured.between)
     sigma = row_noise(rows, problem.cfg)[0]
     sensors = problem.sensors_at(result)
@@ -88,7 +87,8 @@ def rows_less_bias(rows, bias: np.ndarray, people: int):
 
 
 def less_bias(measured, bias: np.ndarray):
-    """`measured` with each row less its two radios' biases (a problem to take rows from)."""
+    """`measured` (`Problem.built_rows`) with each row less its two radios' biases (rows for
+    `build_problem`'s rows_of)."""
     people = len(measured.keyframes.frames)
     return dataclasses.replace(measured, own=rows_less_bias(measured.own, bias, people),
                                between=rows_less_bias(measured.between, bias, people))

@@ -166,6 +166,25 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
     each radio's range bias (graph/range_bias.py) taken off the rows. The re-solves keep the first
     build's range rows (moving and reducing every row again was a third of an 8 people x 120 s
     solve that re-solved three times: 6.6 s a build against 0.5 s)."""
+    problem, result, iterations, build_s, used = _checked_solve(priors, ranges, start, anchors, cfg)
+    bias = None
+    measured = problem.built_rows()  # the rows as they came in; the problem itself need not stay
+    for _ in range(cfg.range_bias.rounds if cfg.range_bias.sigma_m > 0 else 0):
+        bias = solution_bias(measured, problem, result, cfg.range_bias)
+        t = time.perf_counter()
+        problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=used,
+                                rows_of=less_bias(measured, bias), motion_of=problem)
+        build_s += time.perf_counter() - t
+        # from the last solution, already in the robust kernel's basin: no convex stage first
+        result, more = optimise(problem, problem.final, problem.start, cfg)
+        iterations += more
+    return LocalSolve(problem, result, iterations, build_s, bias)
+
+
+def _checked_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray, cfg: SolverConfig):
+    """`local_solve`'s first solve and its prior-check rounds: (the last problem, its solution,
+    the LM iterations, the seconds spent building, the sigma scales it was built with or None).
+    A function of its own so that the convex stages it keeps die with it."""
     t = time.perf_counter()
     problem = build_problem(priors, ranges, start, anchors, cfg)
     build_s = time.perf_counter() - t
@@ -182,24 +201,14 @@ def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.nda
         if all(np.all(o == 1.0) and np.all(d == 1.0) for o, d in scales) or _settled(scales, used, check.settle):
             break  # nothing to rescale, or about the scales the last solve used: it would barely move
         used = scales
+        del convex, stage, moments  # the last solve's stages, not to be held through the next one
         t = time.perf_counter()
         problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=scales,
                                 rows_of=problem)
         build_s += time.perf_counter() - t
         result, more, convex, stage = _robust_solve(problem, cfg)
         iterations += more
-    bias = None
-    measured = problem
-    for _ in range(cfg.range_bias.rounds if cfg.range_bias.sigma_m > 0 else 0):
-        bias = solution_bias(measured, problem, result, cfg.range_bias)
-        t = time.perf_counter()
-        problem = build_problem(priors, ranges, _trans(priors, problem, result), anchors, cfg, scales=used,
-                                rows_of=less_bias(measured, bias), motion_of=problem)
-        build_s += time.perf_counter() - t
-        # from the last solution, already in the robust kernel's basin: no convex stage first
-        result, more = optimise(problem, problem.final, problem.start, cfg)
-        iterations += more
-    return LocalSolve(problem, result, iterations, build_s, bias)
+    return problem, result, iterations, build_s, used
 
 
 def _settled(scales, used, tol: float) -> bool:

@@ -126,7 +126,7 @@ def test_between_stride_keeps_every_row_in_fewer_factors(gipdb_session, body):
 def test_motion_priors_taken_from_another_start_cost_what_new_ones_cost(gipdb_session, body):
     """The radio-bias rounds take the motion priors of the problem before them (`motion_of`):
     linear in the roots, they give the error that priors built at the new start give, at any
-    values, and the same graph otherwise."""
+    values, and the same graph otherwise; the first problem's `built_rows` serve for its rows."""
     from gipgraph.graph.problem import build_problem
 
     session, _ = gipdb_session
@@ -143,6 +143,12 @@ def test_motion_priors_taken_from_another_start_cost_what_new_ones_cost(gipdb_se
         values.update(key, values.atPoint3(key) + np.random.default_rng(key % 1000).normal(0.0, 0.3, 3))
     assert abs(taken.rest.error(values) - fresh.rest.error(values)) <= 1e-9 * fresh.rest.error(values)
     assert fresh.rest.error(values) > 10.0
+    # The rows alone (`built_rows`, what the rounds hold instead of the first problem) make the same problem
+    slim = build_problem(priors, ranges, moved, none, cfg, rows_of=first.built_rows(), motion_of=first)
+    for name in ("sensor_points", "offsets", "offset_sigma"):
+        np.testing.assert_array_equal(getattr(slim, name), getattr(taken, name))
+    np.testing.assert_array_equal(slim.final.rows.d, taken.final.rows.d)
+    assert slim.n_rows == taken.n_rows and slim.rest.error(values) == taken.rest.error(values)
 
 
 def test_range_factor_record_matches_the_graph(gipdb_session, body):
