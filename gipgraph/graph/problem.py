@@ -631,9 +631,9 @@ def build_problem(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.n
     (offset (K,), displacement (K,)) sigma scales from `prior_check`, or None. rows_of: a problem
     (or its `built_rows`) of the same priors, ranges and keyframes whose reduced range rows this
     one takes as they are (moved to their keyframes along the directions of that problem's start)
-    instead of moving and reducing `ranges` again. motion_of: a problem of the same priors, keyframes and scales
-    whose motion priors this one takes as they are (they are linear in the roots, so exact from
-    any start; building them was 0.18 s a rebuild of 8 people x 120 s)."""
+    instead of moving and reducing `ranges` again. motion_of: a problem of the same priors,
+    keyframes and scales whose motion priors this one takes as they are (they are linear in the
+    roots, so exact from any start; building them was 0.18 s a rebuild of 8 people x 120 s)."""
     kf = make_keyframes(priors, keyframe_hz or cfg.keyframe_hz)
     roots0, sensors0 = _initial_points(priors, start, kf)
     if rows_of is None:
