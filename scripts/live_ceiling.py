@@ -14,7 +14,10 @@ optional fifth argument BEFORE,AFTER, default 45,16); `offline` the offline pipe
 isam2`).
 WEIGHTS: a network checkpoint (scripts/pose_fit_dev.py's docstring has the development one);
 SCENES: pairs of clips as pose_fit_dev.py makes them (12 s) or `proc` (procedural, 2 people x
-20 s); SEEDS; NOISE: a preset, with overrides after a colon as in scripts/noise_presets.py.
+20 s); SEEDS; NOISE: a preset, with overrides after a colon as in scripts/noise_presets.py. The
+fitted priors go into `pipeline.solve` on the session as recorded, without the offline clock
+estimate (`synchronised_priors`), so compare them under a preset whose clocks agree (gipdb):
+under realistic's only the `live` and `offline` columns have their clocks handled.
 """
 
 import dataclasses
