@@ -74,7 +74,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS
+from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS, WORKING_FPS
 from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
@@ -421,30 +421,60 @@ def _log(r: np.ndarray) -> np.ndarray:
     return sin_axis * np.where(theta < 1e-8, 1.0, theta / np.where(theta < 1e-8, 1.0, np.sin(theta)))[..., None]
 
 
+def knot_weights(n: int, every: int) -> np.ndarray:
+    """(n, K) the linear interpolation of n frames' values from knots every `every` frames and at
+    the last frame (every 1: the identity, a knot a frame)."""
+    knots = np.unique(np.r_[np.arange(0, n, max(every, 1)), n - 1])
+    return np.stack([np.interp(np.arange(n), knots, one) for one in np.eye(len(knots))], axis=1)
+
+
+def acc_coefficients(lag: int, smooth: int) -> np.ndarray:
+    """(2 lag + 2 smooth - 1,) the accelerations' term as weights on consecutive positions: the
+    second difference at `lag` of the positions smoothed by `smoothing_weights`, so that window
+    j's residual is sum_i c[i] q[j + i] - m[j] (m `sensor_motion`'s window j)."""
+    second = np.zeros(2 * lag + 1)
+    second[[0, lag, 2 * lag]] = 1.0, -2.0, 1.0
+    return np.convolve(second, smoothing_weights(smooth))
+
+
 def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis, cfg: PoseFitConfig,
-               betas: np.ndarray, walk_from: list, iterations: int = 3) -> np.ndarray:
+               betas: np.ndarray, walk_from: list, iterations: int = 3, acc: np.ndarray | None = None,
+               torso_scale: np.ndarray | None = None, knot_every: int = 1,
+               start: np.ndarray | None = None) -> np.ndarray:
     """`fit_joints`' cost at held shapes, for P people's blocks of N frames side by side,
-    minimised by Gauss-Newton in numpy (the Huber term by reweighting, `graph.schur.robust_loss`'s
-    weights; a person's step halved
-    while it raises their cost): their global rotations (P, N, 24, 3, 3) with FIT_JOINTS fitted.
-    glob (P, N, 24, 3, 3) the rotations to start from, t (P, N) the frames' times, per person
-    their same-person ranges (t, sensor a, sensor b, d), shape betas (P, B) and walk_from
-    (`fit_joints`; None: the walk starts at the block). For the live fit's blocks of a few
-    frames, where torch's L-BFGS spent ~50 ms a person and block on autograd's overhead
-    (tests/test_pose_fit.py checks that both find the same minimum). A correction turns as
-    E <- Exp(e) E: a sensor point s = s_0 + sum_k (E_k - I) l_k moves by e_k x (E_k l_k), and a
-    hinge residual E^T u - w by E^T [u]x e."""
+    minimised by Gauss-Newton in numpy (the Huber terms by reweighting, `graph.schur.robust_loss`'s
+    weights; a person's step halved while it raises their cost): their global rotations (P, N,
+    24, 3, 3) with FIT_JOINTS fitted, and with cfg.torso_sigma_deg the TORSO turned. glob (P, N,
+    24, 3, 3) the rotations to start from, t (P, N) the frames' times, per person their
+    same-person ranges (t, sensor a, sensor b, d), shape betas (P, B) and walk_from (`fit_joints`;
+    None: the walk starts at the block). acc (P, N, 6, 3): the free accelerations, for the
+    accelerations' term (with cfg.acc_sigma_m; its windows within the block), and torso_scale (P,
+    N) the torso's gate (`fit_joints`). knot_every: the corrections' steps are free every this
+    many frames and linear between (`knot_weights`: a long block's solve is then of its knots,
+    not its frames). start (P, N, F (+ 1), 3): the corrections to start from (default walk_from's
+    at every frame). For the live fit, where torch's L-BFGS spent ~50 ms a person and block on
+    autograd's overhead (tests/test_pose_fit.py checks that both find the same minimum). A
+    correction turns as E <- Exp(e) E: a sensor point s = s_0 + sum_k (E_k - I) l_k moves by
+    e_k x (E_k l_k), and a hinge residual E^T u - w by E^T [u]x e."""
+    from scipy.linalg import cho_solve
+    from scipy.sparse import csr_matrix
+
     from gipgraph.graph.schur import KERNEL_CODES, robust_loss
 
     people, n = t.shape
-    fk, m = len(FIT_JOINTS), 3 * len(FIT_JOINTS)  # the fitted joints, a frame's variables
-    fit = list(FIT_JOINTS)
+    fit, torso = list(FIT_JOINTS), cfg.torso_sigma_deg > 0
+    fk = len(fit)
+    nt = fk + torso  # the turns: the fitted joints, and the torso's
+    m = 3 * nt  # a frame's variables
     coeff = (shape.c + np.einsum("pi,isja->psja", betas, shape.dc)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
     g = glob[:, :, fit]
     # sums over joints as matmuls (numpy's einsum runs these without BLAS): the sensors at zero
-    # corrections (PN, 3, 6) and the fitted joints' levers (PN, F, 3, 6)
+    # corrections (PN, 3, 6) and each turn's lever (PN, T, 3, 6), the torso's the sum of its joints'
     at_zero = (glob.transpose(0, 1, 3, 2, 4).reshape(people, n, 3, -1) @ coeff.reshape(people, 1, -1, 6)).reshape(-1, 3, 6)
-    lever = (g @ coeff[:, None, fit]).reshape(people * n, fk, 3, 6)
+    lever = g @ coeff[:, None, fit]  # (P, N, F, 3, 6)
+    if torso:
+        lever = np.concatenate([lever, (glob[:, :, list(TORSO)] @ coeff[:, None, list(TORSO)]).sum(2, keepdims=True)], 2)
+    lever = lever.reshape(people * n, nt, 3, 6)
     u = np.einsum("pnkab,kb->pnka", glob[:, :, list(HINGES)], HINGE_AXES)  # (P, N, F, 3)
     w = np.einsum("pnkab,kb->pnka", g, HINGE_AXES)
     # each range's frame among all P N, its person, its ends and distance
@@ -452,54 +482,127 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     ra, rb, rd = (np.concatenate([np.asarray(r[c]) for r in ranges]) for c in (1, 2, 3))
     ra, rb = ra.astype(np.int64), rb.astype(np.int64)
     owner = frame // n
+    gather = csr_matrix((np.ones(len(frame)), (frame, np.arange(len(frame)))), shape=(people * n, len(frame)))
     huber, huber_k = np.full(len(rd), KERNEL_CODES["huber"]), np.full(len(rd), cfg.huber_k)  # each row's M-estimator
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
-    # the random walk: link_n |d_n - d_(n-1)|^2 / 2, d_(-1) walk_from's (link 0 without one)
-    before = np.stack([np.zeros((fk, 3)) if wf is None else np.asarray(wf[0], dtype=np.float64) for wf in walk_from])
-    start = np.array([np.nan if wf is None else wf[1] for wf in walk_from])
-    link = np.nan_to_num(1.0 / (np.maximum(np.diff(t, axis=1, prepend=start[:, None]), 1e-3) * smooth**2))  # (P, N)
-    d = np.repeat(before[:, None], n, axis=1)  # (P, N, F, 3)
+    # the priors' information per frame and variable (P, N, T, 1): the torso's gated by torso_scale
+    info = np.full((people, n, nt, 1), 1.0 / angle**2)
+    if torso:
+        scale = np.ones((people, n)) if torso_scale is None else np.asarray(torso_scale, dtype=np.float64)
+        info[:, :, fk, 0] = 1.0 / (np.radians(cfg.torso_sigma_deg) * scale) ** 2
+    # the random walk: link_n |d_n - d_(n-1)|^2 / 2, d_(-1) walk_from's (link 0 without one); a
+    # frame before without the torso's d_T starts the torso's walk at zero
+    before = np.zeros((people, nt, 3))
+    for p, wf in enumerate(walk_from):
+        if wf is not None:
+            before[p, :min(nt, len(wf[0]))] = np.asarray(wf[0], dtype=np.float64)[:nt]
+    first = np.array([np.nan if wf is None else wf[1] for wf in walk_from])
+    link = np.nan_to_num(1.0 / (np.maximum(np.diff(t, axis=1, prepend=first[:, None]), 1e-3) * smooth**2))  # (P, N)
+    knots = knot_weights(n, knot_every)  # (N, K)
+    k_n = knots.shape[1]
+    # a frame's block goes to its two knots (linear interpolation): with these weights to each
+    # knot with itself (N, K) and with the next (N, K - 1)
+    own, next_ = knots**2, knots[:, :-1] * knots[:, 1:]
+    walk = np.zeros((people, n, n))  # the walk's information between frames, then between knots
+    walk[:, np.arange(n), np.arange(n)] = link + np.pad(link[:, 1:], ((0, 0), (0, 1)))
+    walk[:, np.arange(1, n), np.arange(n - 1)] = walk[:, np.arange(n - 1), np.arange(1, n)] = -link[:, 1:]
+    between = knots.T @ walk @ knots  # (P, K, K)
+    walk = np.zeros((people, k_n, m, k_n, m))
+    for a in range(m):  # the same for each variable
+        walk[:, :, a, :, a] = between
+    walk = walk.reshape(people, k_n * m, k_n * m)
+    # The accelerations' term: per window j, bone sensor and axis, e = (sum_i c_i q[j + i] - moved_j)
+    # / acc_sigma (q each bone sensor from the pelvis sensor), weighted 0 where a window is unusable
+    timed = acc is not None and cfg.acc_sigma_m > 0 and n > 2 * (cfg.acc_lag + cfg.acc_smooth - 1)
+    if timed:
+        coef = acc_coefficients(cfg.acc_lag, cfg.acc_smooth)
+        windows = n - len(coef) + 1
+        conv = np.zeros((windows, n))  # (W, N) window j's weights on the frames' q, over acc_sigma
+        for i, c in enumerate(coef):
+            conv[np.arange(windows), np.arange(windows) + i] = c / cfg.acc_sigma_m
+        motion = [sensor_motion(acc[p], t[p], cfg.acc_lag, cfg.acc_smooth) for p in range(people)]
+        moved = np.stack([x[0] for x in motion]) / cfg.acc_sigma_m  # (P, W, 5, 3)
+        usable = np.repeat(np.stack([x[1] for x in motion])[..., None], 3, axis=-1).astype(np.float64)
+        acc_kernel = np.full(moved.size, KERNEL_CODES["huber"]), np.full(moved.size, cfg.huber_k)
+        # Which turns move each bone sensor against the pelvis sensor (a wrist: its shoulder and
+        # the torso, with the stand-in's skinning), and so which of the knots' variables its
+        # windows reach: the term's Jacobian is formed per sensor, on those alone.
+        reach = np.abs(shape.c).sum(-1) + np.abs(shape.dc).sum((0, -1))  # (6, 24)
+        moves = np.stack([reach[:, k] for k in fit] + [reach[:, list(TORSO)].sum(1)] * torso) > 0  # (T, 6)
+        groups = []
+        for s in range(PELVIS):
+            turns = np.flatnonzero(moves[:, s] | moves[:, PELVIS])
+            groups.append((turns, (np.arange(k_n)[:, None, None] * m + 3 * turns[:, None] + np.arange(3)).ravel()))
+    d = np.repeat(before[:, None], n, axis=1) if start is None else np.array(start, dtype=np.float64)[:, :, :nt]
     E = _exp(d)
 
     def residuals(E, d):
-        """(cost per person (P,), each range's unit vector and whitened residual, the walk's
-        steps (P, N, F, 3), the hinges' residuals (P, N, F, 3))."""
-        s = at_zero + (E.reshape(-1, fk, 3, 3) - np.eye(3)).transpose(0, 2, 1, 3).reshape(-1, 3, m) @ lever.reshape(-1, m, 6)
+        """(cost per person (P,), each range's unit vector, whitened residual and weight, the
+        walk's steps (P, N, T, 3), the hinges' residuals (P, N, F, 3), the accelerations'
+        residuals (P, W, 5, 3) and weights, or None)."""
+        s = at_zero + (E.reshape(-1, nt, 3, 3) - np.eye(3)).transpose(0, 2, 1, 3).reshape(-1, 3, m) @ lever.reshape(-1, m, 6)
         diff = s[frame, :, ra] - s[frame, :, rb]  # (M, 3)
         dist = np.linalg.norm(diff, axis=-1)
         r = (dist - rd) / cfg.range_sigma
         rho, weight = robust_loss(r, huber, huber_k)
         step = np.diff(d, axis=1, prepend=before[:, None])
-        bent = np.einsum("pnkba,pnkb->pnka", E, u) - w
-        total = np.bincount(owner, rho, people) + ((d**2).sum((1, 2, 3)) / (2 * angle**2)
-                                                   + 0.5 * (link[..., None, None] * step**2).sum((1, 2, 3))
-                                                   + (bent**2).sum((1, 2, 3)) / (2 * hinge**2))
-        return total, diff / np.maximum(dist, 1e-12)[:, None], r, weight, step, bent
+        bent = np.einsum("pnkba,pnkb->pnka", E[:, :, :fk], u) - w
+        total = np.bincount(owner, rho, people) + 0.5 * ((info * d**2).sum((1, 2, 3))
+                                                         + (link[..., None, None] * step**2).sum((1, 2, 3))
+                                                         + (bent**2).sum((1, 2, 3)) / hinge**2)
+        e = acc_weight = None
+        if timed:
+            q = s.reshape(people, n, 3, 6)
+            q = np.swapaxes(q[..., :PELVIS] - q[..., PELVIS:], -1, -2).reshape(people, n, -1)  # (P, N, 15)
+            e = (conv @ q).reshape(moved.shape) - moved
+            acc_rho, acc_weight = robust_loss(e.ravel(), *acc_kernel)
+            acc_weight = acc_weight.reshape(e.shape) * usable
+            total = total + (acc_rho.reshape(e.shape) * usable).sum((1, 2, 3))
+        return total, diff / np.maximum(dist, 1e-12)[:, None], r, weight, step, bent, e, acc_weight
 
-    cost, unit, r, weight, step, bent = residuals(E, d)
-    onehot = (frame[:, None] == np.arange(people * n)).astype(np.float64)  # (M, PN)
-    # the prior and the walk: the same information at every step
-    walk = np.zeros((people, n, n))
-    walk[:, np.arange(n), np.arange(n)] = link + np.pad(link[:, 1:], ((0, 0), (0, 1)))
-    walk[:, np.arange(1, n), np.arange(n - 1)] = walk[:, np.arange(n - 1), np.arange(1, n)] = -link[:, 1:]
-    fixed = np.einsum("pij,ab->piajb", walk, np.eye(m)).reshape(people, n * m, n * m) + np.eye(n * m) / angle**2
-    for _ in range(iterations):
+    cost, unit, r, weight, step, bent, e, acc_weight = residuals(E, d)
+    for iteration in range(iterations):
         # ranges: de_i/de_k = ((E_k l_ka - E_k l_kb) x u_i) / range_sigma, at Huber's weight
-        moved = E.reshape(-1, fk, 3, 3) @ lever  # (PN, F, 3, 6)
-        jac = (np.cross(moved[frame, :, :, ra] - moved[frame, :, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
+        turned = E.reshape(-1, nt, 3, 3) @ lever  # (PN, T, 3, 6)
+        jac = (np.cross(turned[frame, :, :, ra] - turned[frame, :, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
         wj = weight[:, None] * jac
-        blocks = (onehot.T @ (wj[:, :, None] * jac[:, None, :]).reshape(len(r), m * m)).reshape(people, n, fk, 3, fk, 3)
-        grad = (onehot.T @ (wj * r[:, None])).reshape(people, n, fk, 3)
+        blocks = np.asarray(gather @ (wj[:, :, None] * jac[:, None, :]).reshape(len(r), m * m)).reshape(people, n, nt, 3, nt, 3)
+        grad = np.asarray(gather @ (wj * r[:, None])).reshape(people, n, nt, 3)
         # the hinges: de/de_k = E_k^T [u_k]x
-        hj = np.swapaxes(E, -1, -2) @ _skew(u)  # (P, N, F, 3, 3)
-        for k in range(fk):
-            blocks[:, :, k, :, k, :] += np.swapaxes(hj[:, :, k], -1, -2) @ hj[:, :, k] / hinge**2
-        grad += np.einsum("pnkba,pnkb->pnka", hj, bent) / hinge**2 + d / angle**2 + link[..., None, None] * step
+        hj = np.swapaxes(E[:, :, :fk], -1, -2) @ _skew(u)  # (P, N, F, 3, 3)
+        for k in range(nt):
+            blocks[:, :, k, :, k, :] += np.eye(3) * info[:, :, k, :, None]
+            if k < fk:
+                blocks[:, :, k, :, k, :] += np.swapaxes(hj[:, :, k], -1, -2) @ hj[:, :, k] / hinge**2
+        grad[:, :, :fk] += np.einsum("pnkba,pnkb->pnka", hj, bent) / hinge**2
+        grad += info * d + link[..., None, None] * step
         grad[:, :-1] -= link[:, 1:, None, None] * step[:, 1:]
-        big = fixed.copy()
-        for i in range(n):
-            big[:, i * m:(i + 1) * m, i * m:(i + 1) * m] += blocks[:, i].reshape(people, m, m)
-        delta = -np.linalg.solve(big, grad.reshape(people, -1, 1)).reshape(people, n, fk, 3)
+        # frames to knots: H = K^T H_frames K, g = K^T g_frames (K: `knots`)
+        blocks = blocks.reshape(people, n, m, m)
+        big = walk.copy()
+        grid = big.reshape(people, k_n, m, k_n, m)
+        at = np.arange(k_n)
+        by_frame = blocks.transpose(1, 0, 2, 3).reshape(n, -1)  # (numpy's einsum runs without BLAS)
+        grid[:, at, :, at, :] += (own.T @ by_frame).reshape(k_n, people, m, m)
+        above = (next_.T @ by_frame).reshape(k_n - 1, people, m, m)
+        grid[:, at[:-1], :, at[1:], :] += above
+        grid[:, at[1:], :, at[:-1], :] += np.swapaxes(above, -1, -2)
+        grad = np.einsum("nk,pna->pka", knots, grad.reshape(people, n, m)).reshape(people, -1)
+        if timed:
+            # a bone sensor's q = s - s_pelvis moves by e_k x (E_k l_k - E_k l_k,pelvis): dq/de_k = -[that]x
+            lean = np.swapaxes(turned[..., :PELVIS] - turned[..., PELVIS:], -1, -2).reshape(people, n, nt, PELVIS, 3)
+            for s, (turns, cols) in enumerate(groups):
+                if not len(turns):
+                    continue
+                dq = -_skew(lean[:, :, turns, s]).transpose(0, 1, 3, 2, 4)  # (P, N, 3, t, 3): dq_a / de_(t, b)
+                dq = dq.reshape(people, n, 3, 1, -1) * knots[None, :, None, :, None]  # (P, N, 3, K, 3 t)
+                jac_acc = (conv @ dq.reshape(people, n, -1)).reshape(people, -1, len(cols))  # (P, 3 W, K 3 t)
+                wa = acc_weight[:, :, s].reshape(people, -1, 1)
+                big[:, cols[:, None], cols] += np.swapaxes(jac_acc, 1, 2) @ (wa * jac_acc)
+                grad[:, cols] += (np.swapaxes(jac_acc, 1, 2) @ (wa * e[:, :, s].reshape(people, -1, 1)))[..., 0]
+        chol = np.linalg.cholesky(big)
+        solved = np.stack([cho_solve((c, True), g) for c, g in zip(chol, grad)])
+        delta = (knots @ -solved.reshape(people, k_n, m)).reshape(people, n, nt, 3)
         better = np.zeros(people, dtype=bool)
         for _ in range(4):  # a person's step halved while it raises their cost
             E_try = _exp(delta) @ E
@@ -511,20 +614,22 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
                 break
             delta[better] = 0.0
             delta /= 2
-        if not better.any():
+        if not better.any() or iteration == iterations - 1:
             break
-        cost, unit, r, weight, step, bent = residuals(E, d)
+        cost, unit, r, weight, step, bent, e, acc_weight = residuals(E, d)
     out = glob.copy()
-    out[:, :, fit] = E @ g
+    out[:, :, fit] = E[:, :, :fk] @ g
+    if torso:
+        out[:, :, list(TORSO)] = E[:, :, fk:] @ glob[:, :, list(TORSO)]
     return out
 
 
 def fitted_corrections(guess: np.ndarray, fitted: np.ndarray, torso: bool = False) -> np.ndarray:
-    """(F, 3) the corrections d_k (module docstring, G_k = Exp(d_k) G_k^guess) that took one
-    frame's global rotations guess (24, 3, 3) to fitted ones; `torso`: (F + 1, 3), the torso's
+    """(..., F, 3) the corrections d_k (module docstring, G_k = Exp(d_k) G_k^guess) that took
+    global rotations guess (..., 24, 3, 3) to fitted ones; `torso`: (..., F + 1, 3), the torso's
     d_T last."""
     fit = list(FIT_JOINTS) + [TORSO[0]] * torso  # the torso's joints all turned by d_T
-    return _log(fitted[fit] @ np.swapaxes(guess[fit], -1, -2))
+    return _log(fitted[..., fit, :, :] @ np.swapaxes(guess[..., fit, :, :], -1, -2))
 
 
 def torso_shares(local: np.ndarray, ori: np.ndarray, t: np.ndarray, cfg: PoseFitConfig) -> np.ndarray | None:
@@ -534,11 +639,15 @@ def torso_shares(local: np.ndarray, ori: np.ndarray, t: np.ndarray, cfg: PoseFit
     1; None without a gate (all of it everywhere) or without a torso to fit."""
     if cfg.torso_gate_deg <= 0 or cfg.torso_sigma_deg <= 0:
         return None
+    return torso_gate(misreading_deg(local, ori), t, cfg)
+
+
+def torso_gate(misread: np.ndarray, t: np.ndarray, cfg: PoseFitConfig) -> np.ndarray:
+    """`torso_shares` of the misreading per frame misread (N,) (deg) at times t (N,)."""
     from scipy.ndimage import uniform_filter1d
 
     width = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
-    misread = uniform_filter1d(misreading_deg(local, ori), width, mode="nearest")
-    return np.clip(misread / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
+    return np.clip(uniform_filter1d(misread, width, mode="nearest") / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
 
 
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,
@@ -574,75 +683,155 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     return matrix_to_aa(local), betas, shifts
 
 
-SHAPE_FIRST_S, SHAPE_GROWTH = 2.0, 4.0  # s of a person's frames at the live fit's first shape; the next at 4x that
-SHAPE_FRAMES, SHAPE_ITERATIONS = 60, 20  # a live shape fit's frames at most, and its L-BFGS iterations (~0.1 s)
+SHAPE_ITERATIONS = 40  # a live shape fit's L-BFGS iterations (~0.1 s on 2 s of frames)
 # Live shape fits run per hop at most; the others due wait for the hops after, in the order they
 # fell due. People who start together fall due together: 8 people's fits in one hop took ~0.8 s.
 SHAPE_FITS_PER_HOP = 1
 
 
+class _Track:
+    """One person's frames in the live fit: the last cfg.live_refit_frames of those out and those
+    not out yet (all fitted again with each hop), their guesses, corrections and ranges."""
+
+    def __init__(self, turns: int) -> None:
+        self.t = np.zeros(0)
+        self.guess = np.zeros((0, 24, 3, 3))  # the global rotations before the fit
+        self.acc = np.zeros((0, len(SENSOR_ORIENTATION_JOINTS), 3))
+        self.misread = np.zeros(0)  # the network's misreading per frame (deg, `misreading_deg`)
+        self.d = np.zeros((0, turns, 3))  # the corrections so far (the next fit starts from them)
+        self.rows = np.zeros((0, 4))  # same-person ranges (t, a, b, d) of these frames
+        self.out = 0  # how many of the frames are out
+        self.walk_from: tuple[np.ndarray, float] | None = None  # the frame before the first, as it went out
+
+    def add(self, t: np.ndarray, guess: np.ndarray, acc: np.ndarray, misread: np.ndarray, rows: np.ndarray) -> None:
+        """New frames, their corrections started at the newest frame's."""
+        start = np.zeros(self.d.shape[1:])
+        if len(self.d):
+            start = self.d[-1]
+        elif self.walk_from is not None:
+            start[:len(self.walk_from[0])] = self.walk_from[0][:len(start)]
+        self.t, self.guess = np.concatenate([self.t, t]), np.concatenate([self.guess, guess])
+        self.acc, self.misread = np.concatenate([self.acc, acc]), np.concatenate([self.misread, misread])
+        self.d = np.concatenate([self.d, np.repeat(start[None], len(t), axis=0)])
+        self.rows = np.concatenate([self.rows, rows])
+
+    def keep_from(self, lo: int) -> None:
+        """Drop the frames before frame lo (all out); the walk starts from the last dropped."""
+        if lo <= 0:
+            return
+        self.walk_from = (self.d[lo - 1].copy(), float(self.t[lo - 1]))
+        self.rows = self.rows[self.rows[:, 0] > self.t[lo - 1] + 0.5 / WORKING_FPS]  # (those of the frames dropped)
+        self.t, self.guess, self.acc, self.misread, self.d = (x[lo:] for x in (self.t, self.guess, self.acc,
+                                                                               self.misread, self.d))
+        self.out -= lo
+
+
 class LivePoseFit:
-    """Step 2 for a group as their frames come (`net.live.LivePriors`), a hop at a time for
-    everybody stepped: each person's hop is fitted on from their hop before (the random walk and
-    the search start there), at their body shape, held (`fit_blocks`: Gauss-Newton, the people
-    side by side). A person's shape is fitted with the pose (`fit_joints`, L-BFGS) to all their
-    frames so far once those span SHAPE_FIRST_S, SHAPE_GROWTH times that, and so on up to
-    cfg.live_shape_s, and held from then on (SHAPE_FITS_PER_HOP of them a hop, the others due
-    waiting their turn); offline it comes from the first minute. Until a
-    person's first shape their hops are not fitted: the mean body's sensors fitted to people of
-    other shapes are worse placed than the network's own (procedural development seeds, live:
-    gipdb 5.61 -> 5.01 cm, realistic 16.16 -> 13.97, against 5.21 and 11.72 without the fit).
-    The sensors' shifts (cfg.shift_fit_sigma_m) are not fitted live, nor the torso
-    (cfg.torso_sigma_deg), nor is the accelerations' term (cfg.acc_sigma_m) used; the fitted
-    offsets' sigmas are cfg.live_offset_sigma of the network's."""
+    """Step 2 for a group as their frames come (`net.live.LivePriors`), as a fixed lag: with
+    each hop, each person's frames not yet out and the cfg.live_refit_frames before them are
+    fitted together (`fit_blocks`: Gauss-Newton on knots every cfg.live_knot_every frames, the
+    people side by side, the accelerations' term and the torso as offline, at their body shape,
+    held; on from the corrections found with the hop before), and the frames with
+    cfg.live_lag_frames after them go out: the term's windows (+- acc_lag + acc_smooth - 1
+    frames) are closed on both sides, as offline (docs/live.md has why a window that ends at the
+    newest frame drifts). cfg.live_lag_frames 0: each hop fitted alone, on from the one before,
+    without the torso and the term (the fit before its fixed lag, but for the shape). A person's
+    shape is fitted with the pose (`fit_joints`, L-BFGS, with the term and the torso where the
+    hops have them) to their first cfg.live_shape_s of frames, once those have come, and held
+    from then on (SHAPE_FITS_PER_HOP of them a hop, the others due waiting their turn); offline
+    it comes from the first minute. Until a person's shape their frames go out unfitted, at the
+    same lag: fitted to the mean body, their sensor offsets cost procedural scenes
+    (docs/realistic_noise.md, "The first seconds held back"). The sensors' shifts
+    (cfg.shift_fit_sigma_m) are not fitted live; the fitted offsets' sigmas are
+    cfg.live_offset_sigma of the network's."""
 
     def __init__(self, people: int, shape: ShapeBasis, cfg: PoseFitConfig) -> None:
-        # no shifts and no torso (without the accelerations' term it bends unseen motion)
-        self.shape, self.cfg = shape, dataclasses.replace(cfg, shift_fit_sigma_m=0.0, torso_sigma_deg=0.0)
+        lagged = cfg.live_lag_frames > 0  # without frames after, no torso and no term (its windows one-sided)
+        self.shape = shape
+        self.cfg = dataclasses.replace(cfg, shift_fit_sigma_m=0.0,
+                                       **({} if lagged else {"torso_sigma_deg": 0.0, "acc_sigma_m": 0.0,
+                                                             "live_refit_frames": 0, "live_knot_every": 1}))
+        self.torso = self.cfg.torso_sigma_deg > 0
         self.betas = np.zeros((people, len(shape.dc)))
-        self.walk_from: list[tuple[np.ndarray, float] | None] = [None] * people
-        first = min(SHAPE_FIRST_S, cfg.live_shape_s) if cfg.fit_shape else np.inf
-        self.shape_at = [first] * people  # the span of a person's frames at their next shape fit
-        self.shaped = [not cfg.fit_shape] * people  # whose hops are fitted: those with a shape (or none to fit)
-        self.seen: list[list[tuple]] = [[] for _ in range(people)]  # their hops (t, rotations, rows) until it is held
+        self.tracks = [_Track(len(FIT_JOINTS) + self.torso) for _ in range(people)]
+        self.shaped = [not cfg.fit_shape] * people  # whose frames are fitted: those with a shape (or none to fit)
+        # their hops (t, rotations, rows, accelerations, misreading) until their shape fit
+        self.seen: list[list[tuple]] = [[] for _ in range(people)]
         self.due: list[int] = []  # who waits for a shape fit, in the order they fell due
 
-    def fit(self, who: list[int], t: np.ndarray, glob: np.ndarray, ranges: list) -> tuple[np.ndarray, np.ndarray]:
-        """(the global rotations (Q, N, 24, 3, 3), who of `who` they are (Q,) indices into it):
-        of persons `who`'s next N frames, glob (P, N, 24, 3, 3) at t (P, N), those of the persons
-        with a shape with FIT_JOINTS fitted to their same-person ranges (per person: t, sensor a,
-        sensor b, d)."""
+    def pending(self, p: int) -> int:
+        """How many of person p's frames are in and not out."""
+        return len(self.tracks[p].t) - self.tracks[p].out
+
+    def fit(self, who: list[int], t: np.ndarray, glob: np.ndarray, ranges: list, acc: np.ndarray,
+            misread: np.ndarray) -> list[tuple[int, np.ndarray | None]]:
+        """Persons `who`'s next N frames in: glob (P, N, 24, 3, 3) at t (P, N), their same-person
+        ranges (per person: t, sensor a, sensor b, d), free accelerations acc (P, N, 6, 3) and
+        the network's misreading (P, N) (deg); out, per person of `who`: (how many of their
+        oldest frames not yet out go out now, their global rotations with FIT_JOINTS fitted and
+        the torso turned, or None where the person has no shape yet: as they came)."""
         for k, p in enumerate(who):
-            if np.isfinite(self.shape_at[p]):
-                self.seen[p].append((t[k], glob[k], ranges[k]))
-                if p not in self.due and t[k, -1] - self.seen[p][0][0][0] >= self.shape_at[p]:
+            self.tracks[p].add(t[k], glob[k], acc[k], misread[k], np.stack(ranges[k], axis=1).reshape(-1, 4))
+            if not self.shaped[p] and p not in self.due:
+                self.seen[p].append((t[k], glob[k], ranges[k], acc[k], misread[k]))
+                if t[k, -1] - self.seen[p][0][0][0] >= self.cfg.live_shape_s:
                     self.due.append(p)
         for p in [p for p in self.due if p in who][:SHAPE_FITS_PER_HOP]:
             self.due.remove(p)
-            self.betas[p], self.shaped[p] = self._shape(self.seen[p]), True
-            done = self.shape_at[p] >= self.cfg.live_shape_s
-            self.shape_at[p] = np.inf if done else min(SHAPE_GROWTH * self.shape_at[p], self.cfg.live_shape_s)
-            self.seen[p] = [] if done else self.seen[p]
-        ready = np.array([k for k, p in enumerate(who) if self.shaped[p]], dtype=np.int64)
-        if not len(ready):
-            return glob[:0], ready
-        people = [who[k] for k in ready]
-        with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
-            fitted = fit_blocks(glob[ready], t[ready], [ranges[k] for k in ready], self.shape, self.cfg,
-                                self.betas[people], [self.walk_from[p] for p in people], self.cfg.live_iterations)
-        for k, p, new in zip(ready, people, fitted):
-            self.walk_from[p] = (fitted_corrections(glob[k, -1], new[-1]), float(t[k, -1]))
-        return fitted, ready
+            self.betas[p], self.shaped[p], self.seen[p] = self._shape(self.seen[p]), True, []
+        return self.release(who, self.cfg.live_lag_frames)
+
+    def release(self, who: list[int], lag: int = 0) -> list[tuple[int, np.ndarray | None]]:
+        """Persons `who`'s frames not out that have `lag` frames after them, fitted, out (`fit`'s
+        answer); lag 0: all of them (at the end of a recording, or when a person goes dark)."""
+        cfg = self.cfg
+        count = [max(self.pending(p) - lag, 0) for p in who]
+        spans: dict[int, list[int]] = {}  # the people to fit, by their span's length
+        for p, c in zip(who, count):
+            track = self.tracks[p]
+            if c and self.shaped[p]:
+                spans.setdefault(len(track.t) - max(track.out - cfg.live_refit_frames, 0), []).append(p)
+        fitted: dict[int, np.ndarray] = {}
+        for n, group in spans.items():
+            tracks = [self.tracks[p] for p in group]
+            lows = [len(track.t) - n for track in tracks]
+            walks = [track.walk_from if lo == 0 else (track.d[lo - 1], float(track.t[lo - 1]))
+                     for track, lo in zip(tracks, lows)]
+            rows = []
+            for track, lo in zip(tracks, lows):
+                r = track.rows[track.rows[:, 0] > track.t[lo - 1] + 0.5 / WORKING_FPS] if lo else track.rows
+                rows.append((r[:, 0], r[:, 1].astype(np.int64), r[:, 2].astype(np.int64), r[:, 3]))
+            t = np.stack([track.t[lo:] for track, lo in zip(tracks, lows)])
+            guess = np.stack([track.guess[lo:] for track, lo in zip(tracks, lows)])
+            gate = None
+            if self.torso and cfg.torso_gate_deg > 0:
+                gate = np.stack([torso_gate(track.misread[lo:], tt, cfg) for track, lo, tt in zip(tracks, lows, t)])
+            with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
+                out = fit_blocks(guess, t, rows, self.shape, cfg, self.betas[group], walks, cfg.live_iterations,
+                                 acc=np.stack([track.acc[lo:] for track, lo in zip(tracks, lows)]),
+                                 knot_every=cfg.live_knot_every, start=np.stack([track.d[lo:] for track, lo in
+                                                                                zip(tracks, lows)]),
+                                 torso_scale=gate)
+            corrections = fitted_corrections(guess, out, self.torso)
+            for p, track, lo, new, d in zip(group, tracks, lows, out, corrections):
+                track.d[lo:] = d
+                fitted[p] = new[track.out - lo:]
+        answer = []
+        for p, c in zip(who, count):
+            track = self.tracks[p]
+            answer.append((c, fitted[p][:c] if p in fitted else None))
+            track.out += c
+            track.keep_from(track.out - cfg.live_refit_frames)
+        return answer
 
     def _shape(self, seen: list[tuple]) -> np.ndarray:
-        """The shape fitted with the pose to the hops seen, at most SHAPE_FRAMES of their frames
-        evenly spread (and the rows nearest those), so that a fit stays short."""
-        t = np.concatenate([s[0] for s in seen])
+        """The shape fitted with the pose to the hops seen (t, global rotations, rows,
+        accelerations, misreading), their frames one after another as the term needs them."""
+        t, glob, acc, misread = (np.concatenate([s[i] for s in seen]) for i in (0, 1, 3, 4))
         rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
-        every = -(-len(t) // SHAPE_FRAMES)
-        kept = nearest_index(t, rows[0]) % every == 0
-        return fit_joints(np.concatenate([s[1] for s in seen])[::every], t[::every], tuple(x[kept] for x in rows),
-                          self.shape, self.cfg, iterations=SHAPE_ITERATIONS)[1]
+        gate = torso_gate(misread, t, self.cfg) if self.torso and self.cfg.torso_gate_deg > 0 else None
+        return fit_joints(glob, t, rows, self.shape, self.cfg, acc=acc, torso_scale=gate,
+                          iterations=SHAPE_ITERATIONS)[1]
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:

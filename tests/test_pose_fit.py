@@ -139,31 +139,79 @@ def test_gauss_newton_blocks_find_the_minimum_of_lbfgs(scene, body, rng):
                 assert geodesic_deg(together[k][:, fit], truths[k][:, fit]).mean() < before / 3
 
 
+def test_gauss_newton_on_knots_with_the_torso_and_accelerations_finds_the_minimum_of_lbfgs(scene, body, rng):
+    """The live fit's span (`fit_blocks` with the accelerations' term, the torso turned and the
+    corrections on knots every 5 frames) against `fit_joints` (L-BFGS, per frame) on the same
+    cost: from hips and shoulders turned 20 deg, with noisy ranges and the sensors'
+    accelerations, both undo the turn to about a degree and agree to a fraction of one."""
+    n, shape, cfg = 71, shape_basis(body), PoseFitConfig(torso_gate_deg=0.0)
+    pose, betas, ori, sensors = _truth(scene, body, 0, frames=n)
+    t = np.arange(n) / 60.0
+    t_, a, b, d = _exact_ranges(sensors, t)
+    rows = (t_, a, b, d + rng.normal(0.0, 0.02, len(d)))
+    acc = second_difference_acc(sensors, 60.0, n=cfg.acc_smooth)  # (against the pelvis sensor the root cancels)
+    guess = global_rotations(with_imu_bones(aa_to_matrix(_turned(pose, rng, 20.0)), ori), SMPL_PARENTS)
+    truth = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+    fit = list(FIT_JOINTS)
+    alone = fit_joints(guess, t, rows, shape, cfg, betas, iterations=300, acc=acc)[0]
+    for knot_every in (1, 5):
+        span = fit_blocks(guess[None], t[None], [rows], shape, cfg, betas[None], [None], iterations=3, acc=acc[None],
+                          knot_every=knot_every)[0]
+        assert geodesic_deg(span[:, fit], alone[:, fit]).mean() < 0.3  # 0.05 / 0.12 here
+        assert geodesic_deg(span[:, list(TORSO)], alone[:, list(TORSO)]).mean() < 0.3  # 0.04 / 0.16
+        assert geodesic_deg(span[:, fit], truth[:, fit]).mean() < 1.5  # from 20; L-BFGS's 0.88
+
+
+def test_the_live_fit_lets_frames_out_its_lag_after_them_and_the_rest_at_the_end(scene, body):
+    """`LivePoseFit` as a fixed lag: after each hop, the frames with cfg.live_lag_frames after them
+    are out (fitted), it holds no more than cfg.live_refit_frames of those out, and `release`
+    lets the rest out."""
+    from gipgraph.pose_fit import LivePoseFit
+
+    hop, cfg = 10, PoseFitConfig(fit_shape=False)  # (the mean shape: fitted from the first hop)
+    fitter = LivePoseFit(1, shape_basis(body), cfg)
+    pose, _, ori, sensors = _truth(scene, body, 0, frames=120)
+    glob = global_rotations(with_imu_bones(aa_to_matrix(_turned(pose, np.random.default_rng(1), 10.0)), ori),
+                            SMPL_PARENTS)
+    acc, out = second_difference_acc(sensors, 60.0, n=cfg.acc_smooth), 0
+    for lo in range(0, 120, hop):
+        t = np.arange(lo, lo + hop)[None] / 60.0
+        ((count, fitted),) = fitter.fit([0], t, glob[None, lo:lo + hop], [_exact_ranges(sensors[lo:lo + hop], t[0])],
+                                        acc[None, lo:lo + hop], np.zeros((1, hop)))
+        assert count == max(lo + hop - cfg.live_lag_frames, 0) - out and (count == 0 or fitted.shape == (count, 24, 3, 3))
+        out += count
+        assert len(fitter.tracks[0].t) - fitter.tracks[0].out == lo + hop - out
+        assert fitter.tracks[0].out <= cfg.live_refit_frames
+    ((count, fitted),) = fitter.release([0])
+    assert count == cfg.live_lag_frames and fitter.pending(0) == 0
+    assert geodesic_deg(fitted[:, list(FIT_JOINTS)], glob[-count:, list(FIT_JOINTS)]).mean() > 1.0  # (fitted)
+
+
 def test_live_shape_fits_that_fall_due_together_take_turns(scene, body, monkeypatch):
-    """People who start together fall due for their first shape fit in the same hop; LivePoseFit
-    runs SHAPE_FITS_PER_HOP of them a hop, the others in the hops after, in the order they fell
-    due, and fits a person's hops only from their own shape on."""
+    """People who start together fall due for their shape fit in the same hop; LivePoseFit runs
+    SHAPE_FITS_PER_HOP of them a hop, the others in the hops after, in the order they fell due,
+    each to the same first seconds, and fits a person's frames only from their own shape on."""
     import gipgraph.pose_fit as pf
 
     monkeypatch.setattr(pf.LivePoseFit, "_shape", lambda self, seen: np.full(len(self.shape.dc), len(seen)))
-    people, hop = 3, 10
-    fitter = pf.LivePoseFit(people, shape_basis(body), PoseFitConfig())
+    people, hop, cfg = 3, 10, PoseFitConfig()
+    fitter = pf.LivePoseFit(people, shape_basis(body), cfg)
     pose, _, ori, sensors = _truth(scene, body, 0, frames=hop)
     glob = np.stack([global_rotations(with_imu_bones(aa_to_matrix(pose), ori), SMPL_PARENTS)] * people)
-    shaped_at = {}
-    for step in range(int(pf.SHAPE_FIRST_S * 60 / hop) + people + 1):
+    still, shaped_at = np.zeros((people, hop, 6, 3)), {}
+    for step in range(int(cfg.live_shape_s * 60 / hop) + people + 1):
         t = np.broadcast_to(np.arange(step * hop, (step + 1) * hop) / 60.0, (people, hop))
         rows = [_exact_ranges(sensors, t[0])] * people
-        _, ready = fitter.fit(list(range(people)), t, glob, rows)
-        assert all(fitter.shaped[k] for k in ready)
-        for p in range(people):
+        answer = fitter.fit(list(range(people)), t, glob, rows, still, np.zeros((people, hop)))
+        for p, (count, fitted) in enumerate(answer):
             if fitter.shaped[p] and p not in shaped_at:
                 shaped_at[p] = step
-                assert p in ready  # fitted from the hop of its shape on
+            assert (fitted is not None) == (fitter.shaped[p] and count > 0)  # fitted from their shape on
+            assert fitted is None or len(fitted) == count
         assert len([p for p in range(people) if shaped_at.get(p) == step]) <= pf.SHAPE_FITS_PER_HOP
     first = shaped_at[0]
     assert sorted(shaped_at) == [0, 1, 2] and [shaped_at[p] - first for p in range(people)] == [0, 1, 2]
-    assert fitter.betas[2][0] == fitter.betas[0][0] + 2  # the one who waited was fitted to the hops since
+    assert fitter.betas[2][0] == fitter.betas[0][0] >= cfg.live_shape_s * 60 / hop  # all to the first seconds
 
 
 def test_without_ranges_the_hinges_still_straighten_a_knee(scene, body, rng):

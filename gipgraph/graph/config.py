@@ -202,20 +202,32 @@ class PoseFitConfig:
     # 2 x 30 s (scripts/pose_fit_dev.py), 1 / 4: SIP 2.60 / 2.41 deg, joints 0.94 / 0.89 cm.
     acc_smooth: int = 4
     # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit; live_fit false: step 1 alone
-    # there): each hop of frames is fitted on from the hop before with live_iterations of
-    # Gauss-Newton (pose_fit.fit_blocks), and the body shape is taken from the first
-    # live_shape_s of a person's frames (fitted at 2 and 8 s before that; the mean shape before
-    # 2 s), then held.
+    # there): with each hop, live_iterations of Gauss-Newton (pose_fit.fit_blocks) on from the
+    # hop before, and the body shape fitted to the first live_shape_s of a person's frames (their
+    # frames before it go out unfitted), then held.
     live_fit: bool = True
-    live_iterations: int = 3
-    live_shape_s: float = 16.0
-    # The live fit's offsets' sigmas as a fraction of the network's (fitted_offset_sigma's
-    # measurements before the torso: the live fit turns no torso and has no accelerations' term)
+    live_iterations: int = 1
+    live_shape_s: float = 2.0
+    # The live fit as a fixed lag (pose_fit.LivePoseFit): with each hop, a person's frames not
+    # yet out and the live_refit_frames before them are fitted together, with the accelerations'
+    # term and the torso, the corrections free every live_knot_every frames (linear between), and
+    # the frames with live_lag_frames after them go out (16: the term's windows, +- acc_lag +
+    # acc_smooth - 1 frames, closed on both sides; 0.27 s more latency at 60 Hz). 0: each hop
+    # fitted alone, without the torso and the term (the live fit before its fixed lag). docs/live.md
+    # has the measurements.
+    live_lag_frames: int = 16
+    live_refit_frames: int = 45
+    live_knot_every: int = 5
+    # The live fit's offsets' sigmas as a fraction of the network's: chosen before its fixed lag
+    # (fitted_offset_sigma's measurements before the torso), and not again since (on a draft of the
+    # lag, the development network's unseen clips: 0.35 / 0.5 / 0.8 gave 15.25 / 15.36 / 15.39 cm)
     live_offset_sigma: float = 0.8
 
     def __post_init__(self) -> None:
         if self.live_iterations < 1 or self.live_shape_s <= 0:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
+        if self.live_lag_frames < 0 or self.live_refit_frames < 0 or self.live_knot_every < 1:
+            raise ValueError("live_lag_frames and live_refit_frames must be >= 0, live_knot_every >= 1")
         if self.acc_sigma_m < 0 or self.acc_lag < 1 or self.acc_smooth < 1:
             raise ValueError("acc_sigma_m must be >= 0, acc_lag and acc_smooth >= 1")
         if min(self.mount_sigma_deg, self.shift_fit_sigma_m, self.torso_sigma_deg, self.torso_gate_deg) < 0:

@@ -99,6 +99,12 @@ def estimate(model, x: np.ndarray, window: int | None = None, mirror: bool = Fal
     return predict(model, x, window)
 
 
+def network_local(ori: np.ndarray, out: NetOutput) -> np.ndarray:
+    """(N, 24, 3, 3) the network's local rotations: the pelvis sensor's orientation (ori (N, 6,
+    3, 3)) at the root, the rest its outputs'."""
+    return np.concatenate([ori[:, 5][:, None], _local_rotations(out.rot)], axis=1)
+
+
 def _local_rotations(rot6d: np.ndarray) -> np.ndarray:
     import torch
 
@@ -138,7 +144,7 @@ NETWORK_CONTACT_GATE_DEG = 10.0
 
 def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
              sigma_scale: dict[str, float] | None = None, starts: np.ndarray | None = None,
-             imu_bones: bool = False) -> PersonPrior:
+             imu_bones: bool = False, local: np.ndarray | None = None) -> PersonPrior:
     """Network outputs of one person (N, .) -> PersonPrior in the person's own frame; predicted
     sigmas are multiplied by the checkpoint's validation temperature `sigma_scale`; the
     displacements state NETWORK_DRIFT_FRACTION and NETWORK_VEL_BIAS's persistent error.
@@ -146,12 +152,13 @@ def to_prior(pid: str, t: np.ndarray, ori: np.ndarray, out: NetOutput, body,
     (each sequence's trans starts at 0, and `cut` splits them); default one sequence.
     imu_bones: the pose with its sensor bones turned to their IMU orientations (step 1 of the
     pose fit, gipgraph/pose_fit.py: what the live pipeline emits), turned before the pose is made
-    axis-angle, not after (8 people x 30 s live: one conversion and one body pass less a hop)."""
+    axis-angle, not after (8 people x 30 s live: one conversion and one body pass less a hop).
+    local: `network_local(ori, out)`, where the caller has it."""
     n = len(t)
     starts = np.zeros(1, dtype=np.int64) if starts is None else np.asarray(starts, dtype=np.int64)
     scale = sigma_scale or {"off": 1.0, "vel": 1.0}
     root = ori[:, 5]  # (N, 3, 3) pelvis sensor = root joint orientation
-    local = np.concatenate([root[:, None], _local_rotations(out.rot)], axis=1)  # (N, 24, 3, 3)
+    local = network_local(ori, out) if local is None else local  # (N, 24, 3, 3)
     pose = matrix_to_aa(with_imu_bones(local, ori) if imu_bones else local)
     j0 = body.rest_joints()[0]  # world root joint = trans + J0 (mean shape)
     off = np.einsum("nij,nsj->nsi", root, out.off.reshape(n, 6, 3)) + j0

@@ -5,11 +5,13 @@ through everybody's `hop` new frames (net/stream.py: a recurrent block per hop i
 restarting as the offline windows do, everybody in one batch) and emits their priors. Every
 emitted frame thus has what the offline pass gives it, between half a training window and one of
 context (the network's regime: see `infer.predict`), at two recurrent passes over the hop
-instead of a window's convolution per hop. The latency is at most `hop` frames (hop 10 at 60 Hz: 0.17 s).
+instead of a window's convolution per hop. The latency is at most `hop` frames (hop 10 at 60 Hz:
+0.17 s), and with the pose fit its lag more (`pose.live_lag_frames`, 16: 0.27 s).
 The sensor bones take their IMU's rotation as offline (gipgraph/pose_fit.py, step 1), and with
-`pose_fit` the hips, shoulders and shape are fitted to the same-person ranges (step 2) a hop at
-a time for everybody stepped (`pose_fit.LivePoseFit`: each hop on from the one before, the shape
-from a person's first seconds). Three more things differ from the offline prior, all causal versions of it: distances are
+`pose_fit` the hips, shoulders, torso and shape are fitted to the same-person ranges and the
+accelerations (step 2) a hop at a time for everybody stepped (`pose_fit.LivePoseFit`: a fixed
+lag, each hop's frames held until the frames after them have come, the shape from a person's
+first seconds). Three more things differ from the offline prior, all causal versions of it: distances are
 normalised by the median of the ranges seen so far (offline: of the whole recording), a pair's
 distance after its newest range holds that range's value, and each person's IMU clock is put
 on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the `[clock]`
@@ -32,17 +34,17 @@ import numpy as np
 
 from gipgraph.buffers import Growing
 from gipgraph.clocks import LiveClock
-from gipgraph.constants import SENSOR_NAMES, SMPL_PARENTS, UNIT_QUATERNION_TOL, WORKING_FPS
+from gipgraph.constants import FOOT_JOINTS, SENSOR_NAMES, SMPL_PARENTS, UNIT_QUATERNION_TOL, WORKING_FPS
 from gipgraph.dead_sensors import DeadWatch
-from gipgraph.geometry import clock_rate, off_unit, runs_at
+from gipgraph.geometry import clock_rate, floor_height, off_unit, runs_at
 from gipgraph.graph.config import ClockConfig, PoseFitConfig, SolverConfig
 from gipgraph.graph.ranges import ranges_reach
 from gipgraph.inertial import PELVIS, LiveInertial
 from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
-from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, to_prior
+from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, network_local, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
-from gipgraph.pose_fit import LivePoseFit, imu_bone_sensors, shape_basis, to_local, with_pose
+from gipgraph.pose_fit import LivePoseFit, imu_bone_sensors, misreading_deg, shape_basis, to_local
 from gipgraph.priors import PriorFrame
 from gipgraph.rotations import aa_to_matrix, global_rotations, matrix_to_aa, quat_to_matrix, slerp_quat
 
@@ -109,9 +111,12 @@ class _Person:
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.newest_row = -np.inf  # the stamp of the newest same-person range pushed
         self.first = np.inf  # the stamp of the person's first frame
-        self.emitted = 0
-        self.trans = np.zeros(3)  # integrated root translation at the last emitted frame
-        self.last: tuple[np.ndarray, NetOutput] | None = None  # the last emitted frame's orientations and outputs
+        self.stepped = 0  # how many of the frames held the network has stepped through
+        # frames stepped through and not yet out, oldest first: [PriorFrame, to be emitted (not
+        # hidden), stamp as pushed]; they wait for the live pose fit's lag (`LivePoseFit`)
+        self.pending: list[list] = []
+        self.trans = np.zeros(3)  # integrated root translation at the last frame stepped
+        self.last: tuple[np.ndarray, NetOutput] | None = None  # the last stepped frame's orientations and outputs
         self.dark = False  # left out of the last step: no frames while the others had theirs
 
     def keep(self, frames: slice) -> None:
@@ -204,9 +209,12 @@ class LivePriors:
                         SENSOR_NAMES[j], p.pushed)
         if dead[PELVIS]:  # stepped through, but not emitted, until the pelvis is back
             if not was[PELVIS]:  # its frames since it died, where not yet emitted, too
-                hide = min(int(p.watch.run[PELVIS]) - 1, len(p.t) - p.emitted)
+                since = int(p.watch.run[PELVIS]) - 1
+                hide = min(since, len(p.t) - p.stepped)
                 if hide > 0:
                     p.hidden[-hide:] = [True] * hide
+                for held in p.pending[len(p.pending) - min(since - hide, len(p.pending)):]:
+                    held[1] = False
         quat, acc = p.watch.hold(quat, acc)
         p.t.append(p.pushed if p.clock is None else p.clock.stamp(p.pushed, 1.0 / WORKING_FPS))
         p.first = min(p.first, p.t[-1])
@@ -215,11 +223,11 @@ class LivePriors:
         p.quat.append(quat)
         p.acc.append(acc)
         p.pos.append(p.imu.integrate(p.pushed, acc[PELVIS]))  # over the IMU clock's own steps
-        keep = 2 * self.window  # frames long emitted are dropped
-        if len(p.t) > keep and p.emitted > 0:
-            drop = min(len(p.t) - keep, p.emitted)
+        keep = 2 * self.window  # frames long stepped through are dropped
+        if len(p.t) > keep and p.stepped > 0:
+            drop = min(len(p.t) - keep, p.stepped)
             p.keep(slice(drop, None))
-            p.emitted -= drop
+            p.stepped -= drop
 
     def stamps(self, person: int) -> np.ndarray:
         """The stamps as pushed (the IMU clock; on the 60 Hz grid where resampled) of the
@@ -233,18 +241,21 @@ class LivePriors:
         out: list[list[PriorFrame]] = [[] for _ in self.people]
         while True:
             live = self._live()
-            if not any(live) or any(on and self._in(p) - p.emitted < self.hop for p, on in zip(self.people, live)):
+            if not any(live) or any(on and self._in(p) - p.stepped < self.hop for p, on in zip(self.people, live)):
                 return out
             for k, frames in enumerate(self._step(self.hop, live)):
                 out[k] += frames
 
     def flush(self) -> list[list[PriorFrame]]:
-        """At the end of a recording: `ready()`, then the last frames that did not fill a hop."""
+        """At the end of a recording: `ready()`, then the last frames that did not fill a hop,
+        and every frame still held for the pose fit's lag."""
         out = self.ready()
-        while any(left := [len(p.t) > p.emitted for p in self.people]):  # people left with unequal counts
-            hop = min(len(p.t) - p.emitted for p, on in zip(self.people, left) if on)
+        while any(left := [len(p.t) > p.stepped for p in self.people]):  # people left with unequal counts
+            hop = min(len(p.t) - p.stepped for p, on in zip(self.people, left) if on)
             for k, frames in enumerate(self._step(hop, left)):
                 out[k] += frames
+        for k, frames in self._release([k for k, p in enumerate(self.people) if p.pending]).items():
+            out[k] += frames
         return out
 
     def _in(self, p: _Person) -> int:
@@ -280,9 +291,10 @@ class LivePriors:
         return x, ori
 
     def _step(self, hop: int, live: list[bool]) -> list[list[PriorFrame]]:
-        """Step the network through the next `hop` frames of each person who is `live` and emit
-        their priors (the others' rows get zeros, and nothing is emitted for them)."""
-        feats = [self._features(p, p.emitted, p.emitted + hop) if on else None for p, on in zip(self.people, live)]
+        """Step the network through the next `hop` frames of each person who is `live`, hold
+        their priors for the pose fit, and emit those it lets out (the others' rows get zeros;
+        theirs held go out as they are fitted now)."""
+        feats = [self._features(p, p.stepped, p.stepped + hop) if on else None for p, on in zip(self.people, live)]
         for k, (p, on) in enumerate(zip(self.people, live)):
             if on and p.dark:  # back: start afresh
                 self.stream.reset(k)
@@ -300,7 +312,7 @@ class LivePriors:
             if p.last is not None:
                 ori = np.concatenate([p.last[0][None], ori])
                 raw = NetOutput.combine(lambda last, v: np.concatenate([last[None], v]), p.last[1], raw)
-            hi = p.emitted + hop
+            hi = p.stepped + hop
             oris.append(ori)
             raws.append(raw)
             times.append(np.asarray(p.t[hi - len(ori):hi]))
@@ -309,16 +321,18 @@ class LivePriors:
         if stepped:
             ori_all = np.concatenate(oris)
             raw_all = NetOutput.combine(lambda *v: np.concatenate(v), *raws)
+            local = network_local(ori_all, raw_all)
+            misread = misreading_deg(local, ori_all)  # (for the live fit's torso gate)
             together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
-                                starts=bounds[:-1], imu_bones=self.imu_bones)
+                                starts=bounds[:-1], imu_bones=self.imu_bones, local=local)
             # where the IMUs put the sensors in the poses emitted, for the clocks (as offline)
             where = None if not self.estimate else imu_bone_sensors(together.pose, ori_all, self.shape)
-        emitted = [[] for _ in self.people]
         priors = [together.cut(int(bounds[n]), int(bounds[n + 1])) for n in range(len(stepped))]
-        fitted = self._fitted(stepped, priors, hop) if self.fitter is not None else priors
+        released = None if self.fitter is None or not stepped else \
+            self._fitted(stepped, priors, hop, [misread[bounds[n + 1] - hop:bounds[n + 1]] for n in range(len(stepped))])
         for n, k in enumerate(stepped):
-            p, ori, t, prior = self.people[k], oris[n], times[n], fitted[n]
-            hi = p.emitted + hop
+            p, ori, t, prior = self.people[k], oris[n], times[n], priors[n]
+            hi = p.stepped + hop
             first = len(t) - hop  # index of the first new frame: 1, or 0 at the very start
             rot = ori[:, PELVIS]
             p.imu.fit(rot[first:], priors[n].sensor_offsets[first:, PELVIS])  # the network's offsets, as offline
@@ -332,46 +346,72 @@ class LivePriors:
             if p.clock is not None and len(p.rows):
                 p.clock.add(t[first:], where[bounds[n] + first:bounds[n + 1]])
                 p.clock.refit(p.rows.view("row"))
-            p.emitted = hi
+            p.pending += [[f, not p.hidden[i], p.pushed_t[i]] for f, i in zip(frames, range(hi - len(frames), hi))]
+            p.stepped = hi
             p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
-            shown = [i for i in range(hi - len(frames), hi) if not p.hidden[i]]
-            emitted[k] = [frames[i - hi + len(frames)] for i in shown]
-            p.sent.extend(t=np.array([p.pushed_t[i] for i in shown], dtype=np.float64))
+        emitted = [[] for _ in self.people]
+        going = self._emit([(k, len(self.people[k].pending), None) for k in stepped] if released is None else
+                         [(k, count, glob) for k, (count, glob) in zip(stepped, released)])
+        # who went dark (or was not stepped) with frames held: out now, as far as they came
+        going.update(self._release([k for k, p in enumerate(self.people) if p.pending and k not in stepped]))
+        for k, frames in going.items():
+            emitted[k] = frames
         return emitted
 
-    def _fitted(self, stepped: list[int], priors: list, hop: int) -> list:
-        """The priors of persons `stepped` (their last `hop` frames new) with step 2 of the pose
-        fit on the new frames, everybody's at once: each fitted to their same-person rows after
-        the hop before, up to their last frame (those the network has read; a row just after it
-        goes to the next hop's first frame), their sensor offsets those of the fitted pose and
-        shape (with `sensor_offsets` "fitted", at `live_offset_sigma`), as
-        `pose_fit.fitted_priors` does offline."""
+    def _fitted(self, stepped: list[int], priors: list, hop: int, misread: list) -> list:
+        """Step 2 of the pose fit for persons `stepped` (their priors' last `hop` frames new, the
+        network's misreading of those `misread`): each one's new frames and same-person rows
+        after the hop before, up to their last frame (those the network has read; a row just
+        after it goes to the next hop's first frame), into `LivePoseFit`; its answer (per person,
+        how many of their frames go out, fitted or None)."""
         t = np.stack([prior.t[-hop:] for prior in priors])
         glob = global_rotations(aa_to_matrix(np.concatenate([prior.pose[-hop:] for prior in priors])),
                                 SMPL_PARENTS).reshape(len(priors), hop, 24, 3, 3)
-        rows = []
+        rows, acc = [], []
         for k, stamps in zip(stepped, t):
             p = self.people[k]
             seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
             new = seen[(seen[:, 0] > p.fitted_upto) & (seen[:, 0] <= stamps[-1])]
             p.fitted_upto = stamps[-1]
             rows.append((new[:, 0], new[:, 1].astype(np.int64), new[:, 2].astype(np.int64), new[:, 3]))
-        glob, ready = self.fitter.fit(stepped, t, glob, rows)  # (until a person's shape is known, their priors as they are)
-        if not len(ready):
-            return priors
-        fitted = matrix_to_aa(to_local(glob.reshape(-1, 24, 3, 3))).reshape(len(ready), hop, 24, 3)
-        poses = [np.concatenate([priors[n].pose[:-hop], new]) for n, new in zip(ready, fitted)]
-        joints = np.split(self.body.joints_np(np.concatenate(poses)), np.cumsum([len(pose) for pose in poses])[:-1])
-        out, cfg = list(priors), self.fitter.cfg
-        for i, n in enumerate(ready):
-            prior, extra = priors[n], {}
-            if cfg.sensor_offsets == "fitted":
-                extra["sensor_offsets"] = prior.sensor_offsets.copy()
-                extra["sensor_offsets"][-hop:] = self.shape.sensors(glob[i], self.fitter.betas[stepped[n]])
-                extra["offset_sigma"] = prior.offset_sigma.copy()
-                extra["offset_sigma"][-hop:] *= cfg.live_offset_sigma
-            out[n] = with_pose(prior, poses[i], self.body, joints[i], **extra)
-        return out
+            acc.append(np.stack(p.acc[p.stepped:p.stepped + hop]))
+        return self.fitter.fit(stepped, t, glob, rows, np.stack(acc), np.stack(misread))
+
+    def _release(self, who: list[int]) -> dict[int, list[PriorFrame]]:
+        """Every frame that persons `who` hold for the fit's lag, fitted with what came, out."""
+        if not who:
+            return {}
+        if self.fitter is None:
+            return self._emit([(k, len(self.people[k].pending), None) for k in who])
+        return self._emit([(k, count, glob) for k, (count, glob) in zip(who, self.fitter.release(who))])
+
+    def _emit(self, out: list[tuple[int, int, np.ndarray | None]]) -> dict[int, list[PriorFrame]]:
+        """Per (person, count, global rotations (count, 24, 3, 3) or None): the person's oldest
+        `count` frames held go out, with the fitted pose, the feet and floor height that follow
+        from it and (with `sensor_offsets` "fitted") the fitted pose and shape's sensor offsets at
+        `live_offset_sigma` of the network's sigmas, as `pose_fit.fitted_priors` does offline;
+        None: as they are. The frames out and not hidden, per person."""
+        fitted = [(k, glob) for k, count, glob in out if count and glob is not None]
+        if fitted:  # the body model once for everybody
+            glob = np.concatenate([g for _, g in fitted])
+            poses = matrix_to_aa(to_local(glob))
+            joints = self.body.joints_np(poses)
+            feet, floors = joints[:, list(FOOT_JOINTS)], floor_height(joints)
+            sensors = np.concatenate([self.shape.sensors(g, self.fitter.betas[k]) for k, g in fitted])
+            by_offsets = self.fitter.cfg.sensor_offsets == "fitted"
+        i, emitted = 0, {}
+        for k, count, glob in out:
+            p = self.people[k]
+            taken, p.pending = p.pending[:count], p.pending[count:]
+            for f, _, _ in taken if glob is not None else ():
+                f.pose, f.foot_offsets, f.floor_height = poses[i], feet[i], float(floors[i])
+                if by_offsets:
+                    f.sensor_offsets, f.offset_sigma = sensors[i], f.offset_sigma * self.fitter.cfg.live_offset_sigma
+                i += 1
+            shown = [(f, stamp) for f, keep, stamp in taken if keep]
+            emitted[k] = [f for f, _ in shown]
+            p.sent.extend(t=np.array([stamp for _, stamp in shown], dtype=np.float64))
+        return emitted
 
 
 class RecordingFeed:

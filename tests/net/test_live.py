@@ -1,11 +1,14 @@
 import numpy as np
 import pytest
 
-from gipgraph.graph.config import load_solver_config
+from gipgraph.graph.config import PoseFitConfig, load_solver_config
 from gipgraph.graph.ranges import resolve_ranges
 from gipgraph.graph.tracker import GroupTracker
 from gipgraph.net.infer import network_priors
 from gipgraph.net.live import CHECK_RATE_AFTER, LivePriors, Regrid
+
+# how far a live prior may be behind the newest frame: a hop of 10 frames and the pose fit's lag
+LAGGED = (10 + PoseFitConfig().live_lag_frames + 1) / 60
 
 
 def test_live_network_and_tracker_end_to_end(gipdb_session, body):
@@ -179,7 +182,7 @@ def test_live_priors_go_on_without_a_dark_person(gipdb_session, body):
             lag.append(t - got[0][-1].t)
     for k, frames in enumerate(live.flush()):
         got[k] += frames
-    assert max(lag) < 0.2  # a hop (0.17 s): the dark person held nobody back
+    assert max(lag) < LAGGED  # the dark person held nobody back
     assert [f.t for f in got[0]] == list(clock[:len(got[0])]) and len(got[0]) >= len(clock) - 10
     t2 = np.array([f.t for f in got[1]]) - clock[0]
     assert not ((t2 >= 4.0) & (t2 < 7.0)).any() and (t2 > 7.0).sum() >= len(clock) - 7 * 60 - 10
@@ -210,10 +213,11 @@ def test_live_priors_go_dark_while_a_pelvis_is_dead(gipdb_session, body):
             lag.append(t - got[0][-1].t)
     ((pid, sensor, died, found),) = live.dead_found
     assert (pid, sensor) == ("p2", "pelvis") and 3.98 < died <= 4.0 and 4.5 <= found < 4.52
-    assert max(lag) < 0.2  # a hop: the dead pelvis held nobody back
+    assert max(lag) < LAGGED  # the dead pelvis held nobody back
     t2 = np.array([f.t for f in got[1]])
     assert not ((t2 > found - 1 / 60) & (t2 < 7.0)).any()
-    assert (t2 > 7.0).sum() >= np.sum(clock > 7.0) - 10 and np.isfinite([f.sensor_offsets for f in got[1]]).all()
+    # (no flush: the last hop and the fit's lag are still held)
+    assert (t2 > 7.0).sum() >= np.sum(clock > 7.0) - round(LAGGED * 60) and np.isfinite([f.sensor_offsets for f in got[1]]).all()
 
 
 def test_clock_rate_averages_jitter_and_skips_gaps():
