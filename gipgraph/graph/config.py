@@ -217,7 +217,7 @@ class PoseFitConfig:
     # has the measurements.
     live_lag_frames: int = 16
     live_refit_frames: int = 45
-    live_knot_every: int = 5
+    live_knot_every: int = 7
     # The live fit's offsets' sigmas as a fraction of the network's: chosen before its fixed lag
     # (fitted_offset_sigma's measurements before the torso), and not again since (on a draft of the
     # lag, the development network's unseen clips: 0.35 / 0.5 / 0.8 gave 15.25 / 15.36 / 15.39 cm)

@@ -306,10 +306,10 @@ def test_live_priors_wait_for_same_person_ranges_that_come_late(gipdb_session, b
 
 
 def test_live_pose_fit_places_the_sensors_as_the_offline_fit_does(gipdb_session, body):
-    """Step 2 of the pose fit live (`LivePriors(pose_fit=...)`: a hop at a time, each on from
-    the one before, from the person's first shape at 2 s on) places the sensors against the
-    pelvis sensor about as well as the offline fit without the accelerations' term (which the
-    live fit has not got) does, and better than step 1 alone."""
+    """Step 2 of the pose fit live (`LivePriors(pose_fit=...)`: a fixed lag, from the person's
+    shape at 2 s on) places the sensors against the pelvis sensor better than step 1 alone, and
+    within half as much again of the offline fit (the same cost, the shape from all the frames,
+    every frame fitted)."""
     from gipgraph.geometry import nearest_index
     from gipgraph.graph.config import PoseFitConfig
     from gipgraph.net.live import RecordingFeed
@@ -329,8 +329,7 @@ def test_live_pose_fit_places_the_sensors_as_the_offline_fit_does(gipdb_session,
         true = body.forward_np(truth.pose, None, truth.betas, mesh=False).sensors[nearest_index(truth.t, prior.t)]
         return 100 * np.linalg.norm(on_pelvis(prior.sensor_offsets) - on_pelvis(true), axis=-1).mean()
 
-    no_acc = PoseFitConfig(acc_sigma_m=0.0, iterations=60, torso_sigma_deg=0.0)  # what the live fit fits
-    got = [live(None), live(PoseFitConfig()), make_priors(session, "network", 0, body, pose=no_acc)]
+    got = [live(None), live(PoseFitConfig()), make_priors(session, "network", 0, body, pose=PoseFitConfig())]
     step1, fitted, offline = (np.mean([error(priors[k], p.truth) for k, p in enumerate(session.people)]) for priors in got)
-    # 4.69, 3.78 and 3.30 cm here; the offline fit with the term 2.33
-    assert fitted < 0.85 * step1 and fitted < 1.2 * offline
+    # 4.69, 3.19 and 2.31 cm here
+    assert fitted < 0.8 * step1 and fitted < 1.5 * offline
