@@ -686,10 +686,6 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
 # Live shape fits run per hop at most; the others due wait for the hops after, in the order they
 # fell due. People who start together fall due together: 8 people's fits in one hop took ~0.8 s.
 SHAPE_FITS_PER_HOP = 1
-# A live shape fit's L-BFGS iterations: at the offline fit's 150 (the development scenes of
-# docs/live.md) procedural 6.45 cm against 6.58, unseen clips 14.25 against 14.29, but ~0.45 s a
-# person in one network step (8 people: the live bench's real-time factor 1.40 / 1.53); 60: ~0.2 s.
-SHAPE_ITERATIONS = 60
 
 
 class _Track:
@@ -739,9 +735,10 @@ class LivePoseFit:
     frames) are closed on both sides, as offline (docs/live.md has why a window that ends at the
     newest frame drifts). cfg.live_lag_frames 0: each hop fitted alone, on from the one before,
     without the torso and the term (the fit before its fixed lag, but for the shape). A person's
-    shape is fitted with the pose (`fit_joints`, SHAPE_ITERATIONS of L-BFGS, with the term and
-    the torso where the hops have them: ~0.2 s a person, once) to their first cfg.live_shape_s
-    of frames, once those have come, and held
+    shape is fitted with the pose (`fit_joints`, L-BFGS at cfg.iterations as offline, with the
+    term and the torso where the hops have them: ~0.45 s a person, once; at 60 iterations ~0.2 s,
+    but the validation clips' live pairs 12.45 -> 13.02 cm, docs/live.md) to their first
+    cfg.live_shape_s of frames, once those have come, and held
     from then on (SHAPE_FITS_PER_HOP of them a hop, the others due waiting their turn); offline
     it comes from the first minute. Until a person's shape their frames go out unfitted, at the
     same lag: fitted to the mean body, their sensor offsets cost procedural scenes
@@ -834,8 +831,7 @@ class LivePoseFit:
         t, glob, acc, misread = (np.concatenate([s[i] for s in seen]) for i in (0, 1, 3, 4))
         rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
         gate = torso_gate(misread, t, self.cfg) if self.torso and self.cfg.torso_gate_deg > 0 else None
-        return fit_joints(glob, t, rows, self.shape, self.cfg, acc=acc, torso_scale=gate,
-                          iterations=SHAPE_ITERATIONS)[1]
+        return fit_joints(glob, t, rows, self.shape, self.cfg, acc=acc, torso_scale=gate)[1]
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:

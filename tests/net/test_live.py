@@ -331,5 +331,5 @@ def test_live_pose_fit_places_the_sensors_as_the_offline_fit_does(gipdb_session,
 
     got = [live(None), live(PoseFitConfig()), make_priors(session, "network", 0, body, pose=PoseFitConfig())]
     step1, fitted, offline = (np.mean([error(priors[k], p.truth) for k, p in enumerate(session.people)]) for priors in got)
-    # 4.69, 3.57 and 2.31 cm here (3.19 with the shape fitted at the offline fit's 150 iterations)
+    # 4.69, 3.19 and 2.31 cm here (3.57 with the live shape fitted at 60 iterations)
     assert fitted < 0.85 * step1 and fitted < 1.7 * offline
