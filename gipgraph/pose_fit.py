@@ -637,15 +637,15 @@ def torso_shares(local: np.ndarray, ori: np.ndarray, t: np.ndarray, cfg: PoseFit
     misreading (`misreading_deg` of its local rotations (N, 24, 3, 3) against the IMUs' ori (N,
     6, 3, 3)) averaged over about a second, over cfg.torso_gate_deg, between TORSO_GATE_FLOOR and
     1; None without a gate (all of it everywhere) or without a torso to fit."""
-    if cfg.torso_gate_deg <= 0 or cfg.torso_sigma_deg <= 0:
-        return None
     return torso_gate(misreading_deg(local, ori), t, cfg)
 
 
-def torso_gate(misread: np.ndarray, t: np.ndarray, cfg: PoseFitConfig) -> np.ndarray:
+def torso_gate(misread: np.ndarray, t: np.ndarray, cfg: PoseFitConfig) -> np.ndarray | None:
     """`torso_shares` of the misreading per frame misread (N,) (deg) at times t (N,)."""
     from scipy.ndimage import uniform_filter1d
 
+    if cfg.torso_gate_deg <= 0 or cfg.torso_sigma_deg <= 0:
+        return None
     width = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
     return np.clip(uniform_filter1d(misread, width, mode="nearest") / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
 
@@ -787,36 +787,25 @@ class LivePoseFit:
         answer); lag 0: all of them (at the end of a recording, or when a person goes dark)."""
         cfg = self.cfg
         count = [max(self.pending(p) - lag, 0) for p in who]
-        spans: dict[int, list[int]] = {}  # the people to fit, by their span's length
+        # Each person's span is their whole track (`keep_from` leaves cfg.live_refit_frames of
+        # those out at most); the people to fit, by their span's length:
+        spans: dict[int, list[int]] = {}
         for p, c in zip(who, count):
-            track = self.tracks[p]
             if c and self.shaped[p]:
-                spans.setdefault(len(track.t) - max(track.out - cfg.live_refit_frames, 0), []).append(p)
+                spans.setdefault(len(self.tracks[p].t), []).append(p)
         fitted: dict[int, np.ndarray] = {}
-        for n, group in spans.items():
+        for group in spans.values():
             tracks = [self.tracks[p] for p in group]
-            lows = [len(track.t) - n for track in tracks]
-            walks = [track.walk_from if lo == 0 else (track.d[lo - 1], float(track.t[lo - 1]))
-                     for track, lo in zip(tracks, lows)]
-            rows = []
-            for track, lo in zip(tracks, lows):
-                r = track.rows[track.rows[:, 0] > track.t[lo - 1] + 0.5 / WORKING_FPS] if lo else track.rows
-                rows.append((r[:, 0], r[:, 1].astype(np.int64), r[:, 2].astype(np.int64), r[:, 3]))
-            t = np.stack([track.t[lo:] for track, lo in zip(tracks, lows)])
-            guess = np.stack([track.guess[lo:] for track, lo in zip(tracks, lows)])
-            gate = None
-            if self.torso and cfg.torso_gate_deg > 0:
-                gate = np.stack([torso_gate(track.misread[lo:], tt, cfg) for track, lo, tt in zip(tracks, lows, t)])
+            rows = [(r[:, 0], r[:, 1].astype(np.int64), r[:, 2].astype(np.int64), r[:, 3]) for r in (x.rows for x in tracks)]
+            t, guess, acc, start = (np.stack([getattr(x, k) for x in tracks]) for k in ("t", "guess", "acc", "d"))
+            gates = [torso_gate(x.misread, x.t, cfg) for x in tracks]
             with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
-                out = fit_blocks(guess, t, rows, self.shape, cfg, self.betas[group], walks, cfg.live_iterations,
-                                 acc=np.stack([track.acc[lo:] for track, lo in zip(tracks, lows)]),
-                                 knot_every=cfg.live_knot_every, start=np.stack([track.d[lo:] for track, lo in
-                                                                                zip(tracks, lows)]),
-                                 torso_scale=gate)
-            corrections = fitted_corrections(guess, out, self.torso)
-            for p, track, lo, new, d in zip(group, tracks, lows, out, corrections):
-                track.d[lo:] = d
-                fitted[p] = new[track.out - lo:]
+                out = fit_blocks(guess, t, rows, self.shape, cfg, self.betas[group], [x.walk_from for x in tracks],
+                                 cfg.live_iterations, acc=acc, torso_scale=None if gates[0] is None else np.stack(gates),
+                                 knot_every=cfg.live_knot_every, start=start)
+            for p, track, new, d in zip(group, tracks, out, fitted_corrections(guess, out, self.torso)):
+                track.d = d
+                fitted[p] = new[track.out:]
         answer = []
         for p, c in zip(who, count):
             track = self.tracks[p]
@@ -830,8 +819,7 @@ class LivePoseFit:
         accelerations, misreading), their frames one after another as the term needs them."""
         t, glob, acc, misread = (np.concatenate([s[i] for s in seen]) for i in (0, 1, 3, 4))
         rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
-        gate = torso_gate(misread, t, self.cfg) if self.torso and self.cfg.torso_gate_deg > 0 else None
-        return fit_joints(glob, t, rows, self.shape, self.cfg, acc=acc, torso_scale=gate)[1]
+        return fit_joints(glob, t, rows, self.shape, self.cfg, acc=acc, torso_scale=torso_gate(misread, t, self.cfg))[1]
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:

@@ -72,7 +72,7 @@ one-second mean reaches half a second past a frame: 20 frames further than the l
         part = span(lo, hi)
         out[a:b] = fit_joints(guess[lo:hi], t[lo:hi], part.pop("ranges"), shape, cfg, betas=betas, walk_from=walk,
                               **part)[0][a - lo:b - lo]
-        corrections[a:b] = [fitted_corrections(guess[i], out[i], cfg.torso_sigma_deg > 0) for i in range(a, b)]
+        corrections[a:b] = fitted_corrections(guess[a:b], out[a:b], cfg.torso_sigma_deg > 0)
     return with_pose(prior, matrix_to_aa(to_local(out)), body, sensor_offsets=shape.sensors(out, betas),
                      offset_sigma=prior.offset_sigma * cfg.fitted_offset_sigma)
 

@@ -317,18 +317,18 @@ class LivePriors:
             raws.append(raw)
             times.append(np.asarray(p.t[hi - len(ori):hi]))
         bounds = np.cumsum([0] + [len(o) for o in oris])
-        together = None
+        together = misread = None
         if stepped:
             ori_all = np.concatenate(oris)
             raw_all = NetOutput.combine(lambda *v: np.concatenate(v), *raws)
             local = network_local(ori_all, raw_all)
-            misread = misreading_deg(local, ori_all)  # (for the live fit's torso gate)
+            misread = None if self.fitter is None else misreading_deg(local, ori_all)  # (the live fit's torso gate)
             together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
                                 starts=bounds[:-1], imu_bones=self.imu_bones, local=local)
             # where the IMUs put the sensors in the poses emitted, for the clocks (as offline)
             where = None if not self.estimate else imu_bone_sensors(together.pose, ori_all, self.shape)
         priors = [together.cut(int(bounds[n]), int(bounds[n + 1])) for n in range(len(stepped))]
-        released = None if self.fitter is None or not stepped else \
+        released = None if misread is None else \
             self._fitted(stepped, priors, hop, [misread[bounds[n + 1] - hop:bounds[n + 1]] for n in range(len(stepped))])
         for n, k in enumerate(stepped):
             p, ori, t, prior = self.people[k], oris[n], times[n], priors[n]
@@ -350,8 +350,7 @@ class LivePriors:
             p.stepped = hi
             p.last = (ori[-1], raws[n].map(lambda v: v[-1]))
         emitted = [[] for _ in self.people]
-        going = self._emit([(k, len(self.people[k].pending), None) for k in stepped] if released is None else
-                         [(k, count, glob) for k, (count, glob) in zip(stepped, released)])
+        going = self._release(stepped) if released is None else self._emit(stepped, released)
         # who went dark (or was not stepped) with frames held: out now, as far as they came
         going.update(self._release([k for k, p in enumerate(self.people) if p.pending and k not in stepped]))
         for k, frames in going.items():
@@ -379,18 +378,18 @@ class LivePriors:
 
     def _release(self, who: list[int]) -> dict[int, list[PriorFrame]]:
         """Every frame that persons `who` hold for the fit's lag, fitted with what came, out."""
-        if not who:
-            return {}
-        if self.fitter is None:
-            return self._emit([(k, len(self.people[k].pending), None) for k in who])
-        return self._emit([(k, count, glob) for k, (count, glob) in zip(who, self.fitter.release(who))])
+        if not who or self.fitter is None:
+            return self._emit(who, [(len(self.people[k].pending), None) for k in who])
+        return self._emit(who, self.fitter.release(who))
 
-    def _emit(self, out: list[tuple[int, int, np.ndarray | None]]) -> dict[int, list[PriorFrame]]:
-        """Per (person, count, global rotations (count, 24, 3, 3) or None): the person's oldest
-        `count` frames held go out, with the fitted pose, the feet and floor height that follow
-        from it and (with `sensor_offsets` "fitted") the fitted pose and shape's sensor offsets at
-        `live_offset_sigma` of the network's sigmas, as `pose_fit.fitted_priors` does offline;
-        None: as they are. The frames out and not hidden, per person."""
+    def _emit(self, who: list[int], answers: list[tuple[int, np.ndarray | None]]) -> dict[int, list[PriorFrame]]:
+        """Per person of `who` and (count, global rotations (count, 24, 3, 3) or None) of
+        `answers` (`LivePoseFit.fit`'s): the person's oldest `count` frames held go out, with the
+        fitted pose, the feet and floor height that follow from it and (with `sensor_offsets`
+        "fitted") the fitted pose and shape's sensor offsets at `live_offset_sigma` of the
+        network's sigmas, as `pose_fit.fitted_priors` does offline; None: as they are. The frames
+        out and not hidden, per person."""
+        out = [(k, count, glob) for k, (count, glob) in zip(who, answers)]
         fitted = [(k, glob) for k, count, glob in out if count and glob is not None]
         if fitted:  # the body model once for everybody
             glob = np.concatenate([g for _, g in fitted])
