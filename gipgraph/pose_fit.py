@@ -440,11 +440,13 @@ def acc_coefficients(lag: int, smooth: int) -> np.ndarray:
 def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis, cfg: PoseFitConfig,
                betas: np.ndarray, walk_from: list, iterations: int = 3, acc: np.ndarray | None = None,
                torso_scale: np.ndarray | None = None, knot_every: int = 1,
-               start: np.ndarray | None = None) -> np.ndarray:
-    """`fit_joints`' cost at held shapes, for P people's blocks of N frames side by side,
-    minimised by Gauss-Newton in numpy (the Huber terms by reweighting, `graph.schur.robust_loss`'s
-    weights; a person's step halved while it raises their cost): their global rotations (P, N,
-    24, 3, 3) with FIT_JOINTS fitted, and with cfg.torso_sigma_deg the TORSO turned. glob (P, N,
+               start: np.ndarray | None = None, free_shape: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """`fit_joints`' cost, for P people's blocks of N frames side by side, minimised by
+    Gauss-Newton in numpy (the Huber terms by reweighting, `graph.schur.robust_loss`'s weights; a
+    person's step halved while it raises their cost): (their global rotations (P, N, 24, 3, 3)
+    with FIT_JOINTS fitted, and with cfg.torso_sigma_deg the TORSO turned; their shapes (P, B)).
+    The shapes betas are held, or with free_shape fitted from them too (the sensors are linear in
+    a shape, so its columns join the knots' in the normal equations, with its prior). glob (P, N,
     24, 3, 3) the rotations to start from, t (P, N) the frames' times, per person their
     same-person ranges (t, sensor a, sensor b, d), shape betas (P, B) and walk_from (`fit_joints`;
     None: the walk starts at the block). acc (P, N, 6, 3): the free accelerations, for the
@@ -466,15 +468,26 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     fk = len(fit)
     nt = fk + torso  # the turns: the fitted joints, and the torso's
     m = 3 * nt  # a frame's variables
-    coeff = (shape.c + np.einsum("pi,isja->psja", betas, shape.dc)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
     g = glob[:, :, fit]
-    # sums over joints as matmuls (numpy's einsum runs these without BLAS): the sensors at zero
-    # corrections (PN, 3, 6) and each turn's lever (PN, T, 3, 6), the torso's the sum of its joints'
-    at_zero = (glob.transpose(0, 1, 3, 2, 4).reshape(people, n, 3, -1) @ coeff.reshape(people, 1, -1, 6)).reshape(-1, 3, 6)
-    lever = g @ coeff[:, None, fit]  # (P, N, F, 3, 6)
-    if torso:
-        lever = np.concatenate([lever, (glob[:, :, list(TORSO)] @ coeff[:, None, list(TORSO)]).sum(2, keepdims=True)], 2)
-    lever = lever.reshape(people * n, nt, 3, 6)
+    nb = len(shape.dc)
+    betas = np.array(betas, dtype=np.float64)
+    side = lambda r: r.transpose(0, 1, 3, 2, 4).reshape(people, n, 3, -1)  # noqa: E731  (P, N, 24, 3, 3) -> (P, N, 3, 72)
+
+    def placed(b):
+        """(the sensors at zero corrections (PN, 3, 6), each turn's lever (PN, T, 3, 6), the
+        torso's the sum of its joints') at shapes b (P, B): sums over joints as matmuls (numpy's
+        einsum runs these without BLAS)."""
+        coeff = (shape.c + np.einsum("pi,isja->psja", b, shape.dc)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
+        zero = (side(glob) @ coeff.reshape(people, 1, -1, 6)).reshape(-1, 3, 6)
+        lever = g @ coeff[:, None, fit]  # (P, N, F, 3, 6)
+        if torso:
+            lever = np.concatenate([lever, (glob[:, :, list(TORSO)] @ coeff[:, None, list(TORSO)]).sum(2, keepdims=True)], 2)
+        return zero, lever.reshape(people * n, nt, 3, 6)
+
+    at_zero, lever = placed(betas)
+    # the sensors' change per shape coefficient at the corrections E (PN, 3, B, 6): the
+    # coefficients' directions (24 x 3, B x 6) under the global rotations as corrected
+    per_beta = shape.dc.transpose(2, 3, 0, 1).reshape(-1, nb * 6)
     u = np.einsum("pnkab,kb->pnka", glob[:, :, list(HINGES)], HINGE_AXES)  # (P, N, F, 3)
     w = np.einsum("pnkab,kb->pnka", g, HINGE_AXES)
     # each range's frame among all P N, its person, its ends and distance
@@ -536,10 +549,11 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     d = np.repeat(before[:, None], n, axis=1) if start is None else np.array(start, dtype=np.float64)[:, :, :nt]
     E = _exp(d)
 
-    def residuals(E, d):
+    def residuals(E, d, b, at_zero, lever):
         """(cost per person (P,), each range's unit vector, whitened residual and weight, the
         walk's steps (P, N, T, 3), the hinges' residuals (P, N, F, 3), the accelerations'
-        residuals (P, W, 5, 3) and weights, or None)."""
+        residuals (P, W, 5, 3) and weights, or None) at corrections E (their rotation vectors d)
+        and shapes b (`placed(b)`: at_zero, lever)."""
         s = at_zero + (E.reshape(-1, nt, 3, 3) - np.eye(3)).transpose(0, 2, 1, 3).reshape(-1, 3, m) @ lever.reshape(-1, m, 6)
         diff = s[frame, :, ra] - s[frame, :, rb]  # (M, 3)
         dist = np.linalg.norm(diff, axis=-1)
@@ -550,6 +564,8 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         total = np.bincount(owner, rho, people) + 0.5 * ((info * d**2).sum((1, 2, 3))
                                                          + (link[..., None, None] * step**2).sum((1, 2, 3))
                                                          + (bent**2).sum((1, 2, 3)) / hinge**2)
+        if free_shape:
+            total = total + 0.5 * (b**2).sum(1) / cfg.shape_sigma**2
         e = acc_weight = None
         if timed:
             q = s.reshape(people, n, 3, 6)
@@ -560,7 +576,39 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
             total = total + (acc_rho.reshape(e.shape) * usable).sum((1, 2, 3))
         return total, diff / np.maximum(dist, 1e-12)[:, None], r, weight, step, bent, e, acc_weight
 
-    cost, unit, r, weight, step, bent, e, acc_weight = residuals(E, d)
+    def corrected(E):
+        """(P, N, 24, 3, 3) the global rotations with corrections E."""
+        out = glob.copy()
+        out[:, :, fit] = E[:, :, :fk] @ g
+        if torso:
+            out[:, :, list(TORSO)] = E[:, :, fk:] @ glob[:, :, list(TORSO)]
+        return out
+
+    def with_shape(big, grad, E, wj, acc_jacobians):
+        """The normal equations (P, KM, KM), (P, KM) with the shapes' columns after the knots':
+        their prior, and the ranges' and the accelerations' rows at the residuals of E (unit, r,
+        weight, e, acc_weight as the loop last set them; the sensors' change per shape
+        coefficient from `per_beta`). wj: the ranges' weighted rows on a frame's variables,
+        acc_jacobians the term's on the knots'."""
+        ds = (side(corrected(E)) @ per_beta).reshape(people * n, 3, nb, 6)  # (PN, 3, B, 6)
+        jb = np.einsum("mab,ma->mb", ds[frame, :, :, ra] - ds[frame, :, :, rb], unit) / cfg.range_sigma  # (M, B)
+        wjb = weight[:, None] * jb
+        per_frame = lambda x: np.asarray(gather @ x.reshape(len(x), int(np.prod(x.shape[1:])))).reshape(people, n, *x.shape[1:])  # noqa: E731
+        bb = per_frame(wjb[:, :, None] * jb[:, None]).sum(1) + np.eye(nb) / cfg.shape_sigma**2  # (P, B, B)
+        xb = np.einsum("nk,pnab->pkab", knots, per_frame(wj[:, :, None] * jb[:, None])).reshape(people, -1, nb)
+        gb = per_frame(wjb * r[:, None]).sum(1) + betas / cfg.shape_sigma**2  # (P, B)
+        if timed:
+            q = ds.reshape(people, n, 3, nb, 6)
+            for s in range(PELVIS):  # a bone sensor's q = s - s_pelvis, through the term's windows
+                jab = (conv @ (q[..., s] - q[..., PELVIS]).reshape(people, n, -1)).reshape(people, -1, nb)  # (P, 3 W, B)
+                wa = acc_weight[:, :, s].reshape(people, -1, 1)
+                bb += np.swapaxes(jab, 1, 2) @ (wa * jab)
+                gb += (np.swapaxes(jab, 1, 2) @ (wa * e[:, :, s].reshape(people, -1, 1)))[..., 0]
+                if s in acc_jacobians:
+                    xb[:, groups[s][1]] += np.swapaxes(acc_jacobians[s], 1, 2) @ (wa * jab)
+        return np.block([[big, xb], [np.swapaxes(xb, 1, 2), bb]]), np.concatenate([grad, gb], 1)
+
+    cost, unit, r, weight, step, bent, e, acc_weight = residuals(E, d, betas, at_zero, lever)
     for iteration in range(iterations):
         # ranges: de_i/de_k = ((E_k l_ka - E_k l_kb) x u_i) / range_sigma, at Huber's weight
         turned = E.reshape(-1, nt, 3, 3) @ lever  # (PN, T, 3, 6)
@@ -588,6 +636,7 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         grid[:, at[:-1], :, at[1:], :] += above
         grid[:, at[1:], :, at[:-1], :] += np.swapaxes(above, -1, -2)
         grad = np.einsum("nk,pna->pka", knots, grad.reshape(people, n, m)).reshape(people, -1)
+        acc_jacobians = {}  # per bone sensor, its windows' rows on its turns' knots (P, 3 W, K 3 t)
         if timed:
             # a bone sensor's q = s - s_pelvis moves by e_k x (E_k l_k - E_k l_k,pelvis): dq/de_k = -[that]x
             lean = np.swapaxes(turned[..., :PELVIS] - turned[..., PELVIS:], -1, -2).reshape(people, n, nt, PELVIS, 3)
@@ -600,28 +649,35 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
                 wa = acc_weight[:, :, s].reshape(people, -1, 1)
                 big[:, cols[:, None], cols] += np.swapaxes(jac_acc, 1, 2) @ (wa * jac_acc)
                 grad[:, cols] += (np.swapaxes(jac_acc, 1, 2) @ (wa * e[:, :, s].reshape(people, -1, 1)))[..., 0]
+                acc_jacobians[s] = jac_acc
+        if free_shape:
+            big, grad = with_shape(big, grad, E, wj, acc_jacobians)
         chol = np.linalg.cholesky(big)
         solved = np.stack([cho_solve((c, True), g) for c, g in zip(chol, grad)])
-        delta = (knots @ -solved.reshape(people, k_n, m)).reshape(people, n, nt, 3)
+        delta = (knots @ -solved[:, :k_n * m].reshape(people, k_n, m)).reshape(people, n, nt, 3)
+        step_b = -solved[:, k_n * m:] if free_shape else np.zeros_like(betas)  # (P, B)
         better = np.zeros(people, dtype=bool)
         for _ in range(4):  # a person's step halved while it raises their cost
-            E_try = _exp(delta) @ E
+            E_try, b_try = _exp(delta) @ E, betas + step_b
             d_try = _log(E_try)
-            lower = residuals(E_try, d_try)[0] <= cost
-            E[lower & ~better], d[lower & ~better] = E_try[lower & ~better], d_try[lower & ~better]
+            lower = residuals(E_try, d_try, b_try, *(placed(b_try) if free_shape else (at_zero, lever)))[0] <= cost
+            take = lower & ~better
+            E[take], d[take], betas[take] = E_try[take], d_try[take], b_try[take]
             better |= lower
             if better.all():
                 break
-            delta[better] = 0.0
+            delta[better], step_b[better] = 0.0, 0.0
             delta /= 2
+            step_b /= 2
         if not better.any() or iteration == iterations - 1:
             break
-        cost, unit, r, weight, step, bent, e, acc_weight = residuals(E, d)
-    out = glob.copy()
-    out[:, :, fit] = E[:, :, :fk] @ g
-    if torso:
-        out[:, :, list(TORSO)] = E[:, :, fk:] @ glob[:, :, list(TORSO)]
-    return out
+        was = cost
+        if free_shape:
+            at_zero, lever = placed(betas)
+        cost, unit, r, weight, step, bent, e, acc_weight = residuals(E, d, betas, at_zero, lever)
+        if (was - cost <= 1e-7 * cost).all():  # converged
+            break
+    return corrected(E), betas
 
 
 def fitted_corrections(guess: np.ndarray, fitted: np.ndarray, torso: bool = False) -> np.ndarray:
@@ -683,6 +739,9 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
     return matrix_to_aa(local), betas, shifts
 
 
+# Gauss-Newton's iterations for a live shape fit (2 s of frames): converged in 3-5 on the tests'
+# scenes, where L-BFGS at 150 was still short of the minimum.
+LIVE_SHAPE_ITERATIONS = 8
 # Live shape fits run per hop at most; the others due wait for the hops after, in the order they
 # fell due. People who start together fall due together: 8 people's fits in one hop took ~0.8 s.
 SHAPE_FITS_PER_HOP = 1
@@ -735,10 +794,10 @@ class LivePoseFit:
     frames) are closed on both sides, as offline (docs/live.md has why a window that ends at the
     newest frame drifts). cfg.live_lag_frames 0: each hop fitted alone, on from the one before,
     without the torso and the term (the fit before its fixed lag, but for the shape). A person's
-    shape is fitted with the pose (`fit_joints`, L-BFGS at cfg.iterations as offline, with the
-    term and the torso where the hops have them: ~0.45 s a person, once; at 60 iterations ~0.2 s,
-    but the validation clips' live pairs 12.45 -> 13.02 cm, docs/live.md) to their first
-    cfg.live_shape_s of frames, once those have come, and held
+    shape is fitted with the pose (`fit_blocks` with the shape free: Gauss-Newton to its minimum
+    on the same knots, with the term and the torso where the hops have them; ~0.08 s a person,
+    once, where L-BFGS at the offline fit's 150 iterations took ~0.45 s short of it) to their
+    first cfg.live_shape_s of frames, once those have come, and held
     from then on (SHAPE_FITS_PER_HOP of them a hop, the others due waiting their turn); offline
     it comes from the first minute. Until a person's shape their frames go out unfitted, at the
     same lag: fitted to the mean body, their sensor offsets cost procedural scenes
@@ -800,7 +859,7 @@ class LivePoseFit:
             t, guess, acc, start = (np.stack([getattr(x, k) for x in tracks]) for k in ("t", "guess", "acc", "d"))
             gates = [torso_gate(x.misread, x.t, cfg) for x in tracks]
             with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
-                out = fit_blocks(guess, t, rows, self.shape, cfg, self.betas[group], [x.walk_from for x in tracks],
+                out, _ = fit_blocks(guess, t, rows, self.shape, cfg, self.betas[group], [x.walk_from for x in tracks],
                                  cfg.live_iterations, acc=acc, torso_scale=None if gates[0] is None else np.stack(gates),
                                  knot_every=cfg.live_knot_every, start=start)
             for p, track, new, d in zip(group, tracks, out, fitted_corrections(guess, out, self.torso)):
@@ -819,7 +878,11 @@ class LivePoseFit:
         accelerations, misreading), their frames one after another as the term needs them."""
         t, glob, acc, misread = (np.concatenate([s[i] for s in seen]) for i in (0, 1, 3, 4))
         rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
-        return fit_joints(glob, t, rows, self.shape, self.cfg, acc=acc, torso_scale=torso_gate(misread, t, self.cfg))[1]
+        gate = torso_gate(misread, t, self.cfg)
+        with one_blas_thread():
+            return fit_blocks(glob[None], t[None], [rows], self.shape, self.cfg, np.zeros((1, len(self.shape.dc))), [None],
+                              LIVE_SHAPE_ITERATIONS, acc=acc[None], torso_scale=None if gate is None else gate[None],
+                              knot_every=self.cfg.live_knot_every, free_shape=True)[1][0]
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:

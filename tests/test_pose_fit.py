@@ -130,7 +130,7 @@ def test_gauss_newton_blocks_find_the_minimum_of_lbfgs(scene, body, rng):
         truths.append(global_rotations(aa_to_matrix(pose), SMPL_PARENTS))
     fit = list(FIT_JOINTS)
     for walk_from in (walks, [None, None]):  # on from a frame before each block, and from nothing
-        together = fit_blocks(np.stack(globs), np.stack(ts), rows, shape, cfg, np.stack(betas), walk_from, iterations=10)
+        together, _ = fit_blocks(np.stack(globs), np.stack(ts), rows, shape, cfg, np.stack(betas), walk_from, iterations=10)
         for k in range(2):
             alone, _, _ = fit_joints(globs[k], ts[k], rows[k], shape, cfg, betas[k], walk_from[k], iterations=200)
             assert geodesic_deg(together[k][:, fit], alone[:, fit]).max() < 1.0  # 0.13-0.52 here
@@ -156,10 +156,37 @@ def test_gauss_newton_on_knots_with_the_torso_and_accelerations_finds_the_minimu
     alone = fit_joints(guess, t, rows, shape, cfg, betas, iterations=300, acc=acc)[0]
     for knot_every in (1, 5):
         span = fit_blocks(guess[None], t[None], [rows], shape, cfg, betas[None], [None], iterations=3, acc=acc[None],
-                          knot_every=knot_every)[0]
+                          knot_every=knot_every)[0][0]
         assert geodesic_deg(span[:, fit], alone[:, fit]).mean() < 0.3  # 0.05 / 0.12 here
         assert geodesic_deg(span[:, list(TORSO)], alone[:, list(TORSO)]).mean() < 0.3  # 0.04 / 0.16
         assert geodesic_deg(span[:, fit], truth[:, fit]).mean() < 1.5  # from 20; L-BFGS's 0.88
+
+
+def test_gauss_newton_with_the_shape_free_finds_the_shape_of_lbfgs(scene, body, rng):
+    """The live shape fit (`fit_blocks` with free_shape: the shape's columns beside the knots')
+    and `fit_joints` (L-BFGS on every frame, shape free) on the same second of frames, with the
+    torso and the accelerations' term: from the mean shape and hips and shoulders turned 20 deg,
+    they agree on the shape (its sensors to under a millimetre; the weakest of its directions
+    are left to their priors by both, to a tenth or two apart) and on the pose to a fraction of
+    a degree."""
+    n, shape, cfg = 60, shape_basis(body), PoseFitConfig(torso_gate_deg=0.0)
+    pose, _, ori, sensors = _truth(scene, body, 0, frames=n)
+    t = np.arange(n) / 60.0
+    t_, a, b, d = _exact_ranges(sensors, t)
+    rows = (t_, a, b, d + rng.normal(0.0, 0.02, len(d)))
+    acc = second_difference_acc(sensors, 60.0, n=cfg.acc_smooth)
+    guess = global_rotations(with_imu_bones(aa_to_matrix(_turned(pose, rng, 20.0)), ori), SMPL_PARENTS)
+    alone, betas, _ = fit_joints(guess, t, rows, shape, cfg, iterations=300, acc=acc)
+    held = fit_blocks(guess[None], t[None], [rows], shape, cfg, np.zeros((1, len(shape.dc))), [None], 8, acc=acc[None],
+                      knot_every=5)[1]
+    assert not held.any()  # (without free_shape the shape stays as given)
+    span, found = fit_blocks(guess[None], t[None], [rows], shape, cfg, np.zeros((1, len(shape.dc))), [None], 8,
+                             acc=acc[None], knot_every=5, free_shape=True)
+    points = lambda glob, b: shape.sensors(glob, b) - shape.sensors(glob, b)[:, 5:]  # noqa: E731  (against the pelvis sensor)
+    apart = lambda b: np.linalg.norm(points(alone, b) - points(alone, betas), axis=-1).mean()  # noqa: E731
+    assert np.abs(found[0] - betas)[:5].max() < 0.05  # the first shape directions: 0.01 here
+    assert apart(found[0]) < 0.05 * apart(np.zeros_like(betas))  # the sensors 0.5 mm apart, at the mean shape 40
+    assert geodesic_deg(span[0][:, list(FIT_JOINTS)], alone[:, list(FIT_JOINTS)]).mean() < 0.3  # 0.10
 
 
 def test_the_live_fit_lets_frames_out_its_lag_after_them_and_the_rest_at_the_end(scene, body):
