@@ -370,27 +370,35 @@ def smoothing_weights(smooth: int) -> np.ndarray:
 
 def sensor_motion(acc: np.ndarray, t: np.ndarray, lag: int, smooth: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """What the IMUs say each bone sensor moved against the pelvis sensor: (N - 2 (lag + smooth
-    - 1), 5, 3) the free accelerations acc (N, 6, 3) less the pelvis's, integrated twice over
+    - 1), 5, 3) the free accelerations acc (N, 6, 3) less the pelvis's (or (P, ..., 5, 3) of
+    acc (P, N, 6, 3) at times t (P, N): people side by side), integrated twice over
     frames c - lag .. c + lag with triangle weights (lag - |i|) dt^2, for the frames c from
     lag + smooth - 1 on; and (same, 5) whether each window is usable: steps within 1.5 dt, the
     sensor's and the pelvis's readings finite and not repeated to the bit (a dead unit's,
     gipgraph/dead_sensors.py). Where the accelerations are the positions' second differences
     over +- smooth frames (`smooth` 1: the frame's own), that is the second difference
     q[c + lag] - 2 q[c] + q[c - lag] of the positions q smoothed by `smoothing_weights`."""
-    edge = smooth - 1
-    n = len(t) - 2 * (lag + edge)
+    t = np.asarray(t, dtype=np.float64)
+    lead, edge = t.shape[:-1], smooth - 1  # (leading axes: people side by side)
+    n = t.shape[-1] - 2 * (lag + edge)
     if n <= 0:
-        return np.zeros((0, PELVIS, 3)), np.zeros((0, PELVIS), dtype=bool)
-    window = lambda x: np.lib.stride_tricks.sliding_window_view(x, 2 * lag + 1, axis=0)[edge:len(x) - 2 * lag - edge]  # noqa: E731
-    dt = float(np.median(np.diff(t)))
+        return np.zeros(lead + (0, PELVIS, 3)), np.zeros(lead + (0, PELVIS), dtype=bool)
+    frames = (slice(None),) * len(lead) + (slice(edge, edge + n),)  # the windows' centres, along the frames' axis
+
+    def window(x):  # (..., n, ..., 2 lag + 1) the frames about each centre
+        return np.lib.stride_tricks.sliding_window_view(x, 2 * lag + 1, axis=len(lead))[frames]
+
+    dt = np.median(np.diff(t, axis=-1), axis=-1)  # (...)
     acc = np.asarray(acc, dtype=np.float64)
-    rel = acc[:, :PELVIS] - acc[:, PELVIS:]
-    live = np.isfinite(acc).all(axis=2)  # (N, 6)
-    live[1:] &= (acc[1:] != acc[:-1]).any(axis=2)
-    ok = live[:, :PELVIS] & live[:, PELVIS:]  # (N, 5)
-    steady = np.lib.stride_tricks.sliding_window_view(np.diff(t), 2 * (lag + edge)).max(axis=1) < 1.5 * dt  # (n,)
-    w = (lag - np.abs(np.arange(-lag, lag + 1))) * dt**2
-    return window(np.nan_to_num(rel)) @ w, steady[:, None] & window(ok).all(axis=-1)
+    rel = acc[..., :PELVIS, :] - acc[..., PELVIS:, :]
+    live = np.isfinite(acc).all(axis=-1)  # (..., N, 6)
+    live[..., 1:, :] &= (acc[..., 1:, :, :] != acc[..., :-1, :, :]).any(axis=-1)
+    ok = live[..., :PELVIS] & live[..., PELVIS:]  # (..., N, 5)
+    gaps = np.lib.stride_tricks.sliding_window_view(np.diff(t, axis=-1), 2 * (lag + edge), axis=-1).max(axis=-1)
+    steady = gaps < 1.5 * dt[..., None]  # (..., n)
+    w = (lag - np.abs(np.arange(-lag, lag + 1))).astype(np.float64)
+    moved = (window(np.nan_to_num(rel)) @ w) * (dt**2)[..., None, None, None]
+    return moved, steady[..., None] & window(ok).all(axis=-1)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -471,17 +479,20 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     g = glob[:, :, fit]
     nb = len(shape.dc)
     betas = np.array(betas, dtype=np.float64)
-    side = lambda r: r.transpose(0, 1, 3, 2, 4).reshape(people, n, 3, -1)  # noqa: E731  (P, N, 24, 3, 3) -> (P, N, 3, 72)
+    side = lambda r: r.transpose(0, 1, 3, 2, 4).reshape(people, n, 3, -1)  # noqa: E731  (P, N, K, 3, 3) -> (P, N, 3, 3K)
 
     def placed(b):
         """(the sensors at zero corrections (PN, 3, 6), each turn's lever (PN, T, 3, 6), the
         torso's the sum of its joints') at shapes b (P, B): sums over joints as matmuls (numpy's
         einsum runs these without BLAS)."""
-        coeff = (shape.c + np.einsum("pi,isja->psja", b, shape.dc)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
-        zero = (side(glob) @ coeff.reshape(people, 1, -1, 6)).reshape(-1, 3, 6)
-        lever = g @ coeff[:, None, fit]  # (P, N, F, 3, 6)
+        coeff = (shape.c + (b @ shape.dc.reshape(nb, -1)).reshape(people, *shape.c.shape)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
+        zero = (side(glob).reshape(people, -1, 72) @ coeff.reshape(people, 72, 6)).reshape(-1, 3, 6)
+        # each fitted joint's lever, a product per person and joint over all frames
+        lever = np.swapaxes(g, 1, 2).reshape(people, fk, -1, 3) @ coeff[:, fit]  # (P, F, 3 N, 6)
+        lever = np.swapaxes(lever.reshape(people, fk, n, 3, 6), 1, 2)
         if torso:
-            lever = np.concatenate([lever, (glob[:, :, list(TORSO)] @ coeff[:, None, list(TORSO)]).sum(2, keepdims=True)], 2)
+            turned = side(glob[:, :, list(TORSO)]).reshape(people, -1, 3 * len(TORSO)) @ coeff[:, list(TORSO)].reshape(people, -1, 6)
+            lever = np.concatenate([lever, turned.reshape(people, n, 1, 3, 6)], 2)
         return zero, lever.reshape(people * n, nt, 3, 6)
 
     at_zero, lever = placed(betas)
@@ -496,6 +507,12 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
     ra, rb = ra.astype(np.int64), rb.astype(np.int64)
     owner = frame // n
     gather = csr_matrix((np.ones(len(frame)), (frame, np.arange(len(frame)))), shape=(people * n, len(frame)))
+    # each row's slot among its frame's rows: a frame's blocks are then one small product of its
+    # rows, side by side (P N, slots, M) (outer products per row, summed, took 4-5x as long)
+    counts = np.bincount(frame, minlength=people * n)
+    order = np.argsort(frame, kind="stable")
+    slot = np.empty(len(frame), dtype=np.int64)
+    slot[order] = np.arange(len(frame)) - (np.cumsum(counts) - counts)[frame[order]]
     huber, huber_k = np.full(len(rd), KERNEL_CODES["huber"]), np.full(len(rd), cfg.huber_k)  # each row's M-estimator
     angle, smooth, hinge = (np.radians(x) for x in (cfg.angle_sigma_deg, cfg.smooth_sigma_deg, cfg.hinge_sigma_deg))
     # the priors' information per frame and variable (P, N, T, 1): the torso's gated by torso_scale
@@ -533,9 +550,9 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         conv = np.zeros((windows, n))  # (W, N) window j's weights on the frames' q, over acc_sigma
         for i, c in enumerate(coef):
             conv[np.arange(windows), np.arange(windows) + i] = c / cfg.acc_sigma_m
-        motion = [sensor_motion(acc[p], t[p], cfg.acc_lag, cfg.acc_smooth) for p in range(people)]
-        moved = np.stack([x[0] for x in motion]) / cfg.acc_sigma_m  # (P, W, 5, 3)
-        usable = np.repeat(np.stack([x[1] for x in motion])[..., None], 3, axis=-1).astype(np.float64)
+        moved, usable = sensor_motion(acc, t, cfg.acc_lag, cfg.acc_smooth)  # (P, W, 5, 3), (P, W, 5)
+        moved = moved / cfg.acc_sigma_m
+        usable = np.repeat(usable[..., None], 3, axis=-1).astype(np.float64)
         acc_kernel = np.full(moved.size, KERNEL_CODES["huber"]), np.full(moved.size, cfg.huber_k)
         # Which turns move each bone sensor against the pelvis sensor (a wrist: its shoulder and
         # the torso, with the stand-in's skinning), and so which of the knots' variables its
@@ -545,7 +562,10 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         groups = []
         for s in range(PELVIS):
             turns = np.flatnonzero(moves[:, s] | moves[:, PELVIS])
-            groups.append((turns, (np.arange(k_n)[:, None, None] * m + 3 * turns[:, None] + np.arange(3)).ravel()))
+            cols = (np.arange(k_n)[:, None, None] * m + 3 * turns[:, None] + np.arange(3)).ravel()
+            groups.append((turns, cols, (cols[:, None] * (k_n * m) + cols).ravel()))  # (and their entries in the flat normal matrix)
+        # window j's weights on frame n's knot k (W K, N): the term's rows on the knots in one product
+        conv_knots = (conv[:, None, :] * knots.T[None]).reshape(-1, n)
     d = np.repeat(before[:, None], n, axis=1) if start is None else np.array(start, dtype=np.float64)[:, :, :nt]
     E = _exp(d)
 
@@ -560,7 +580,7 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         r = (dist - rd) / cfg.range_sigma
         rho, weight = robust_loss(r, huber, huber_k)
         step = np.diff(d, axis=1, prepend=before[:, None])
-        bent = np.einsum("pnkba,pnkb->pnka", E[:, :, :fk], u) - w
+        bent = (E[:, :, :fk] * u[..., None]).sum(-2) - w  # E^T u - w
         total = np.bincount(owner, rho, people) + 0.5 * ((info * d**2).sum((1, 2, 3))
                                                          + (link[..., None, None] * step**2).sum((1, 2, 3))
                                                          + (bent**2).sum((1, 2, 3)) / hinge**2)
@@ -614,7 +634,9 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         turned = E.reshape(-1, nt, 3, 3) @ lever  # (PN, T, 3, 6)
         jac = (np.cross(turned[frame, :, :, ra] - turned[frame, :, :, rb], unit[:, None]) / cfg.range_sigma).reshape(len(r), m)
         wj = weight[:, None] * jac
-        blocks = np.asarray(gather @ (wj[:, :, None] * jac[:, None, :]).reshape(len(r), m * m)).reshape(people, n, nt, 3, nt, 3)
+        rows = np.zeros((people * n, counts.max(initial=0), m))
+        rows[frame, slot] = np.sqrt(weight)[:, None] * jac
+        blocks = (np.swapaxes(rows, 1, 2) @ rows).reshape(people, n, nt, 3, nt, 3)
         grad = np.asarray(gather @ (wj * r[:, None])).reshape(people, n, nt, 3)
         # the hinges: de/de_k = E_k^T [u_k]x
         hj = np.swapaxes(E[:, :, :fk], -1, -2) @ _skew(u)  # (P, N, F, 3, 3)
@@ -622,7 +644,7 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
             blocks[:, :, k, :, k, :] += np.eye(3) * info[:, :, k, :, None]
             if k < fk:
                 blocks[:, :, k, :, k, :] += np.swapaxes(hj[:, :, k], -1, -2) @ hj[:, :, k] / hinge**2
-        grad[:, :, :fk] += np.einsum("pnkba,pnkb->pnka", hj, bent) / hinge**2
+        grad[:, :, :fk] += (hj * bent[..., None]).sum(-2) / hinge**2  # hj^T bent
         grad += info * d + link[..., None, None] * step
         grad[:, :-1] -= link[:, 1:, None, None] * step[:, 1:]
         # frames to knots: H = K^T H_frames K, g = K^T g_frames (K: `knots`)
@@ -640,14 +662,15 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         if timed:
             # a bone sensor's q = s - s_pelvis moves by e_k x (E_k l_k - E_k l_k,pelvis): dq/de_k = -[that]x
             lean = np.swapaxes(turned[..., :PELVIS] - turned[..., PELVIS:], -1, -2).reshape(people, n, nt, PELVIS, 3)
-            for s, (turns, cols) in enumerate(groups):
+            flat = big.reshape(people, -1)
+            for s, (turns, cols, entries) in enumerate(groups):
                 if not len(turns):
                     continue
-                dq = -_skew(lean[:, :, turns, s]).transpose(0, 1, 3, 2, 4)  # (P, N, 3, t, 3): dq_a / de_(t, b)
-                dq = dq.reshape(people, n, 3, 1, -1) * knots[None, :, None, :, None]  # (P, N, 3, K, 3 t)
-                jac_acc = (conv @ dq.reshape(people, n, -1)).reshape(people, -1, len(cols))  # (P, 3 W, K 3 t)
+                dq = -_skew(lean[:, :, turns, s]).transpose(1, 0, 3, 2, 4)  # (N, P, 3, t, 3): dq_a / de_(t, b)
+                jac_acc = (conv_knots @ dq.reshape(n, -1)).reshape(-1, k_n, people, 3, 3 * len(turns))  # (W, K, P, 3, 3 t)
+                jac_acc = jac_acc.transpose(2, 0, 3, 1, 4).reshape(people, -1, len(cols))  # (P, 3 W, K 3 t)
                 wa = acc_weight[:, :, s].reshape(people, -1, 1)
-                big[:, cols[:, None], cols] += np.swapaxes(jac_acc, 1, 2) @ (wa * jac_acc)
+                flat[:, entries] += (np.swapaxes(jac_acc, 1, 2) @ (wa * jac_acc)).reshape(people, -1)
                 grad[:, cols] += (np.swapaxes(jac_acc, 1, 2) @ (wa * e[:, :, s].reshape(people, -1, 1)))[..., 0]
                 acc_jacobians[s] = jac_acc
         if free_shape:

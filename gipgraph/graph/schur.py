@@ -53,14 +53,17 @@ def robust_loss(e: np.ndarray, kernel: np.ndarray, k: np.ndarray) -> tuple[np.nd
     huber, cauchy, gm, tukey = (kernel == c for c in (1, 2, 3, 4))
     out = huber & (a > k)
     rho[out], w[out] = k[out] * a[out] - 0.5 * k[out] ** 2, k[out] / a[out]
-    c2 = k[cauchy] ** 2
-    rho[cauchy], w[cauchy] = 0.5 * c2 * np.log1p(e2[cauchy] / c2), 1.0 / (1.0 + e2[cauchy] / c2)
-    c2 = k[gm] ** 2
-    rho[gm], w[gm] = 0.5 * c2 * e2[gm] / (c2 + e2[gm]), c2**2 / (c2 + e2[gm]) ** 2
-    c2, inside = k[tukey] ** 2, a[tukey] <= k[tukey]
-    q = 1.0 - e2[tukey] / c2
-    rho[tukey] = np.where(inside, c2 / 6.0 * (1.0 - q**3), c2 / 6.0)
-    w[tukey] = np.where(inside, q**2, 0.0)
+    if cauchy.any():  # (the kernels a problem does not use cost nothing)
+        c2 = k[cauchy] ** 2
+        rho[cauchy], w[cauchy] = 0.5 * c2 * np.log1p(e2[cauchy] / c2), 1.0 / (1.0 + e2[cauchy] / c2)
+    if gm.any():
+        c2 = k[gm] ** 2
+        rho[gm], w[gm] = 0.5 * c2 * e2[gm] / (c2 + e2[gm]), c2**2 / (c2 + e2[gm]) ** 2
+    if tukey.any():
+        c2, inside = k[tukey] ** 2, a[tukey] <= k[tukey]
+        q = 1.0 - e2[tukey] / c2
+        rho[tukey] = np.where(inside, c2 / 6.0 * (1.0 - q**3), c2 / 6.0)
+        w[tukey] = np.where(inside, q**2, 0.0)
     return rho, w
 
 
