@@ -485,13 +485,14 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         """(the sensors at zero corrections (PN, 3, 6), each turn's lever (PN, T, 3, 6), the
         torso's the sum of its joints') at shapes b (P, B): sums over joints as matmuls (numpy's
         einsum runs these without BLAS)."""
-        coeff = (shape.c + (b @ shape.dc.reshape(nb, -1)).reshape(people, *shape.c.shape)).transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
-        zero = (side(glob).reshape(people, -1, 72) @ coeff.reshape(people, 72, 6)).reshape(-1, 3, 6)
+        coeff = shape.c + (b @ shape.dc.reshape(nb, -1)).reshape(people, *shape.c.shape)
+        coeff = coeff.transpose(0, 2, 3, 1)  # (P, 24, 3, 6)
+        zero = (side(glob).reshape(people, 3 * n, -1) @ coeff.reshape(people, -1, 6)).reshape(-1, 3, 6)
         # each fitted joint's lever, a product per person and joint over all frames
         lever = np.swapaxes(g, 1, 2).reshape(people, fk, -1, 3) @ coeff[:, fit]  # (P, F, 3 N, 6)
         lever = np.swapaxes(lever.reshape(people, fk, n, 3, 6), 1, 2)
         if torso:
-            turned = side(glob[:, :, list(TORSO)]).reshape(people, -1, 3 * len(TORSO)) @ coeff[:, list(TORSO)].reshape(people, -1, 6)
+            turned = side(glob[:, :, list(TORSO)]).reshape(people, 3 * n, -1) @ coeff[:, list(TORSO)].reshape(people, -1, 6)
             lever = np.concatenate([lever, turned.reshape(people, n, 1, 3, 6)], 2)
         return zero, lever.reshape(people * n, nt, 3, 6)
 
@@ -563,7 +564,8 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         for s in range(PELVIS):
             turns = np.flatnonzero(moves[:, s] | moves[:, PELVIS])
             cols = (np.arange(k_n)[:, None, None] * m + 3 * turns[:, None] + np.arange(3)).ravel()
-            groups.append((turns, cols, (cols[:, None] * (k_n * m) + cols).ravel()))  # (and their entries in the flat normal matrix)
+            # (and their entries in the normal matrix, flat)
+            groups.append((turns, cols, (cols[:, None] * (k_n * m) + cols).ravel()))
         # window j's weights on frame n's knot k (W K, N): the term's rows on the knots in one product
         conv_knots = (conv[:, None, :] * knots.T[None]).reshape(-1, n)
     d = np.repeat(before[:, None], n, axis=1) if start is None else np.array(start, dtype=np.float64)[:, :, :nt]
@@ -613,7 +615,10 @@ def fit_blocks(glob: np.ndarray, t: np.ndarray, ranges: list, shape: ShapeBasis,
         ds = (side(corrected(E)) @ per_beta).reshape(people * n, 3, nb, 6)  # (PN, 3, B, 6)
         jb = np.einsum("mab,ma->mb", ds[frame, :, :, ra] - ds[frame, :, :, rb], unit) / cfg.range_sigma  # (M, B)
         wjb = weight[:, None] * jb
-        per_frame = lambda x: np.asarray(gather @ x.reshape(len(x), int(np.prod(x.shape[1:])))).reshape(people, n, *x.shape[1:])  # noqa: E731
+
+        def per_frame(x):  # (P, N, ...) the rows' x (M, ...) summed per frame
+            return np.asarray(gather @ x.reshape(len(x), int(np.prod(x.shape[1:])))).reshape(people, n, *x.shape[1:])
+
         bb = per_frame(wjb[:, :, None] * jb[:, None]).sum(1) + np.eye(nb) / cfg.shape_sigma**2  # (P, B, B)
         xb = np.einsum("nk,pnab->pkab", knots, per_frame(wj[:, :, None] * jb[:, None])).reshape(people, -1, nb)
         gb = per_frame(wjb * r[:, None]).sum(1) + betas / cfg.shape_sigma**2  # (P, B)
@@ -903,8 +908,8 @@ class LivePoseFit:
         rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
         gate = torso_gate(misread, t, self.cfg)
         with one_blas_thread():
-            return fit_blocks(glob[None], t[None], [rows], self.shape, self.cfg, np.zeros((1, len(self.shape.dc))), [None],
-                              LIVE_SHAPE_ITERATIONS, acc=acc[None], torso_scale=None if gate is None else gate[None],
+            return fit_blocks(glob[None], t[None], [rows], self.shape, self.cfg, np.zeros((1, len(self.shape.dc))),
+                              [None], LIVE_SHAPE_ITERATIONS, acc=acc[None], torso_scale=None if gate is None else gate[None],
                               knot_every=self.cfg.live_knot_every, free_shape=True)[1][0]
 
 
