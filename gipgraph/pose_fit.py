@@ -827,9 +827,10 @@ class LivePoseFit:
     once, where L-BFGS at the offline fit's 150 iterations took ~0.45 s short of it) to their
     first cfg.live_shape_s of frames, once those have come, and held
     from then on (SHAPE_FITS_PER_HOP of them a hop, the others due waiting their turn); offline
-    it comes from the first minute. Until a person's shape their frames go out unfitted, at the
-    same lag: fitted to the mean body, their sensor offsets cost procedural scenes
-    (docs/realistic_noise.md, "The first seconds held back"). The sensors' shifts
+    it comes from the first minute. Until a person's shape their frames are held (none out),
+    then fitted at it, on from the shape fit's pose (cfg.live_hold_start; false: they go out
+    unfitted at the same lag, as fitted to the mean body their sensor offsets cost procedural
+    scenes, docs/realistic_noise.md, "The first seconds held back"). The sensors' shifts
     (cfg.shift_fit_sigma_m) are not fitted live; the fitted offsets' sigmas are
     cfg.live_offset_sigma of the network's."""
 
@@ -857,7 +858,8 @@ class LivePoseFit:
         ranges (per person: t, sensor a, sensor b, d), free accelerations acc (P, N, 6, 3) and
         the network's misreading (P, N) (deg); out, per person of `who`: (how many of their
         oldest frames not yet out go out now, their global rotations with FIT_JOINTS fitted and
-        the torso turned, or None where the person has no shape yet: as they came)."""
+        the torso turned, or None where the person has no shape yet: as they came; with
+        cfg.live_hold_start none of theirs go out until it, but at the end)."""
         for k, p in enumerate(who):
             self.tracks[p].add(t[k], glob[k], acc[k], misread[k], np.stack(ranges[k], axis=1).reshape(-1, 4))
             if not self.shaped[p] and p not in self.due:
@@ -866,14 +868,30 @@ class LivePoseFit:
                     self.due.append(p)
         for p in [p for p in self.due if p in who][:SHAPE_FITS_PER_HOP]:
             self.due.remove(p)
-            self.betas[p], self.shaped[p], self.seen[p] = self._shape(self.seen[p]), True, []
+            (self.betas[p], fitted), self.shaped[p] = self._shape(self.seen[p]), True
+            if self.cfg.live_hold_start:  # the frames held start from the shape fit's pose
+                self._start_from(p, np.concatenate([s[0] for s in self.seen[p]]), fitted)
+            self.seen[p] = []
         return self.release(who, self.cfg.live_lag_frames)
+
+    def _start_from(self, p: int, t: np.ndarray, fitted: np.ndarray) -> None:
+        """Person p's held frames at times t start their corrections from the global rotations
+        fitted (len(t), 24, 3, 3); the frames after them from the last of those."""
+        track = self.tracks[p]
+        at = np.minimum(np.searchsorted(track.t, t), len(track.t) - 1)
+        held = (track.t[at] == t) & (at >= track.out)
+        if not held.any():
+            return
+        track.d[at[held]] = fitted_corrections(track.guess[at[held]], fitted[held], self.torso)
+        track.d[at[held][-1] + 1:] = track.d[at[held][-1]]
 
     def release(self, who: list[int], lag: int = 0) -> list[tuple[int, np.ndarray | None]]:
         """Persons `who`'s frames not out that have `lag` frames after them, fitted, out (`fit`'s
         answer); lag 0: all of them (at the end of a recording, or when a person goes dark)."""
         cfg = self.cfg
-        count = [max(self.pending(p) - lag, 0) for p in who]
+        # (with cfg.live_hold_start a person's frames wait for their shape, but at the end)
+        count = [max(self.pending(p) - lag, 0) if self.shaped[p] or not cfg.live_hold_start or lag == 0 else 0
+                 for p in who]
         # Each person's span is their whole track (`keep_from` leaves cfg.live_refit_frames of
         # those out at most); the people to fit, by their span's length:
         spans: dict[int, list[int]] = {}
@@ -901,16 +919,18 @@ class LivePoseFit:
             track.keep_from(track.out - cfg.live_refit_frames)
         return answer
 
-    def _shape(self, seen: list[tuple]) -> np.ndarray:
-        """The shape fitted with the pose to the hops seen (t, global rotations, rows,
-        accelerations, misreading), their frames one after another as the term needs them."""
+    def _shape(self, seen: list[tuple]) -> tuple[np.ndarray, np.ndarray]:
+        """(The shape, the global rotations (N, 24, 3, 3)) fitted with the pose to the hops seen
+        (t, global rotations, rows, accelerations, misreading), their frames one after another
+        as the term needs them."""
         t, glob, acc, misread = (np.concatenate([s[i] for s in seen]) for i in (0, 1, 3, 4))
         rows = tuple(np.concatenate(c) for c in zip(*(s[2] for s in seen)))
         gate = torso_gate(misread, t, self.cfg)
         with one_blas_thread():
-            return fit_blocks(glob[None], t[None], [rows], self.shape, self.cfg, np.zeros((1, len(self.shape.dc))),
+            glob, shape = fit_blocks(glob[None], t[None], [rows], self.shape, self.cfg, np.zeros((1, len(self.shape.dc))),
                               [None], LIVE_SHAPE_ITERATIONS, acc=acc[None], torso_scale=None if gate is None else gate[None],
-                              knot_every=self.cfg.live_knot_every, free_shape=True)[1][0]
+                              knot_every=self.cfg.live_knot_every, free_shape=True)
+        return shape[0], glob[0]
 
 
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:

@@ -214,13 +214,43 @@ def test_the_live_fit_lets_frames_out_its_lag_after_them_and_the_rest_at_the_end
     assert geodesic_deg(fitted[:, list(FIT_JOINTS)], glob[-count:, list(FIT_JOINTS)]).mean() > 1.0  # (fitted)
 
 
+def test_held_first_frames_wait_for_the_shape_and_go_out_fitted_with_it(scene, body):
+    """With cfg.live_hold_start, a person's frames before their shape fit stay in (none out, at
+    any lag), and go out fitted, nearer the true pose than guessed, once it is done; from there
+    on the lag as before."""
+    from gipgraph.pose_fit import LivePoseFit
+
+    hop, cfg = 10, PoseFitConfig(live_hold_start=True)
+    fitter = LivePoseFit(1, shape_basis(body), cfg)
+    n = int(cfg.live_shape_s * 60) + 4 * hop
+    pose, _, ori, sensors = _truth(scene, body, 0, frames=n)
+    glob = global_rotations(with_imu_bones(aa_to_matrix(_turned(pose, np.random.default_rng(1), 15.0)), ori),
+                            SMPL_PARENTS)
+    truth = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
+    acc, out, fits = second_difference_acc(sensors, 60.0, n=cfg.acc_smooth), 0, []
+    for lo in range(0, n, hop):
+        t = np.arange(lo, lo + hop)[None] / 60.0
+        ((count, fitted),) = fitter.fit([0], t, glob[None, lo:lo + hop], [_exact_ranges(sensors[lo:lo + hop], t[0])],
+                                        acc[None, lo:lo + hop], np.zeros((1, hop)))
+        assert count == (lo + hop - cfg.live_lag_frames - out if fitter.shaped[0] else 0)
+        if count:
+            fits.append(fitted)
+        out += count
+    first = fits[0]  # the held frames, out with the hop of the shape fit
+    assert len(first) >= cfg.live_shape_s * 60 - cfg.live_lag_frames
+    fit = list(FIT_JOINTS)
+    assert geodesic_deg(first[:, fit], truth[:len(first), fit]).mean() < 0.1 * geodesic_deg(
+        glob[:len(first), fit], truth[:len(first), fit]).mean()  # 0.46 deg from 15 here
+
+
 def test_live_shape_fits_that_fall_due_together_take_turns(scene, body, monkeypatch):
     """People who start together fall due for their shape fit in the same hop; LivePoseFit runs
     SHAPE_FITS_PER_HOP of them a hop, the others in the hops after, in the order they fell due,
     each to the same first seconds, and fits a person's frames only from their own shape on."""
     import gipgraph.pose_fit as pf
 
-    monkeypatch.setattr(pf.LivePoseFit, "_shape", lambda self, seen: np.full(len(self.shape.dc), len(seen)))
+    monkeypatch.setattr(pf.LivePoseFit, "_shape",  # (a shape that tells the hops seen; the pose as it came)
+                        lambda self, seen: (np.full(len(self.shape.dc), len(seen)), np.concatenate([s[1] for s in seen])))
     people, hop, cfg = 3, 10, PoseFitConfig()
     fitter = pf.LivePoseFit(people, shape_basis(body), cfg)
     pose, _, ori, sensors = _truth(scene, body, 0, frames=hop)

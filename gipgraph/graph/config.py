@@ -218,6 +218,13 @@ class PoseFitConfig:
     live_lag_frames: int = 16
     live_refit_frames: int = 45
     live_knot_every: int = 7
+    # A person's frames before their shape (the first live_shape_s) held until its fit and fitted
+    # with it, their latency that much longer, once (false: out unfitted at the lag). Session 40,
+    # the live column of the validation clips (looked at once for it): pairs mean 12.70 -> 11.43
+    # cm (all six better), four people 9.83 -> 9.10; the development network's unseen clips 13.80
+    # -> 11.68 (gipdb), 22.09 -> 19.64 (realistic); procedural development seeds 6.46 -> 6.57 and
+    # 12.99 -> 13.13 (docs/live.md)
+    live_hold_start: bool = True
     # The live fit's offsets' sigmas as a fraction of the network's: chosen before its fixed lag
     # (fitted_offset_sigma's measurements before the torso), and not again since (on a draft of the
     # lag, the development network's unseen clips: 0.35 / 0.5 / 0.8 gave 15.25 / 15.36 / 15.39 cm)
