@@ -396,9 +396,10 @@ def sensor_motion(acc: np.ndarray, t: np.ndarray, lag: int, smooth: int = 1) -> 
     ok = live[..., :PELVIS] & live[..., PELVIS:]  # (..., N, 5)
     gaps = np.lib.stride_tricks.sliding_window_view(np.diff(t, axis=-1), 2 * (lag + edge), axis=-1).max(axis=-1)
     steady = gaps < 1.5 * dt[..., None]  # (..., n)
-    w = (lag - np.abs(np.arange(-lag, lag + 1))).astype(np.float64)
-    moved = (window(np.nan_to_num(rel)) @ w) * (dt**2)[..., None, None, None]
-    return moved, steady[..., None] & window(ok).all(axis=-1)
+    w = (lag - np.abs(np.arange(-lag, lag + 1))) * dt[..., None] ** 2  # (..., 2 lag + 1)
+    # (one person's a vector: the same products, to the bit, as before people went side by side)
+    moved = window(np.nan_to_num(rel)) @ (w if not lead else w[..., None, None, :, None])
+    return moved if not lead else moved[..., 0], steady[..., None] & window(ok).all(axis=-1)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
