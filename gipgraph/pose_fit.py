@@ -907,8 +907,8 @@ class LivePoseFit:
             gates = [torso_gate(x.misread, x.t, cfg) for x in tracks]
             with one_blas_thread():  # small blocks; OpenBLAS's threads slowed the network's steps between them 2x
                 out, _ = fit_blocks(guess, t, rows, self.shape, cfg, self.betas[group], [x.walk_from for x in tracks],
-                                 cfg.live_iterations, acc=acc, torso_scale=None if gates[0] is None else np.stack(gates),
-                                 knot_every=cfg.live_knot_every, start=start)
+                                    cfg.live_iterations, acc=acc, torso_scale=None if gates[0] is None else np.stack(gates),
+                                    knot_every=cfg.live_knot_every, start=start)
             for p, track, new, d in zip(group, tracks, out, fitted_corrections(guess, out, self.torso)):
                 track.d = d
                 fitted[p] = new[track.out:]
@@ -929,8 +929,9 @@ class LivePoseFit:
         gate = torso_gate(misread, t, self.cfg)
         with one_blas_thread():
             glob, shape = fit_blocks(glob[None], t[None], [rows], self.shape, self.cfg, np.zeros((1, len(self.shape.dc))),
-                              [None], LIVE_SHAPE_ITERATIONS, acc=acc[None], torso_scale=None if gate is None else gate[None],
-                              knot_every=self.cfg.live_knot_every, free_shape=True)
+                                     [None], LIVE_SHAPE_ITERATIONS, acc=acc[None],
+                                     torso_scale=None if gate is None else gate[None],
+                                     knot_every=self.cfg.live_knot_every, free_shape=True)
         return shape[0], glob[0]
 
 
