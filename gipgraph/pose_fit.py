@@ -772,7 +772,9 @@ def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: Sh
 # scenes, where L-BFGS at 150 was still short of the minimum.
 LIVE_SHAPE_ITERATIONS = 8
 # Live shape fits run per hop at most; the others due wait for the hops after, in the order they
-# fell due. People who start together fall due together: 8 people's fits in one hop took ~0.8 s.
+# fell due. People who start together fall due together: 8 people's L-BFGS fits in one hop took
+# ~0.8 s; by Gauss-Newton 8 take 0.64-0.88 s in all (the bench's 8-person scene, slow spells), so
+# more a hop would now cost a step of a few tenths, not a second (not measured for latency).
 SHAPE_FITS_PER_HOP = 1
 
 
