@@ -204,7 +204,7 @@ class PoseFitConfig:
     # Live (`solve --method isam2 --live`, pose_fit.LivePoseFit; live_fit false: step 1 alone
     # there): with each hop, live_iterations of Gauss-Newton (pose_fit.fit_blocks) on from the
     # hop before, and the body shape fitted to the first live_shape_s of a person's frames (their
-    # frames before it go out unfitted), then held.
+    # frames before it held for it: live_hold_start), then held.
     live_fit: bool = True
     live_iterations: int = 1
     live_shape_s: float = 2.0

@@ -11,7 +11,7 @@ The sensor bones take their IMU's rotation as offline (gipgraph/pose_fit.py, ste
 `pose_fit` the hips, shoulders, torso and shape are fitted to the same-person ranges and the
 accelerations (step 2) a hop at a time for everybody stepped (`pose_fit.LivePoseFit`: a fixed
 lag, each hop's frames held until the frames after them have come, the shape from a person's
-first seconds). Three more things differ from the offline prior, all causal versions of it: distances are
+first seconds, which are held until it). Three more things differ from the offline prior, all causal versions of it: distances are
 normalised by the median of the ranges seen so far (offline: of the whole recording), a pair's
 distance after its newest range holds that range's value, and each person's IMU clock is put
 on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the `[clock]`
