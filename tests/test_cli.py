@@ -218,6 +218,13 @@ def test_study_and_bench_write_json(tmp_path, capsys):
     rows = table["rows"]
     assert rows[0][:2] == [2, 5.0] and rows[0][3] > 0
     assert table["headers"][-1] == "graph rel_rmse cm" and 0 < rows[0][-1] < 20  # oracle prior: a few cm
+    # --set reaches the cells' solves (each in a child process of its own) and the title says so
+    assert main(["bench", "-q", "--lengths", "5", "--people", "2", "--methods", "graph", "--repeat", "1",
+                 "--set", "max_iterations=1", "--json", str(bench)]) == 0
+    stopped = json.loads(bench.read_text())[0]
+    assert stopped["title"].endswith("; --set max_iterations=1") and stopped["rows"][0][-1] != rows[0][-1]
+    assert main(["bench", "-q", "--live", "--set", "no_such_key=1"]) == 2
+    assert "no_such_key" in capsys.readouterr().err
 
 
 def test_a_study_solves_with_the_settings_it_is_given(tmp_path, capsys):

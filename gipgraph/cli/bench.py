@@ -20,7 +20,7 @@ from pathlib import Path
 from gipgraph.tables import Table
 
 
-def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
+def _solve_child(session_path: str, method: str, repeat: int, queue, overrides: tuple[str, ...] = ()) -> None:
     import time
 
     from gipgraph.body import load_body_model
@@ -35,7 +35,7 @@ def _solve_child(session_path: str, method: str, repeat: int, queue) -> None:
     session = read_session(session_path)
     body = load_body_model()
     priors = make_priors(session, "oracle", 0, body)
-    cfg = load_solver_config()
+    cfg = load_solver_config(None, overrides)
     _reset_peak()
     before = _rss_mb()
     times = []
@@ -79,10 +79,15 @@ def _peak_mb() -> float:
     return peak if peak is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _run_child(session_path: str, method: str, repeat: int) -> dict:
+def _with(overrides: tuple[str, ...]) -> str:
+    """A table title's note of the solver keys set for every cell (bench --set)."""
+    return f"; --set {', '.join(overrides)}" if overrides else ""
+
+
+def _run_child(session_path: str, method: str, repeat: int, overrides: tuple[str, ...] = ()) -> dict:
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_solve_child, args=(session_path, method, repeat, queue))
+    proc = ctx.Process(target=_solve_child, args=(session_path, method, repeat, queue, overrides))
     proc.start()
     out = queue.get()
     proc.join()
@@ -99,7 +104,8 @@ def _scene_file(path, people: int, seconds: float, seed: int, room_m: float = 10
     write_session(session, path)
 
 
-def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3) -> Table:
+def run_bench(lengths: list[float], people: list[int], methods: list[str], seed: int, repeat: int = 3,
+              overrides: tuple[str, ...] = ()) -> Table:
     from gipgraph.runtime import progress
 
     rows = []
@@ -108,7 +114,7 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
         for n, length in progress(grid, desc="bench", unit="cell", delay=0.0):
             path = str(Path(tmp) / f"s{n}_{length}.h5")
             _scene_file(path, n, length, seed, room_m=10.0 + n)
-            cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1) for m in methods}
+            cells = {m: _run_child(path, m, repeat if n * length <= 240 else 1, overrides) for m in methods}
             row = [n, length, cells[methods[0]]["ranges"]]
             for m in methods:
                 row += [cells[m]["graph_s"], cells[m]["peak_mb"], cells[m]["added_mb"]] + \
@@ -118,10 +124,10 @@ def run_bench(lengths: list[float], people: list[int], methods: list[str], seed:
                                                  + (("isam2 update p95 ms",) if m == "isam2" else ())
                                                  + (f"{m} rel_rmse cm",)]
     return Table(headers, rows, f"Solve time (graph part; fastest of {repeat} runs where people x seconds <= 240, "
-                 "else one) and peak resident memory, oracle prior, gipdb noise", digits=3)
+                 f"else one) and peak resident memory, oracle prior, gipdb noise{_with(overrides)}", digits=3)
 
 
-def run_live_bench(lengths: list[float], people: list[int], seed: int) -> Table:
+def run_live_bench(lengths: list[float], people: list[int], seed: int, overrides: tuple[str, ...] = ()) -> Table:
     """`gipgraph bench --live`: the live pipeline (LivePriors, the shipped network, into a
     GroupTracker) on each cell's recording, replayed as fast as it goes: seconds of compute in
     the network and in the tracker, the real-time factor (seconds of data per second of
@@ -138,16 +144,18 @@ def run_live_bench(lengths: list[float], people: list[int], seed: int) -> Table:
         for n, length in progress([(n, x) for n in people for x in lengths], desc="bench live", unit="cell", delay=0.0):
             path = str(Path(tmp) / f"s{n}_{length}.h5")
             _scene_file(path, n, length, seed, room_m=10.0 + n)
-            stats = solve_live(read_session(path), body, load_solver_config(), covariance=False)[1].stats
+            stats = solve_live(read_session(path), body, load_solver_config(None, overrides), covariance=False)[1].stats
             net, graph = stats["network_s"], stats["graph_s"]
             rows.append([n, length, net, graph, length / (net + graph), stats["network_step_ms_p95"],
                          stats["network_step_ms_max"], stats["update_ms_p95"]])
     return Table(["people", "seconds", "network s", "tracker s", "real-time factor", "network step p95 ms",
                   "network step max ms", "tracker update p95 ms"], rows,
-                 "Live pipeline (network + tracker, hop 10 frames), shipped weights, gipdb noise", digits=3)
+                 f"Live pipeline (network + tracker, hop 10 frames), shipped weights, gipdb noise{_with(overrides)}",
+                 digits=3)
 
 
-def run_batch_bench(sessions: int, jobs: list[int], seconds: float, seed: int, repeat: int = 3) -> Table:
+def run_batch_bench(sessions: int, jobs: list[int], seconds: float, seed: int, repeat: int = 3,
+                    overrides: tuple[str, ...] = ()) -> Table:
     """`gipgraph bench --batch N`: wall time of `solve DIR` (network prior, graph) on N
     two-person sessions with each worker count, the fastest of `repeat` runs (worker start-up
     included), and its ratio to the first count's."""
@@ -165,9 +173,10 @@ def run_batch_bench(sessions: int, jobs: list[int], seconds: float, seed: int, r
         for _ in progress(range(repeat), desc="bench batch", unit="round", delay=0.0):
             for n in jobs:  # alternating, so a slow spell of the machine hits every count alike
                 t = time.perf_counter()
-                solve_folder(folder, Path(tmp) / f"out{n}", SolveOptions(covariance=False), jobs=n, force=True)
+                solve_folder(folder, Path(tmp) / f"out{n}", SolveOptions(overrides=overrides, covariance=False),
+                             jobs=n, force=True)
                 best[n] = min(best.get(n, float("inf")), time.perf_counter() - t)
     rows = [[n, best[n], best[n] / best[jobs[0]]] for n in jobs]
     return Table(["jobs", "wall s", f"ratio to {jobs[0]} job{'s' if jobs[0] > 1 else ''}"], rows,
                  f"solve DIR: {sessions} sessions of 2 people x {seconds:g} s, network prior, graph, no covariances; "
-                 f"fastest of {repeat} runs", digits=3)
+                 f"fastest of {repeat} runs{_with(overrides)}", digits=3)

@@ -96,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
                         "with 1 and 2 worker processes")
     b.add_argument("--live", action="store_true",
                    help="instead: the live pipeline's real-time factor (network + tracker) per cell")
+    b.add_argument("--set", action="append", default=[], dest="overrides", metavar="SECTION.KEY=VALUE",
+                   help="override one solver key in every cell (as solve's --set; repeatable), e.g. "
+                        "isam2_relinearize_threshold=0.2")
     b.add_argument("--json", default=None, metavar="FILE", help="also write the table as JSON")
 
     y = command("study", "tables behind the claims: outliers, people (solver), network (pose net), overconfident")
@@ -210,14 +213,18 @@ def _run(args: argparse.Namespace):
                                    live=args.live, overrides=args.overrides)
     if args.command == "bench":
         from gipgraph.cli.bench import run_batch_bench, run_bench, run_live_bench
+        from gipgraph.graph.config import load_solver_config
 
+        load_solver_config(None, args.overrides)  # a bad key fails here, not in a cell's child process
+        overrides = tuple(args.overrides)
         if args.live:
             return [run_live_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
-                                   args.seed)]
+                                   args.seed, overrides)]
         if args.batch:
-            return [run_batch_bench(args.batch, [1, 2], float(args.lengths.split(",")[0]), args.seed, args.repeat)]
+            return [run_batch_bench(args.batch, [1, 2], float(args.lengths.split(",")[0]), args.seed, args.repeat,
+                                    overrides)]
         return [run_bench([float(x) for x in args.lengths.split(",")], [int(x) for x in args.people.split(",")],
-                          args.methods.split(","), args.seed, args.repeat)]
+                          args.methods.split(","), args.seed, args.repeat, overrides)]
     if args.command == "study":
         return commands.study(args.which, [int(x) for x in args.seeds.split(",")], args.duration,
                               [int(x) for x in args.counts.split(",")], args.weights, args.motion,
