@@ -406,8 +406,9 @@ class SolverConfig:
     warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve
     # online: iSAM2 relinearises a variable whose update exceeds this (gtsam's default, 0.1), and
     # looks for such variables every relinearize_skip updates (default 10). 0.2 is a trade for
-    # large groups live: 8 people x 30 s, the tracker 37 % faster at the same rel_rmse; 2 people,
-    # realistic noise, 1-1.4 % worse (docs/live.md, session 41)
+    # large groups live: 8 people x 30 s, the tracker about a third faster (`gipgraph bench --live
+    # --set ...`: 1.72 / 1.87 -> 1.96 / 2.28x real time) and rel_rmse +0.9 %; 2 people under
+    # realistic noise +1.1-1.4 % (docs/live.md, session 41)
     isam2_relinearize_threshold: float = 0.1
     isam2_relinearize_skip: int = 10
     # online: a person whose newest frame is this many seconds behind the newest of anybody's is
