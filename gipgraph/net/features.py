@@ -22,19 +22,21 @@ GRAVITY = slice(45, 48)  # gravity's direction in the pelvis sensor's frame
 ACC = slice(48, 66)  # the six accelerations in the pelvis frame / ACC_SCALE, (6, 3)
 DIST = slice(66, 81)  # the 15 PAIRS' distances / the person's median distance
 DIST_MASK = slice(81, 96)  # 1 where that pair was measured
+# A pair's distance at a frame needs one of its rows within this many seconds (else mask 0)
+DISTANCE_GAP_S = 0.5
 
 
 def dense_distances(t: np.ndarray, rows_t: np.ndarray, ja: np.ndarray, jb: np.ndarray, d: np.ndarray):
     """Same-person range rows -> (N, 15) distances at IMU times t (linear in time between a
     pair's rows, held beyond its first and last, as np.interp) and (N, 15) mask.
 
-    A pair never measured in a gap of more than 0.5 s has mask 0 (and distance 0) there; a pair
+    A pair never measured in a gap of more than DISTANCE_GAP_S has mask 0 (and distance 0) there; a pair
     with fewer than two rows, everywhere. The rows are sorted by (pair, time) once and every
     (frame, pair) interpolated at once, rather than a pass over all rows per pair (the live
     network's features per person and hop, ~1200 rows and 10 frames: 0.40 -> 0.16 ms)."""
     n = len(t)
     out, mask = np.zeros((n, 15)), np.zeros((n, 15))
-    pair = _PAIR_OF[np.minimum(ja, jb), np.maximum(ja, jb)]
+    pair = pair_index(ja, jb)
     count = np.bincount(pair[pair >= 0], minlength=15)
     pairs = np.flatnonzero(count >= 2)
     if n == 0 or not len(pairs):
@@ -50,7 +52,7 @@ def dense_distances(t: np.ndarray, rows_t: np.ndarray, ja: np.ndarray, jb: np.nd
     with np.errstate(invalid="ignore", divide="ignore"):
         slope = np.where(t1 > t0, (d1 - d0) / (t1 - t0), 0.0)
     value = np.where(tt >= t1, d1, np.where(tt <= t0, d0, slope * (tt - t0) + d0))  # np.interp's choice at ties
-    near = np.minimum(np.abs(tt - t0), np.abs(t1 - tt)) < 0.5
+    near = np.minimum(np.abs(tt - t0), np.abs(t1 - tt)) < DISTANCE_GAP_S
     out[:, pairs], mask[:, pairs] = value * near, near
     return out, mask
 
@@ -59,6 +61,12 @@ def dense_distances(t: np.ndarray, rows_t: np.ndarray, ja: np.ndarray, jb: np.nd
 _PAIR_OF = np.full((6, 6), -1, dtype=np.int64)
 for _k, (_i, _j) in enumerate(PAIRS):
     _PAIR_OF[_i, _j] = _k
+
+
+def pair_index(ja: np.ndarray, jb: np.ndarray) -> np.ndarray:
+    """The index in PAIRS of each row's sensors (either order); -1 for a sensor with itself."""
+    ja, jb = np.asarray(ja, dtype=np.int64), np.asarray(jb, dtype=np.int64)
+    return _PAIR_OF[np.minimum(ja, jb), np.maximum(ja, jb)]
 
 
 def inputs(ori: np.ndarray, acc: np.ndarray, dist: np.ndarray, mask: np.ndarray) -> np.ndarray:

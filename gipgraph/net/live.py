@@ -13,9 +13,10 @@ accelerations (step 2) a hop at a time for everybody stepped (`pose_fit.LivePose
 lag, each hop's frames held until the frames after them have come, the shape from a person's
 first seconds, which are held until it). Three more things differ from the offline prior, all causal versions of it: distances are
 normalised by the median of the ranges seen so far (offline: of the whole recording), a pair's
-distance after its newest range holds that range's value, and each person's IMU clock is put
-on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the `[clock]`
-settings; offline: `clocks.estimate_offsets` over the whole recording). Frames are emitted with
+distance after its newest range holds that range's value for up to RANGES_ON_TIME_S (later
+frames wait for the pair's next row: a shared channel's sparse rows), and each person's IMU
+clock is put on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the
+`[clock]` settings; offline: `clocks.estimate_offsets` over the whole recording). Frames are emitted with
 UWB stamps; their jitter is not taken out (offline: `clocks.regular_stamps`).
 
 Feed its output to `GroupTracker.update`: together they are the live pipeline
@@ -40,7 +41,7 @@ from gipgraph.geometry import clock_rate, floor_height, off_unit, runs_at
 from gipgraph.graph.config import ClockConfig, PoseFitConfig, SolverConfig
 from gipgraph.graph.ranges import ranges_reach
 from gipgraph.inertial import PELVIS, LiveInertial
-from gipgraph.net.features import DIST, N_IN, dense_distances, inputs
+from gipgraph.net.features import DIST, N_IN, PAIRS, dense_distances, inputs, pair_index
 from gipgraph.net.infer import context_window, load_estimator, mirror_averaged, network_local, to_prior
 from gipgraph.net.output import NetOutput
 from gipgraph.net.stream import StreamingEstimator
@@ -57,6 +58,8 @@ CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2
 # time (the online tracker's half keyframe step); further behind, they come late over their own
 # link and the frames wait for them (`LivePriors(range_wait_s=...)`).
 RANGES_ON_TIME_S = 0.1
+# A sensor pair silent for this many of its usual steps between rows is not waited for
+SILENT_STEPS = 3.0
 log = logging.getLogger(__name__)
 
 
@@ -110,6 +113,8 @@ class _Person:
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.newest_row = -np.inf  # the stamp of the newest same-person range pushed
+        self.pair_newest = np.full(len(PAIRS), -np.inf)  # that of each sensor pair's newest
+        self.pair_step = np.full(len(PAIRS), np.nan)  # each pair's time between rows, a running mean
         self.first = np.inf  # the stamp of the person's first frame
         self.stepped = 0  # how many of the frames held the network has stepped through
         # frames stepped through and not yet out, oldest first: [PriorFrame, to be emitted (not
@@ -118,6 +123,19 @@ class _Person:
         self.trans = np.zeros(3)  # integrated root translation at the last frame stepped
         self.last: tuple[np.ndarray, NetOutput] | None = None  # the last stepped frame's orientations and outputs
         self.dark = False  # left out of the last step: no frames while the others had theirs
+
+    def heard(self, rows: np.ndarray) -> None:
+        """Same-person rows (R, 4) pushed: each sensor pair's newest stamp and time between rows."""
+        pair = pair_index(rows[:, 1], rows[:, 2])
+        ok = pair >= 0
+        newest = np.full(len(PAIRS), -np.inf)
+        np.maximum.at(newest, pair[ok], rows[ok, 0])
+        count = np.bincount(pair[ok], minlength=len(PAIRS))
+        again = (count > 0) & np.isfinite(self.pair_newest) & (newest > self.pair_newest)
+        step = (newest[again] - self.pair_newest[again]) / count[again]
+        known = self.pair_step[again]
+        self.pair_step[again] = np.where(np.isnan(known), step, 0.9 * known + 0.1 * step)
+        self.pair_newest = np.maximum(self.pair_newest, newest)
 
     def keep(self, frames: slice) -> None:
         """Keep only these of the frames held (the lists above that run along them)."""
@@ -192,6 +210,7 @@ class LivePriors:
             p.rows.extend(row=rows)
             p.waiting.append(rows)
             p.newest_row = max(p.newest_row, float(rows[:, 0].max()))
+            p.heard(rows)
         for stamp, q, a in [(p.raw, quat, acc)] if p.regrid is None else p.regrid.push(p.raw, quat, acc):
             rows = np.concatenate(p.waiting) if p.waiting else None
             p.waiting = []
@@ -261,11 +280,22 @@ class LivePriors:
     def _in(self, p: _Person) -> int:
         """How many of the frames held are in with their same-person ranges
         (`graph.ranges.ranges_reach`, rows within RANGES_ON_TIME_S of the newest frame being on
-        time). A person with no same-person range range_wait_s after their first frame has none
-        to wait for."""
+        time). A frame more than RANGES_ON_TIME_S after the newest row of a sensor pair waits for
+        the pair's next row too, and its distance interpolates the two, as offline
+        (`_feature_rows`), unless the pair has been silent for SILENT_STEPS of its usual time
+        between rows, or for range_wait_s (a dead sensor, a blocked path: nobody waits on it).
+        Where a shared channel gives each pair a few rows a second (8 people within 2640
+        ranges/s: 2.3), a distance held from its newest row would be up to 0.4 s stale, and the
+        network, trained on fresh ones, misreads the pose (docs/live.md, "Sparse same-person
+        ranges"). A person with no same-person range range_wait_s after their first frame has
+        none to wait for."""
         if not p.t or (not np.isfinite(p.newest_row) and p.t[-1] - p.first > self.range_wait_s):
             return len(p.t)
         reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
+        with np.errstate(invalid="ignore"):  # a pair's step is NaN until its second row: not waited for
+            heard = p.t[-1] - p.pair_newest < np.minimum(self.range_wait_s, SILENT_STEPS * p.pair_step)
+        if heard.any():
+            reach = min(reach, float(p.pair_newest[heard].min()) + RANGES_ON_TIME_S)
         return len(p.t) if reach >= p.t[-1] else int(np.searchsorted(p.t, reach, side="right"))
 
     def _live(self) -> list[bool]:
@@ -278,10 +308,8 @@ class LivePriors:
         t = np.asarray(p.t[lo:hi])
         ori, acc = quat_to_matrix(np.stack(p.quat[lo:hi])), np.stack(p.acc[lo:hi])
         seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
-        upto = seen[:, 0] <= t[-1]  # rows after these frames wait for theirs
-        seen = seen if upto.all() else seen[upto]
-        # rows more than _ROW_CONTEXT_S before these frames cannot change their distances
-        rows = seen[seen[:, 0] >= t[0] - _ROW_CONTEXT_S]
+        rows = _feature_rows(seen, t[0], t[-1])
+        seen = seen[seen[:, 0] <= t[-1]]
         dist, mask = dense_distances(t, rows[:, 0], rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64), rows[:, 3])
         x = inputs(ori, acc, dist, mask)
         if len(seen):  # normalise by the median of every range seen so far, not of these frames only
@@ -411,6 +439,26 @@ class LivePriors:
             emitted[k] = [f for f, _ in shown]
             p.sent.extend(t=np.array([stamp for _, stamp in shown], dtype=np.float64))
         return emitted
+
+
+def _feature_rows(rows: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """The same-person rows (t, sensor a, sensor b, d) that frames t0..t1 read their distances
+    from: those up to t1 but for the ones more than _ROW_CONTEXT_S before t0, which cannot change
+    them, and the first row after t1 of each pair whose newest by t1 is more than
+    RANGES_ON_TIME_S old (the frames waited for it: `LivePriors._in`). Later rows wait for the
+    frames of their time, so the features do not depend on when rows came."""
+    upto = rows[:, 0] <= t1
+    before, later = rows[upto & (rows[:, 0] >= t0 - _ROW_CONTEXT_S)], rows[~upto]
+    if not len(later):
+        return before
+    newest = np.full(len(PAIRS), -np.inf)
+    pair = pair_index(before[:, 1], before[:, 2])
+    np.maximum.at(newest, pair[pair >= 0], before[pair >= 0, 0])
+    pair = pair_index(later[:, 1], later[:, 2])
+    order = np.lexsort((later[:, 0], pair))
+    first = order[np.r_[True, pair[order][1:] != pair[order][:-1]]]  # each pair's earliest row
+    first = first[pair[first] >= 0]
+    return np.concatenate([before, later[first[newest[pair[first]] < t1 - RANGES_ON_TIME_S]]])
 
 
 class RecordingFeed:

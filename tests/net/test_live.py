@@ -305,6 +305,48 @@ def test_live_priors_wait_for_same_person_ranges_that_come_late(gipdb_session, b
         assert np.abs(on_time.sensor_offsets - stale.sensor_offsets).max() > 0.01
 
 
+def test_live_distances_interpolate_sparse_ranges_as_offline(scene, body):
+    """A shared channel (150 ranges/s for 2 people: each pair about 2 a second): a frame more
+    than RANGES_ON_TIME_S after its pair's newest row waits for the next, and the live network
+    reads the distance the offline features interpolate between the two (up to the normalising
+    median, one scalar a hop), not the newest row held; the mask is the offline one."""
+    from gipgraph.net.features import DIST, DIST_MASK, dense_distances, pair_index
+    from gipgraph.net.live import RANGES_ON_TIME_S, RecordingFeed
+    from gipgraph.synth import load_noise, simulate_session
+
+    session, _ = simulate_session(scene, load_noise("gipdb", ["uwb.budget_hz=150"]), 1, body=body)
+    own = [np.stack(rows, axis=1) for rows in session.own_ranges()]
+    assert 1.5 < len(own[0]) / 15 / session.people[0].t[-1] < 3  # rows a second per pair
+    seen = []
+
+    class Recorded(LivePriors):
+        def _features(self, p, lo, hi):
+            x, ori = super()._features(p, lo, hi)
+            seen.append((self.people.index(p), np.asarray(p.t[lo:hi]), x))
+            return x, ori
+
+    feed = RecordingFeed(session, Recorded(session.ids, body, clock=None, pose_fit=None))
+    for t in session.people[0].t[:-1]:
+        feed.until(t, False)
+    assert len(seen) > 50
+    checked = 0
+    seen = [(k, t, x) for k, t, x in seen if t[0] > 1.0]  # once every pair has ranged twice
+    for k, t, x in seen:
+        dist, mask = dense_distances(t, *own[k].T)
+        pair = pair_index(own[k][:, 1], own[k][:, 2])
+        around = [np.searchsorted(own[k][pair == j, 0], t, side="right") for j in range(15)]
+        prev = np.stack([own[k][pair == j, 0][i - 1] for j, i in enumerate(around)], axis=1)
+        after = np.stack([own[k][pair == j, 0][np.minimum(i, (pair == j).sum() - 1)] for j, i in enumerate(around)], axis=1)
+        heard = after - prev < 1.0  # the pair not silent for the wait (range_wait_s) around the frame
+        np.testing.assert_array_equal(x[:, DIST_MASK][heard], mask[heard])
+        on = heard & (mask > 0)
+        scale = np.median(dist[on] / x[:, DIST][on])
+        late = on & (t[:, None] - prev > RANGES_ON_TIME_S) & (after > t[:, None])  # waited for the next row
+        np.testing.assert_allclose(x[:, DIST][late] * scale, dist[late], rtol=1e-6)  # float32 features
+        checked += late.sum()
+    assert checked > 0.5 * sum(len(t) for _, t, _ in seen) * 15
+
+
 def test_live_pose_fit_places_the_sensors_as_the_offline_fit_does(gipdb_session, body):
     """Step 2 of the pose fit live (`LivePriors(pose_fit=...)`: a fixed lag, from the person's
     shape at 2 s on) places the sensors against the pelvis sensor better than step 1 alone, and
