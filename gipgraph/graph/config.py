@@ -404,6 +404,17 @@ class SolverConfig:
     optimiser: str = "schur"
     online_kernel: str = "huber"  # online: the between-person kernel of GroupTracker / --method isam2
     warmup_s: float = 5.0  # online (GroupTracker, --method isam2): seconds buffered before the first solve
+    # online: the warm-up's solve is kept only where it leaves at most this share of the
+    # between-person ranges beyond their kernel's threshold; otherwise the tracker buffers on and
+    # solves again half a warm-up later, until warmup_max_s (then it keeps what it finds). Five
+    # seconds of poor priors can place a large group in a wrong basin that the ranges then take
+    # 20 s to leave: 8 people x 30 s under realistic noise, live (development seeds 30001-30008,
+    # docs/live.md "Sparse same-person ranges"), the warm-ups left 16.5-18.8 % beyond, but one
+    # 44.1 % (metres off for 20 s, rel_rmse 568 cm; the same scene from a 7.5 s warm-up: 18.8 %,
+    # 18.01 cm); 2 and 4 people: 7.7-11.8 % under gipdb, 11.6-29.0 % under realistic. A retry
+    # costs only a later first answer. 0: every warm-up kept.
+    warmup_outlier_share: float = 0.35
+    warmup_max_s: float = 15.0
     # online: iSAM2 relinearises a variable whose update exceeds this (gtsam's default, 0.1), and
     # looks for such variables every relinearize_skip updates (default 10). 0.2 is a trade for
     # large groups live: 8 people x 30 s, the tracker about a third faster (`gipgraph bench --live
@@ -450,6 +461,8 @@ class SolverConfig:
             raise ValueError("isam2_relinearize_threshold must be > 0 and isam2_relinearize_skip >= 1")
         if self.online_dark_s < 0 or self.online_replace_s < 0 or self.online_range_wait_s < 0:
             raise ValueError("online_dark_s, online_replace_s and online_range_wait_s must be >= 0")
+        if not 0 <= self.warmup_outlier_share <= 1 or self.warmup_max_s < self.warmup_s:
+            raise ValueError("warmup_outlier_share must be in [0, 1] and warmup_max_s at least warmup_s")
         if self.online_lag_s < 0 or 0 < self.online_lag_s < self.warmup_s:
             raise ValueError("online_lag_s must be 0 (every keyframe stays in the graph) or at least warmup_s")
         if min(self.gap_s, self.gap_speed, self.gap_offset_sigma, self.gap_accel_sigma) <= 0:

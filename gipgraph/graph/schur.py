@@ -104,6 +104,15 @@ class SensorTerms:
         _, _, (_, e) = self.ranges(sensors)
         return int(np.count_nonzero(np.abs(e) > self.k))
 
+    def between_outliers(self, sensors: np.ndarray) -> float:
+        """The share of the ranges between people whose whitened residual at sensor points
+        (M, 3) lies beyond their kernel's threshold k (NaN where there are none)."""
+        between = (self.b >= 0) & (self.points[self.a, 0] != self.points[np.maximum(self.b, 0), 0])
+        if not between.any():
+            return float("nan")
+        _, _, (_, e) = self.ranges(sensors)
+        return float(np.mean(np.abs(e[between]) > self.k[between]))
+
     def ranges(self, sensors: np.ndarray):
         """At sensor points (M, 3), per range: (cost rho, weight w, (whitened Jacobian de/ds_a
         (R, 3), whitened residual e)); _RANGE_ROWS rows at a time, side by side on

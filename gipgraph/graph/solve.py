@@ -157,6 +157,13 @@ class LocalSolve:
     bias: np.ndarray | None = None  # each radio's range bias taken off its rows (graph/range_bias.py), or None
 
 
+def between_outliers(local: LocalSolve) -> float:
+    """The share of a solve's between-person ranges that its solution leaves beyond their
+    kernel's threshold (`SensorTerms.between_outliers`)."""
+    final = _schur(local.problem, local.problem.final)
+    return final.terms.between_outliers(final.split(local.result)[1])
+
+
 def local_solve(priors, ranges: Ranges, start: list[np.ndarray], anchors: np.ndarray,
                 cfg: SolverConfig) -> LocalSolve:
     """LM from `start`, then up to `cfg.prior_check.rounds` re-solves with each person's prior

@@ -225,6 +225,7 @@ class GroupTracker:
         self._pending: _Keyframe | None = None
         self._unread: int | None = None
         self._retry_at = 0.0  # seconds after the start before which the warm-up is not tried again
+        self.warmup_retries = 0  # warm-up solves not kept (`warmup_outlier_share`)
         self._range_t = -np.inf  # the stamp of the newest range row given so far
 
     # -- public -------------------------------------------------------------------------
@@ -251,7 +252,8 @@ class GroupTracker:
                 now = self._with_ranges(min(s.frames.last("t") for s in self.streams))
                 if now - self._t0() >= max(self.cfg.warmup_s, self._retry_at):
                     try:
-                        self._initialise(now)
+                        if not self._initialise(now):  # its solve left too many ranges unexplained
+                            self._retry_at = now - self._t0() + 0.5 * self.cfg.warmup_s
                     except UnplacedPersonError:  # somebody has no ranges to anyone yet: keep buffering, retry in 1 s
                         self._retry_at = now - self._t0() + 1.0
             else:
@@ -354,7 +356,7 @@ class GroupTracker:
         ms = np.asarray(self.update_ms)
         stats = {"keyframes": self.kf_count, "ranges_used": self.rows_used, "updates": len(ms),
                  "update_ms_mean": float(ms.mean()), "update_ms_p95": float(np.percentile(ms, 95)),
-                 "update_ms_max": float(ms.max())}
+                 "update_ms_max": float(ms.max()), "warmup_retries": float(self.warmup_retries)}
         return Solution(trans, covs, self.offsets, stats)
 
     # -- internals ------------------------------------------------------------------------
@@ -419,9 +421,12 @@ class GroupTracker:
             self.sensors = np.concatenate([self.sensors, np.zeros((len(self.ids), more, 6, 3))], axis=1)
             self.kf_cov = np.concatenate([self.kf_cov, np.zeros((len(self.ids), more, 3, 3))], axis=1)
 
-    def _initialise(self, now: float) -> None:
-        """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over."""
-        from gipgraph.graph.solve import full_values, local_solve, start_positions
+    def _initialise(self, now: float) -> bool:
+        """Offset search and one batch solve on the buffered stretch, then iSAM2 takes over;
+        False (nothing kept, the rows left buffered) where the solve leaves more than
+        `warmup_outlier_share` of the between-person ranges beyond their kernel's threshold and
+        `warmup_max_s` has not yet passed."""
+        from gipgraph.graph.solve import between_outliers, full_values, local_solve, start_positions
         from gipgraph.runtime import one_blas_thread
 
         priors = [s.prior() for s in self.streams]
@@ -429,13 +434,18 @@ class GroupTracker:
         if count < 3:
             raise ValueError("GroupTracker: the warm-up needs at least three keyframes; raise warmup_s")
         cut = self._time(count - 1) + self._half()
-        ranges = self.rows.take_before(cut)
+        ranges = self.rows.peek(-np.inf, cut)
         # Keyframes 0..count-1 exactly: cut the priors at the last keyframe's nearest frame.
         ends = [min(s.nearest(self._time(count - 1)) + 2, s.n) for s in self.streams]  # one frame past it
         batch = [pr.cut(0, e) for pr, e in zip(priors, ends)]
         with one_blas_thread():  # as the batch solve (solve.solve_graph): small blocks, faster on one
             start, self.offsets = start_positions(batch, ranges, self.anchors, self.cfg)
             local = local_solve(batch, ranges, start, self.anchors, self.cfg)
+            share = between_outliers(local) if self.cfg.warmup_outlier_share > 0 else 0.0
+        if share > self.cfg.warmup_outlier_share and now - self._t0() < self.cfg.warmup_max_s:
+            self.warmup_retries += 1
+            return False
+        self.rows.take_before(cut)
         problem, result = local.problem, full_values(local.result)
         self.bias = local.bias  # taken off every later row too (`_build`)
         # who has a velocity-bias state: as the warm-up's problem had it, for the whole session
@@ -449,6 +459,7 @@ class GroupTracker:
         self.isam.update(problem.graph, result, {**stamps, **self._kept(self._stamp(self.kf_count - 1))})
         self.rows_used += problem.n_rows
         self._refresh(result)
+        return True
 
     def _stamp(self, k: int) -> float:
         """Keyframe k's stamp in the smoother (seconds from the start, chunked)."""

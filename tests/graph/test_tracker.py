@@ -377,3 +377,32 @@ def test_the_tracker_keeps_the_velocity_bias_state_its_warm_up_had(gipdb_session
         newest = tracker.isam.estimate()
         assert newest.exists(keys.velocity_bias(1, tracker.kf_count - 1)) == want[1]
         assert not newest.exists(keys.velocity_bias(0, tracker.kf_count - 1))
+
+
+def test_a_warm_up_that_the_ranges_reject_is_solved_again_later(gipdb_session, body):
+    """Every between-person range of the first 3.5 s 1-3 m long: the warm-up at 5 s leaves most of
+    them beyond the kernel (`warmup_outlier_share`), and so does the one 2.5 s later; the third,
+    at 10 s, is kept. No row is lost to the retries; `warmup_max_s` keeps the second, and with
+    the check off the first is kept."""
+    session, _ = gipdb_session
+    priors = make_priors(session, "oracle", 0, body)
+    ranges = resolve_ranges(session, session.ids)
+    bad = ranges.between & (ranges.t < priors[0].t[0] + 3.5)
+    ranges.d[bad] += np.random.default_rng(0).uniform(1.0, 3.0, bad.sum())
+    got = {}
+    for sets in ((), ("warmup_max_s=7.5",), ("warmup_outlier_share=0",)):
+        tracker = GroupTracker(session.ids, load_solver_config(None, sets))
+        r0, first = 0, None
+        for i, t in enumerate(priors[0].t):
+            r1 = int(np.searchsorted(ranges.t, t, side="right"))
+            out = tracker.update([[PriorFrame.of(p, i)] for p in priors], ranges.select(slice(r0, r1)))
+            r0 = r1
+            if first is None and np.isfinite(out).all():
+                first = t - priors[0].t[0]
+        tracker.finish()
+        got[sets] = (first, tracker.warmup_retries, tracker.rows_used)
+    (first, retries, used), (first_max, retries_max, used_max), (first_off, retries_off, used_off) = got.values()
+    assert retries == 2 and 9.9 < first < 10.2
+    assert retries_max == 1 and 7.4 < first_max < 7.7
+    assert retries_off == 0 and 4.9 < first_off < 5.2
+    assert used == used_max == used_off > 0.95 * len(ranges)
