@@ -13,8 +13,8 @@ accelerations (step 2) a hop at a time for everybody stepped (`pose_fit.LivePose
 lag, each hop's frames held until the frames after them have come, the shape from a person's
 first seconds, which are held until it). Three more things differ from the offline prior, all causal versions of it: distances are
 normalised by the median of the ranges seen so far (offline: of the whole recording), a pair's
-distance after its newest range holds that range's value for up to RANGES_ON_TIME_S (later
-frames wait for the pair's next row: a shared channel's sparse rows), and each person's IMU
+distance after its newest range holds that range's value (where its rows are sparse, for up
+to RANGES_ON_TIME_S: later frames wait for the pair's next row), and each person's IMU
 clock is put on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the
 `[clock]` settings; offline: `clocks.estimate_offsets` over the whole recording). Frames are emitted with
 UWB stamps; their jitter is not taken out (offline: `clocks.regular_stamps`).
@@ -58,7 +58,9 @@ CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2
 # time (the online tracker's half keyframe step); further behind, they come late over their own
 # link and the frames wait for them (`LivePriors(range_wait_s=...)`).
 RANGES_ON_TIME_S = 0.1
-# A sensor pair silent for this many of its usual steps between rows is not waited for
+# A sensor pair whose rows come further apart than this is waited for (`LivePriors._in`), and
+# not once silent for SILENT_STEPS of its usual steps between rows
+SPARSE_STEP_S = 0.2
 SILENT_STEPS = 3.0
 log = logging.getLogger(__name__)
 
@@ -136,6 +138,11 @@ class _Person:
         known = self.pair_step[again]
         self.pair_step[again] = np.where(np.isnan(known), step, 0.9 * known + 0.1 * step)
         self.pair_newest = np.maximum(self.pair_newest, newest)
+
+    def sparse(self) -> np.ndarray:
+        """(15,) bool: the sensor pairs whose rows come more than SPARSE_STEP_S apart."""
+        with np.errstate(invalid="ignore"):
+            return self.pair_step > SPARSE_STEP_S
 
     def keep(self, frames: slice) -> None:
         """Keep only these of the frames held (the lists above that run along them)."""
@@ -280,20 +287,22 @@ class LivePriors:
     def _in(self, p: _Person) -> int:
         """How many of the frames held are in with their same-person ranges
         (`graph.ranges.ranges_reach`, rows within RANGES_ON_TIME_S of the newest frame being on
-        time). A frame more than RANGES_ON_TIME_S after the newest row of a sensor pair waits for
-        the pair's next row too, and its distance interpolates the two, as offline
-        (`_feature_rows`), unless the pair has been silent for SILENT_STEPS of its usual time
-        between rows, or for range_wait_s (a dead sensor, a blocked path: nobody waits on it).
-        Where a shared channel gives each pair a few rows a second (8 people within 2640
-        ranges/s: 2.3), a distance held from its newest row would be up to 0.4 s stale, and the
-        network, trained on fresh ones, misreads the pose (docs/live.md, "Sparse same-person
-        ranges"). A person with no same-person range range_wait_s after their first frame has
-        none to wait for."""
+        time). Where a sensor pair's rows come more than SPARSE_STEP_S apart (a shared channel:
+        8 people within 2640 ranges/s, 2.3 a second), a frame more than RANGES_ON_TIME_S after
+        the pair's newest row waits for its next too, and its distance interpolates the two, as
+        offline (`_feature_rows`), unless the pair has been silent for SILENT_STEPS of its usual
+        time between rows or for range_wait_s (a dead sensor, a blocked path): a distance held
+        from its newest row would be up to a step stale, and the network, trained on fresh ones,
+        misreads the pose. Denser pairs are not waited for: their held distances are at most
+        ~0.2 s old, and a wait lets the network lean further toward the ranges' timing, which
+        the clock estimate then finds less of (docs/live.md, "Sparse same-person ranges"). A
+        person with no same-person range range_wait_s after their first frame has none to wait
+        for."""
         if not p.t or (not np.isfinite(p.newest_row) and p.t[-1] - p.first > self.range_wait_s):
             return len(p.t)
         reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
         with np.errstate(invalid="ignore"):  # a pair's step is NaN until its second row: not waited for
-            heard = p.t[-1] - p.pair_newest < np.minimum(self.range_wait_s, SILENT_STEPS * p.pair_step)
+            heard = p.sparse() & (p.t[-1] - p.pair_newest < np.minimum(self.range_wait_s, SILENT_STEPS * p.pair_step))
         if heard.any():
             reach = min(reach, float(p.pair_newest[heard].min()) + RANGES_ON_TIME_S)
         return len(p.t) if reach >= p.t[-1] else int(np.searchsorted(p.t, reach, side="right"))
@@ -308,7 +317,7 @@ class LivePriors:
         t = np.asarray(p.t[lo:hi])
         ori, acc = quat_to_matrix(np.stack(p.quat[lo:hi])), np.stack(p.acc[lo:hi])
         seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
-        rows = _feature_rows(seen, t[0], t[-1])
+        rows = _feature_rows(seen, t[0], t[-1], p.sparse())
         seen = seen[seen[:, 0] <= t[-1]]
         dist, mask = dense_distances(t, rows[:, 0], rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64), rows[:, 3])
         x = inputs(ori, acc, dist, mask)
@@ -441,10 +450,10 @@ class LivePriors:
         return emitted
 
 
-def _feature_rows(rows: np.ndarray, t0: float, t1: float) -> np.ndarray:
+def _feature_rows(rows: np.ndarray, t0: float, t1: float, sparse: np.ndarray) -> np.ndarray:
     """The same-person rows (t, sensor a, sensor b, d) that frames t0..t1 read their distances
     from: those up to t1 but for the ones more than _ROW_CONTEXT_S before t0, which cannot change
-    them, and the first row after t1 of each pair whose newest by t1 is more than
+    them, and the first row after t1 of each `sparse` pair (15,) whose newest by t1 is more than
     RANGES_ON_TIME_S old (the frames waited for it: `LivePriors._in`). Later rows wait for the
     frames of their time, so the features do not depend on when rows came."""
     upto = rows[:, 0] <= t1
@@ -458,7 +467,8 @@ def _feature_rows(rows: np.ndarray, t0: float, t1: float) -> np.ndarray:
     order = np.lexsort((later[:, 0], pair))
     first = order[np.r_[True, pair[order][1:] != pair[order][:-1]]]  # each pair's earliest row
     first = first[pair[first] >= 0]
-    return np.concatenate([before, later[first[newest[pair[first]] < t1 - RANGES_ON_TIME_S]]])
+    waited = sparse[pair[first]] & (newest[pair[first]] < t1 - RANGES_ON_TIME_S)
+    return np.concatenate([before, later[first[waited]]])
 
 
 class RecordingFeed:
