@@ -59,9 +59,10 @@ CHECK_RATE_AFTER = 120  # frames pushed before a person's IMU rate is checked (2
 # link and the frames wait for them (`LivePriors(range_wait_s=...)`).
 RANGES_ON_TIME_S = 0.1
 # A sensor pair whose rows come further apart than this is waited for (`LivePriors._in`), and
-# not once silent for SILENT_STEPS of its usual steps between rows
+# not once silent for SILENT_STEPS of its usual steps between rows (over the newest _STEP_ROWS)
 SPARSE_STEP_S = 0.2
 SILENT_STEPS = 3.0
+_STEP_ROWS = 16 * 15
 log = logging.getLogger(__name__)
 
 
@@ -115,8 +116,6 @@ class _Person:
         # same-person ranges, rows (t, sensor a, sensor b, d): at least the newest _RANGE_MEMORY
         self.rows = Growing({"row": np.float64}, start=1024, keep_last=_RANGE_MEMORY)
         self.newest_row = -np.inf  # the stamp of the newest same-person range pushed
-        self.pair_newest = np.full(len(PAIRS), -np.inf)  # that of each sensor pair's newest
-        self.pair_step = np.full(len(PAIRS), np.nan)  # each pair's time between rows, a running mean
         self.first = np.inf  # the stamp of the person's first frame
         self.stepped = 0  # how many of the frames held the network has stepped through
         # frames stepped through and not yet out, oldest first: [PriorFrame, to be emitted (not
@@ -125,24 +124,6 @@ class _Person:
         self.trans = np.zeros(3)  # integrated root translation at the last frame stepped
         self.last: tuple[np.ndarray, NetOutput] | None = None  # the last stepped frame's orientations and outputs
         self.dark = False  # left out of the last step: no frames while the others had theirs
-
-    def heard(self, rows: np.ndarray) -> None:
-        """Same-person rows (R, 4) pushed: each sensor pair's newest stamp and time between rows."""
-        pair = pair_index(rows[:, 1], rows[:, 2])
-        ok = pair >= 0
-        newest = np.full(len(PAIRS), -np.inf)
-        np.maximum.at(newest, pair[ok], rows[ok, 0])
-        count = np.bincount(pair[ok], minlength=len(PAIRS))
-        again = (count > 0) & np.isfinite(self.pair_newest) & (newest > self.pair_newest)
-        step = (newest[again] - self.pair_newest[again]) / count[again]
-        known = self.pair_step[again]
-        self.pair_step[again] = np.where(np.isnan(known), step, 0.9 * known + 0.1 * step)
-        self.pair_newest = np.maximum(self.pair_newest, newest)
-
-    def sparse(self) -> np.ndarray:
-        """(15,) bool: the sensor pairs whose rows come more than SPARSE_STEP_S apart."""
-        with np.errstate(invalid="ignore"):
-            return self.pair_step > SPARSE_STEP_S
 
     def keep(self, frames: slice) -> None:
         """Keep only these of the frames held (the lists above that run along them)."""
@@ -217,7 +198,6 @@ class LivePriors:
             p.rows.extend(row=rows)
             p.waiting.append(rows)
             p.newest_row = max(p.newest_row, float(rows[:, 0].max()))
-            p.heard(rows)
         for stamp, q, a in [(p.raw, quat, acc)] if p.regrid is None else p.regrid.push(p.raw, quat, acc):
             rows = np.concatenate(p.waiting) if p.waiting else None
             p.waiting = []
@@ -298,13 +278,16 @@ class LivePriors:
         the clock estimate then finds less of (docs/live.md, "Sparse same-person ranges"). A
         person with no same-person range range_wait_s after their first frame has none to wait
         for."""
-        if not p.t or (not np.isfinite(p.newest_row) and p.t[-1] - p.first > self.range_wait_s):
+        if len(p.t) - p.stepped < self.hop:  # not a hop to step yet: nothing to wait for
+            return len(p.t)
+        if not np.isfinite(p.newest_row) and p.t[-1] - p.first > self.range_wait_s:
             return len(p.t)
         reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
-        with np.errstate(invalid="ignore"):  # a pair's step is NaN until its second row: not waited for
-            heard = p.sparse() & (p.t[-1] - p.pair_newest < np.minimum(self.range_wait_s, SILENT_STEPS * p.pair_step))
+        newest, step = _pair_steps(p.rows.view("row") if len(p.rows) else np.zeros((0, 4)), p.t[-1])
+        with np.errstate(invalid="ignore"):  # a pair's step is NaN below two rows: not waited for
+            heard = (step > SPARSE_STEP_S) & (p.t[-1] - newest < np.minimum(self.range_wait_s, SILENT_STEPS * step))
         if heard.any():
-            reach = min(reach, float(p.pair_newest[heard].min()) + RANGES_ON_TIME_S)
+            reach = min(reach, float(newest[heard].min()) + RANGES_ON_TIME_S)
         return len(p.t) if reach >= p.t[-1] else int(np.searchsorted(p.t, reach, side="right"))
 
     def _live(self) -> list[bool]:
@@ -317,7 +300,7 @@ class LivePriors:
         t = np.asarray(p.t[lo:hi])
         ori, acc = quat_to_matrix(np.stack(p.quat[lo:hi])), np.stack(p.acc[lo:hi])
         seen = p.rows.view("row") if len(p.rows) else np.zeros((0, 4))
-        rows = _feature_rows(seen, t[0], t[-1], p.sparse())
+        rows = _feature_rows(seen, t[0], t[-1])
         seen = seen[seen[:, 0] <= t[-1]]
         dist, mask = dense_distances(t, rows[:, 0], rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64), rows[:, 3])
         x = inputs(ori, acc, dist, mask)
@@ -450,24 +433,45 @@ class LivePriors:
         return emitted
 
 
-def _feature_rows(rows: np.ndarray, t0: float, t1: float, sparse: np.ndarray) -> np.ndarray:
+def _pair_steps(rows: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
+    """(15,) each sensor pair's newest stamp (-inf: none) and mean time between its rows (NaN:
+    fewer than two) over the newest _STEP_ROWS same-person rows (t, a, b, d) up to `now`, in
+    stamp order: a fixed number of rows, so that it costs the same at any rate (it runs at every
+    hop), and a pair gone silent keeps the step it had."""
+    recent = rows[max(int(np.searchsorted(rows[:, 0], now, side="right")) - _STEP_ROWS, 0):]
+    recent = recent[recent[:, 0] <= now]
+    pair = pair_index(recent[:, 1], recent[:, 2])
+    ok = pair >= 0
+    pair, t = pair[ok], recent[ok, 0]
+    newest, oldest = np.full(len(PAIRS), -np.inf), np.full(len(PAIRS), np.inf)
+    np.maximum.at(newest, pair, t)
+    np.minimum.at(oldest, pair, t)
+    count = np.bincount(pair, minlength=len(PAIRS))
+    with np.errstate(invalid="ignore"):
+        step = np.where(count >= 2, (newest - oldest) / np.maximum(count - 1, 1), np.nan)
+    return newest, step
+
+
+def _feature_rows(rows: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """The same-person rows (t, sensor a, sensor b, d) that frames t0..t1 read their distances
     from: those up to t1 but for the ones more than _ROW_CONTEXT_S before t0, which cannot change
-    them, and the first row after t1 of each `sparse` pair (15,) whose newest by t1 is more than
-    RANGES_ON_TIME_S old (the frames waited for it: `LivePriors._in`). Later rows wait for the
-    frames of their time, so the features do not depend on when rows came."""
+    them, and the first row after t1 of each sparse pair (rows more than SPARSE_STEP_S apart by
+    t1) whose newest by t1 is more than RANGES_ON_TIME_S old (the frames waited for it:
+    `LivePriors._in`). Later rows wait for the frames of their time, so the features do not
+    depend on when rows came."""
     upto = rows[:, 0] <= t1
     before, later = rows[upto & (rows[:, 0] >= t0 - _ROW_CONTEXT_S)], rows[~upto]
     if not len(later):
         return before
-    newest = np.full(len(PAIRS), -np.inf)
-    pair = pair_index(before[:, 1], before[:, 2])
-    np.maximum.at(newest, pair[pair >= 0], before[pair >= 0, 0])
+    newest, step = _pair_steps(before, t1)
+    with np.errstate(invalid="ignore"):
+        sparse = step > SPARSE_STEP_S
     pair = pair_index(later[:, 1], later[:, 2])
     order = np.lexsort((later[:, 0], pair))
     first = order[np.r_[True, pair[order][1:] != pair[order][:-1]]]  # each pair's earliest row
     first = first[pair[first] >= 0]
-    waited = sparse[pair[first]] & (newest[pair[first]] < t1 - RANGES_ON_TIME_S)
+    last = newest[pair[first]]
+    waited = sparse[pair[first]] & np.isfinite(last) & (last < t1 - RANGES_ON_TIME_S)
     return np.concatenate([before, later[first[waited]]])
 
 
