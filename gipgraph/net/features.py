@@ -30,10 +30,10 @@ def dense_distances(t: np.ndarray, rows_t: np.ndarray, ja: np.ndarray, jb: np.nd
     """Same-person range rows -> (N, 15) distances at IMU times t (linear in time between a
     pair's rows, held beyond its first and last, as np.interp) and (N, 15) mask.
 
-    A pair never measured in a gap of more than DISTANCE_GAP_S has mask 0 (and distance 0) there; a pair
-    with fewer than two rows, everywhere. The rows are sorted by (pair, time) once and every
-    (frame, pair) interpolated at once, rather than a pass over all rows per pair (the live
-    network's features per person and hop, ~1200 rows and 10 frames: 0.40 -> 0.16 ms)."""
+    A pair never measured in a gap of more than DISTANCE_GAP_S has mask 0 (and distance 0)
+    there; a pair with fewer than two rows, everywhere. The rows are sorted by (pair, time) once
+    and every (frame, pair) interpolated at once, rather than a pass over all rows per pair (the
+    live network's features per person and hop, ~1200 rows and 10 frames: 0.40 -> 0.16 ms)."""
     n = len(t)
     out, mask = np.zeros((n, 15)), np.zeros((n, 15))
     pair = pair_index(ja, jb)

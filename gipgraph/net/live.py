@@ -16,8 +16,8 @@ normalised by the median of the ranges seen so far (offline: of the whole record
 distance after its newest range holds that range's value (where its rows are sparse, for up
 to RANGES_ON_TIME_S: later frames wait for the pair's next row), and each person's IMU
 clock is put on the UWB clock by a lag refitted as frames come (`clocks.LiveClock`, with the
-`[clock]` settings; offline: `clocks.estimate_offsets` over the whole recording). Frames are emitted with
-UWB stamps; their jitter is not taken out (offline: `clocks.regular_stamps`).
+`[clock]` settings; offline: `clocks.estimate_offsets` over the whole recording). Frames are
+emitted with UWB stamps; their jitter is not taken out (offline: `clocks.regular_stamps`).
 
 Feed its output to `GroupTracker.update`: together they are the live pipeline
 (`gipgraph.pipeline.solve_live` replays a recording through both). The network runs at its
@@ -284,8 +284,9 @@ class LivePriors:
             return len(p.t)
         reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
         newest, step = _pair_steps(p.rows.view("row") if len(p.rows) else np.zeros((0, 4)), p.t[-1])
+        patience = np.minimum(self.range_wait_s, SILENT_STEPS * step)
         with np.errstate(invalid="ignore"):  # a pair's step is NaN below two rows: not waited for
-            heard = (step > SPARSE_STEP_S) & (p.t[-1] - newest < np.minimum(self.range_wait_s, SILENT_STEPS * step))
+            heard = (step > SPARSE_STEP_S) & (p.t[-1] - newest < patience)
         if heard.any():
             reach = min(reach, float(newest[heard].min()) + RANGES_ON_TIME_S)
         return len(p.t) if reach >= p.t[-1] else int(np.searchsorted(p.t, reach, side="right"))

@@ -61,7 +61,13 @@ def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
     ranges = resolve_ranges(session, session.ids)
     late = ~(ranges.between & (ranges.t < priors[0].t[0] + 7.0))  # no between-person ranges for 7 s
     ranges = ranges.select(late)
-    tracker = GroupTracker(session.ids, load_solver_config())
+    first = _first_answer(GroupTracker(session.ids, load_solver_config()), priors, ranges)
+    assert first is not None and 7.0 < first < 9.5
+
+
+def _first_answer(tracker: GroupTracker, priors, ranges) -> float | None:
+    """Feed the tracker frame by frame, each range row with the frame of its time; the seconds
+    after the start of its first answer for everybody (None: none)."""
     r0, first = 0, None
     for i, t in enumerate(priors[0].t):
         r1 = int(np.searchsorted(ranges.t, t, side="right"))
@@ -69,7 +75,7 @@ def test_tracker_waits_for_a_person_out_of_range(gipdb_session, body):
         r0 = r1
         if first is None and np.isfinite(out).all():
             first = t - priors[0].t[0]
-    assert first is not None and 7.0 < first < 9.5
+    return first
 
 
 @pytest.mark.parametrize("lag", ["0", "5"])
@@ -392,16 +398,11 @@ def test_a_warm_up_that_the_ranges_reject_is_solved_again_later(gipdb_session, b
     got = {}
     for sets in ((), ("warmup_max_s=7.5",), ("warmup_outlier_share=0",)):
         tracker = GroupTracker(session.ids, load_solver_config(None, sets))
-        r0, first = 0, None
-        for i, t in enumerate(priors[0].t):
-            r1 = int(np.searchsorted(ranges.t, t, side="right"))
-            out = tracker.update([[PriorFrame.of(p, i)] for p in priors], ranges.select(slice(r0, r1)))
-            r0 = r1
-            if first is None and np.isfinite(out).all():
-                first = t - priors[0].t[0]
+        first = _first_answer(tracker, priors, ranges)
         tracker.finish()
         got[sets] = (first, tracker.warmup_retries, tracker.rows_used)
-    (first, retries, used), (first_max, retries_max, used_max), (first_off, retries_off, used_off) = got.values()
+    (first, retries, used), (first_max, retries_max, used_max), (first_off, retries_off, used_off) = \
+        got.values()
     assert retries == 2 and 9.9 < first < 10.2
     assert retries_max == 1 and 7.4 < first_max < 7.7
     assert retries_off == 0 and 4.9 < first_off < 5.2

@@ -334,14 +334,15 @@ def test_live_distances_interpolate_sparse_ranges_as_offline(scene, body):
     for k, t, x in seen:
         dist, mask = dense_distances(t, *own[k].T)
         pair = pair_index(own[k][:, 1], own[k][:, 2])
-        around = [np.searchsorted(own[k][pair == j, 0], t, side="right") for j in range(15)]
-        prev = np.stack([own[k][pair == j, 0][i - 1] for j, i in enumerate(around)], axis=1)
-        after = np.stack([own[k][pair == j, 0][np.minimum(i, (pair == j).sum() - 1)] for j, i in enumerate(around)], axis=1)
+        stamps = [own[k][pair == j, 0] for j in range(15)]
+        around = [np.searchsorted(tj, t, side="right") for tj in stamps]
+        prev = np.stack([tj[i - 1] for tj, i in zip(stamps, around)], axis=1)
+        after = np.stack([tj[np.minimum(i, len(tj) - 1)] for tj, i in zip(stamps, around)], axis=1)
         heard = after - prev < 1.0  # the pair not silent for the wait (range_wait_s) around the frame
         np.testing.assert_array_equal(x[:, DIST_MASK][heard], mask[heard])
         on = heard & (mask > 0)
         scale = np.median(dist[on] / x[:, DIST][on])
-        late = on & (t[:, None] - prev > RANGES_ON_TIME_S) & (after > t[:, None])  # waited for the next row
+        late = on & (t[:, None] - prev > RANGES_ON_TIME_S) & (after > t[:, None])  # waited for the next
         np.testing.assert_allclose(x[:, DIST][late] * scale, dist[late], rtol=1e-6)  # float32 features
         checked += late.sum()
     assert checked > 0.5 * sum(len(t) for _, t, _ in seen) * 15
