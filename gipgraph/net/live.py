@@ -283,7 +283,7 @@ class LivePriors:
         if not np.isfinite(p.newest_row) and p.t[-1] - p.first > self.range_wait_s:
             return len(p.t)
         reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
-        newest, step = _pair_steps(p.rows.view("row") if len(p.rows) else np.zeros((0, 4)), p.t[-1])
+        newest, step = _pair_steps(p.rows.view("row") if len(p.rows) else np.zeros((0, 4)))
         patience = np.minimum(self.range_wait_s, SILENT_STEPS * step)
         with np.errstate(invalid="ignore"):  # a pair's step is NaN below two rows: not waited for
             heard = (step > SPARSE_STEP_S) & (p.t[-1] - newest < patience)
@@ -434,13 +434,12 @@ class LivePriors:
         return emitted
 
 
-def _pair_steps(rows: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
+def _pair_steps(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(15,) each sensor pair's newest stamp (-inf: none) and mean time between its rows (NaN:
-    fewer than two) over the newest _STEP_ROWS same-person rows (t, a, b, d) up to `now`, in
-    stamp order: a fixed number of rows, so that it costs the same at any rate (it runs at every
-    hop), and a pair gone silent keeps the step it had."""
-    recent = rows[max(int(np.searchsorted(rows[:, 0], now, side="right")) - _STEP_ROWS, 0):]
-    recent = recent[recent[:, 0] <= now]
+    fewer than two) over the newest _STEP_ROWS of same-person rows (t, a, b, d) in stamp order:
+    a fixed number of rows, so that it costs the same at any rate (it runs at every hop), and a
+    pair gone silent keeps the step it had."""
+    recent = rows[-_STEP_ROWS:]
     pair = pair_index(recent[:, 1], recent[:, 2])
     ok = pair >= 0
     pair, t = pair[ok], recent[ok, 0]
@@ -456,17 +455,17 @@ def _pair_steps(rows: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
 def _feature_rows(rows: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """The same-person rows (t, sensor a, sensor b, d) that frames t0..t1 read their distances
     from: those up to t1 but for the ones more than _ROW_CONTEXT_S before t0, which cannot change
-    them, and the first row after t1 of each sparse pair (rows more than SPARSE_STEP_S apart by
-    t1) whose newest by t1 is more than RANGES_ON_TIME_S old (the frames waited for it:
+    them, and the first row after t1 of each sparse pair (rows more than SPARSE_STEP_S apart)
+    whose newest by t1 is more than RANGES_ON_TIME_S old (the frames waited for it:
     `LivePriors._in`). Later rows wait for the frames of their time, so the features do not
     depend on when rows came."""
     upto = rows[:, 0] <= t1
     before, later = rows[upto & (rows[:, 0] >= t0 - _ROW_CONTEXT_S)], rows[~upto]
     if not len(later):
         return before
-    newest, step = _pair_steps(before, t1)
-    with np.errstate(invalid="ignore"):
-        sparse = step > SPARSE_STEP_S
+    newest = _pair_steps(before)[0]
+    with np.errstate(invalid="ignore"):  # the steps `_in` waited by
+        sparse = _pair_steps(rows)[1] > SPARSE_STEP_S
     pair = pair_index(later[:, 1], later[:, 2])
     order = np.lexsort((later[:, 0], pair))
     first = order[np.r_[True, pair[order][1:] != pair[order][:-1]]]  # each pair's earliest row
