@@ -284,9 +284,8 @@ class LivePriors:
             return len(p.t)
         reach = ranges_reach(p.t[-1], p.newest_row, self.range_wait_s, RANGES_ON_TIME_S)
         newest, step = _pair_steps(p.rows.view("row") if len(p.rows) else np.zeros((0, 4)))
-        patience = np.minimum(self.range_wait_s, SILENT_STEPS * step)
-        with np.errstate(invalid="ignore"):  # a pair's step is NaN below two rows: not waited for
-            heard = (step > SPARSE_STEP_S) & (p.t[-1] - newest < patience)
+        patience = np.minimum(self.range_wait_s, SILENT_STEPS * step)  # NaN below two rows: not waited for
+        heard = (step > SPARSE_STEP_S) & (p.t[-1] - newest < patience)
         if heard.any():
             reach = min(reach, float(newest[heard].min()) + RANGES_ON_TIME_S)
         return len(p.t) if reach >= p.t[-1] else int(np.searchsorted(p.t, reach, side="right"))
@@ -464,8 +463,7 @@ def _feature_rows(rows: np.ndarray, t0: float, t1: float) -> np.ndarray:
     if not len(later):
         return before
     newest = _pair_steps(before)[0]
-    with np.errstate(invalid="ignore"):  # the steps `_in` waited by
-        sparse = _pair_steps(rows)[1] > SPARSE_STEP_S
+    sparse = _pair_steps(rows)[1] > SPARSE_STEP_S  # the steps `_in` waited by
     pair = pair_index(later[:, 1], later[:, 2])
     order = np.lexsort((later[:, 0], pair))
     first = order[np.r_[True, pair[order][1:] != pair[order][:-1]]]  # each pair's earliest row
