@@ -99,19 +99,21 @@ class SensorTerms:
         eps = (sensors - roots[self.points[:, 0], self.points[:, 1]] - self.offset) / self.offset_sigma[:, None]
         return float(0.5 * np.sum(eps * eps) + rho.sum())
 
-    def outliers(self, sensors: np.ndarray) -> int:
-        """How many ranges' whitened residuals lie beyond their kernel's threshold k."""
+    def beyond(self, sensors: np.ndarray) -> np.ndarray:
+        """(R,) bool: the ranges whose whitened residual at sensor points (M, 3) lies beyond
+        their kernel's threshold k."""
         _, _, (_, e) = self.ranges(sensors)
-        return int(np.count_nonzero(np.abs(e) > self.k))
+        return np.abs(e) > self.k
+
+    def outliers(self, sensors: np.ndarray) -> int:
+        """How many ranges lie `beyond` their kernel's threshold."""
+        return int(np.count_nonzero(self.beyond(sensors)))
 
     def between_outliers(self, sensors: np.ndarray) -> float:
-        """The share of the ranges between people whose whitened residual at sensor points
-        (M, 3) lies beyond their kernel's threshold k (NaN where there are none)."""
+        """The share of the ranges between people that lie `beyond` their kernel's threshold
+        (NaN where there are none)."""
         between = (self.b >= 0) & (self.points[self.a, 0] != self.points[np.maximum(self.b, 0), 0])
-        if not between.any():
-            return float("nan")
-        _, _, (_, e) = self.ranges(sensors)
-        return float(np.mean(np.abs(e[between]) > self.k[between]))
+        return float(np.mean(self.beyond(sensors)[between])) if between.any() else float("nan")
 
     def ranges(self, sensors: np.ndarray):
         """At sensor points (M, 3), per range: (cost rho, weight w, (whitened Jacobian de/ds_a
