@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gipgraph.rotations import matrix_to_quat, rot_z
+from gipgraph.synth.draws import Draws
 from gipgraph.synth.noise import ImuNoise
 
 
@@ -59,7 +60,7 @@ def _tilts(s: int, deg: float, rng: np.random.Generator) -> np.ndarray:
 
 
 def synthesize_imu(sensor_rots: np.ndarray, sensor_points: np.ndarray, fps: float,
-                   noise: ImuNoise, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+                   noise: ImuNoise, rng: Draws | np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Quaternions (T, S, 4) sensor-to-world and free world acceleration (T, S, 3).
 
     Errors: the heading is off by a yaw random walk plus magnetic-disturbance episodes (R_yaw),
@@ -68,23 +69,25 @@ def synthesize_imu(sensor_rots: np.ndarray, sensor_points: np.ndarray, fps: floa
     own orientation: R_yaw R_tilt (a_true + g) - g (= R_yaw a_true without tilt) + R_measured
     (bias + white noise), bias (constant plus a random walk) and noise in the sensor frame.
     """
+    draw = Draws.of(rng)
     t, s = sensor_points.shape[:2]
     acc = second_difference_acc(sensor_points, fps)
     step_std = np.radians(noise.heading_drift_deg_per_min) / np.sqrt(60.0 * fps)
-    yaw = np.cumsum(rng.normal(0.0, step_std, size=(t, s)), axis=0) if step_std > 0 else np.zeros((t, s))
+    yaw = np.cumsum(draw("imu.heading_walk").normal(0.0, step_std, size=(t, s)), axis=0) if step_std > 0 else np.zeros((t, s))
     if noise.mag_episodes_per_min > 0 and noise.mag_episode_deg > 0:
-        yaw = yaw + magnetic_episodes(t, s, fps, noise, rng)
+        yaw = yaw + magnetic_episodes(t, s, fps, noise, draw("imu.magnetic"))
     drift = rot_z(yaw)
-    lean = drift @ _tilts(s, noise.tilt_error_deg, rng)[None] if noise.tilt_error_deg > 0 else drift
+    lean = drift @ _tilts(s, noise.tilt_error_deg, draw("imu.tilt"))[None] if noise.tilt_error_deg > 0 else drift
     rots = lean @ sensor_rots
     if noise.ori_jitter_deg > 0:
         from scipy.spatial.transform import Rotation
 
-        rv = rng.normal(0.0, np.radians(noise.ori_jitter_deg) / np.sqrt(3), size=(t * s, 3))
+        rv = draw("imu.ori_jitter").normal(0.0, np.radians(noise.ori_jitter_deg) / np.sqrt(3), size=(t * s, 3))
         rots = rots @ Rotation.from_rotvec(rv).as_matrix().reshape(t, s, 3, 3)
-    err = rng.normal(0.0, noise.acc_bias, size=(1, s, 3)) + rng.normal(0.0, noise.acc_white, size=(t, s, 3))
+    err = draw("imu.acc_bias").normal(0.0, noise.acc_bias, size=(1, s, 3)) \
+        + draw("imu.acc_white").normal(0.0, noise.acc_white, size=(t, s, 3))
     if noise.acc_bias_walk > 0:
-        err = err + np.cumsum(rng.normal(0.0, noise.acc_bias_walk / np.sqrt(60.0 * fps), size=(t, s, 3)), axis=0)
+        err = err + np.cumsum(draw("imu.acc_bias_walk").normal(0.0, noise.acc_bias_walk / np.sqrt(60.0 * fps), size=(t, s, 3)), axis=0)
     if noise.tilt_error_deg > 0:
         acc = np.einsum("tsij,tsj->tsi", lean, acc + GRAVITY) - GRAVITY
     else:

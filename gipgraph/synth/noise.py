@@ -112,8 +112,18 @@ class UwbNoise:
 @dataclass(frozen=True)
 class NoiseModel:
     name: str = "clean"
+    # How the scene's seed feeds the noise components (synth/draws.py): "shared" (one generator
+    # in turn, as every session so far was drawn) or "per_component" (a generator each, so that
+    # an ablation that sets one key to zero leaves the other components' draws as they were)
+    draws: str = "shared"
     imu: ImuNoise = field(default_factory=ImuNoise)
     uwb: UwbNoise = field(default_factory=UwbNoise)
+
+    def __post_init__(self) -> None:
+        from gipgraph.synth.draws import MODES
+
+        if self.draws not in MODES:
+            raise ValueError(f"draws must be one of {', '.join(MODES)}")
 
 
 def load_noise(spec: str, overrides=(), flag: str = "--noise") -> NoiseModel:

@@ -9,6 +9,7 @@ import numpy as np
 
 from gipgraph.geometry import BODY_CAPSULES, interp_rows, point_segment_distance2, segment_segment_distance
 from gipgraph.runtime import thread_map
+from gipgraph.synth.draws import Draws
 from gipgraph.synth.noise import RangeNoise, UwbNoise
 
 # Rows tested against the bodies at a time: small enough that the tests' temporaries (rows x
@@ -127,26 +128,27 @@ def persistent_gaussians(n_pairs: int, n_slots: int, step_s: float, tau_s: float
     return lfilter([np.sqrt(1.0 - rho**2)], [1.0, -rho], e, axis=1)
 
 
-def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise, rng: np.random.Generator,
+def _measure(d_true: np.ndarray, nlos: np.ndarray, noise: RangeNoise, draw: Draws, kind: str,
              z: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Measured distances and the rows given a gross outlier. z: per row, the standard normal
-    whose quantile is the NLOS excess (persistent, `nlos_tau_s`); None draws it per row."""
+    """Measured distances and the rows given a gross outlier, for the pairs of `kind` (same,
+    between). z: per row, the standard normal whose quantile is the NLOS excess (persistent,
+    `nlos_tau_s`); None draws it per row."""
     from scipy.special import log_ndtr
 
-    d = d_true + rng.normal(0.0, noise.sigma, size=d_true.shape)
+    d = d_true + draw(f"uwb.{kind}.sigma").normal(0.0, noise.sigma, size=d_true.shape)
     k = int(nlos.sum())
     if k:
         if noise.nlos_bias_mean <= 0:
             bias = 0.0
         elif z is None:
-            bias = rng.exponential(noise.nlos_bias_mean, size=k)
+            bias = draw(f"uwb.{kind}.nlos_bias").exponential(noise.nlos_bias_mean, size=k)
         else:  # the exponential quantile of Phi(z): -mean log(1 - Phi(z)) = -mean log Phi(-z)
             bias = -noise.nlos_bias_mean * log_ndtr(-z[nlos])
-        d[nlos] += bias + rng.normal(0.0, noise.nlos_sigma, size=k)
+        d[nlos] += bias + draw(f"uwb.{kind}.nlos_sigma").normal(0.0, noise.nlos_sigma, size=k)
     outlier = np.zeros(len(d), dtype=bool)
     if noise.outlier_rate > 0:  # no draws otherwise, so sessions without outliers stay as they were
-        outlier = rng.uniform(size=len(d)) < noise.outlier_rate
-        d[outlier] += rng.uniform(noise.outlier_min_m, noise.outlier_max_m, size=int(outlier.sum()))
+        outlier = draw(f"uwb.{kind}.outliers").uniform(size=len(d)) < noise.outlier_rate
+        d[outlier] += draw(f"uwb.{kind}.outliers").uniform(noise.outlier_min_m, noise.outlier_max_m, size=int(outlier.sum()))
     return np.maximum(d, 0.01), outlier
 
 
@@ -192,7 +194,7 @@ def in_bursts(t: np.ndarray, duration: float, per_min: float, mean_s: float, rng
 
 
 def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise: UwbNoise,
-                      rng: np.random.Generator, n_sensors: int = 6) -> RangeRows:
+                      rng: Draws | np.random.Generator, n_sensors: int = 6) -> RangeRows:
     """Ranges between all sensors of all people.
 
     points: (T, P*6, 3) sensor positions; joints: (T, P, 24, 3), on one clock at `fps`.
@@ -200,15 +202,16 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     nearest first, `nearest_first`) from its own random phase; events are dropped at random and
     beyond max_range_m. Rows come out sorted by time.
     """
+    draw = Draws.of(rng)
     n_frames, n_people = joints.shape[0], joints.shape[1]
     duration = (n_frames - 1) / fps
     pairs = sensor_pairs(n_people, n_sensors)
     nearest = noise.scheduler == "nearest" and noise.budget_hz > 0
     rate = noise.rate_hz if nearest else pair_rate(noise, len(pairs))
     slots = np.arange(0.0, duration * rate) / rate  # (S,)
-    phase = rng.uniform(0.0, 1.0 / rate, size=len(pairs))
+    phase = draw("uwb.phase").uniform(0.0, 1.0 / rate, size=len(pairs))
     t = (slots[None, :] + phase[:, None]).ravel()
-    t = t + rng.normal(0.0, noise.timing_jitter_s, size=t.shape) if noise.timing_jitter_s > 0 else t
+    t = t + draw("uwb.timing_jitter").normal(0.0, noise.timing_jitter_s, size=t.shape) if noise.timing_jitter_s > 0 else t
     pair_id = np.repeat(np.arange(len(pairs)), len(slots))
     slot_id = np.tile(np.arange(len(slots)), len(pairs))
     keep = (t >= 0) & (t <= duration)
@@ -217,7 +220,7 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
     t, pair_id, slot_id = t[keep], pair_id[keep], slot_id[keep]
     a, b = pairs[pair_id, 0], pairs[pair_id, 1]
     same = (a // n_sensors) == (b // n_sensors)
-    drop = rng.uniform(size=len(t)) < np.where(same, noise.same.dropout, noise.between.dropout)
+    drop = draw("uwb.dropout").uniform(size=len(t)) < np.where(same, noise.same.dropout, noise.between.dropout)
     t, a, b, same, pair_id, slot_id = t[~drop], a[~drop], b[~drop], same[~drop], pair_id[~drop], slot_id[~drop]
     ends = np.array([[c[0], c[1]] for c in BODY_CAPSULES])
     radii = np.array([c[2] for c in BODY_CAPSULES]) * noise.body_radius_scale
@@ -233,21 +236,21 @@ def synthesize_ranges(points: np.ndarray, joints: np.ndarray, fps: float, noise:
 
     thread_map(measure, range(0, len(t), _BLOCKED_ROWS))  # chunks side by side, each its own rows
     d, outlier = np.empty(len(t)), np.zeros(len(t), dtype=bool)
-    for kind, rows in ((noise.same, same), (noise.between, ~same)):
+    for label, kind, rows in (("same", noise.same, same), ("between", noise.between, ~same)):
         z = None
         if kind.nlos_tau_s > 0:  # no draws otherwise, so sessions without persistence stay as they were
-            z = persistent_gaussians(len(pairs), len(slots), 1.0 / rate, kind.nlos_tau_s, rng)
+            z = persistent_gaussians(len(pairs), len(slots), 1.0 / rate, kind.nlos_tau_s, draw(f"uwb.{label}.nlos_bias"))
             z = z[pair_id[rows], slot_id[rows]]
-        d[rows], outlier[rows] = _measure(d_true[rows], nlos[rows], kind, rng, z)
+        d[rows], outlier[rows] = _measure(d_true[rows], nlos[rows], kind, draw, label, z)
     keep = d_true <= noise.max_range_m
     # Draws below only where their keys are set, so that sessions without them stay as they were.
     if noise.radio_bias_m > 0:
-        bias = rng.normal(0.0, noise.radio_bias_m / np.sqrt(2.0), size=points.shape[1])
+        bias = draw("uwb.radio_bias").normal(0.0, noise.radio_bias_m / np.sqrt(2.0), size=points.shape[1])
         d = np.maximum(d + bias[a] + bias[b], 0.01)
     if noise.burst_per_min > 0:
-        keep &= ~in_bursts(t, duration, noise.burst_per_min, noise.burst_s, rng)
+        keep &= ~in_bursts(t, duration, noise.burst_per_min, noise.burst_s, draw("uwb.bursts"))
     if noise.report_jitter_s > 0:  # the true distance stays the event's; its reported time errs
-        t = t + rng.normal(0.0, noise.report_jitter_s, size=t.shape)
+        t = t + draw("uwb.report_jitter").normal(0.0, noise.report_jitter_s, size=t.shape)
     order = np.argsort(t[keep], kind="stable")
     sel = lambda x: x[keep][order]
     return RangeRows(sel(t), sel(a).astype(np.int32), sel(b).astype(np.int32), sel(d).astype(np.float32),

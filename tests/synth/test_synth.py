@@ -325,3 +325,37 @@ def test_nearest_first_shares_the_budget_by_distance(scene, body):
     mean_d = np.array([rows.d_true[pair == q].mean() for q in keys])
     near, far = counts[mean_d < np.quantile(mean_d, 0.25)], counts[mean_d > np.quantile(mean_d, 0.75)]
     assert near.mean() > 2 * far.mean() and counts.max() <= 40.0 * span + 2
+
+
+def test_per_component_draws_leave_the_other_components_as_they_were(scene, body):
+    """draws = per_component: a key set to zero changes its own component and nothing else;
+    shared draws (the default) shift every component drawn after it."""
+    from gipgraph.synth import load_noise_spec
+
+    def pair(draws: str, keys: str):
+        noise = f"realistic:draws={draws}"
+        return (simulate_session(scene, load_noise_spec(noise), 6, body=body),
+                simulate_session(scene, load_noise_spec(f"{noise};{keys}"), 6, body=body))
+
+    # the magnetic episodes are an IMU component: the ranges stay to the bit, the IMUs move
+    (s0, r0), (s1, r1) = pair("per_component", "imu.mag_episodes_per_min=0")
+    np.testing.assert_array_equal(r0.d, r1.d)
+    np.testing.assert_array_equal(r0.t, r1.t)
+    assert not np.array_equal(s0.people[0].ori, s1.people[0].ori)
+    for a, b in zip(s0.people, s1.people):
+        np.testing.assert_array_equal(a.t, b.t)  # the clocks' draws are their own
+    (_, r0), (_, r1) = pair("shared", "imu.mag_episodes_per_min=0")
+    assert not np.array_equal(r0.d, r1.d)
+
+    # the radios' biases: the IMUs stay, and each pair's ranges move by the sum of its two biases
+    (s0, r0), (s1, r1) = pair("per_component", "uwb.radio_bias_m=0")
+    for a, b in zip(s0.people, s1.people):
+        np.testing.assert_array_equal(a.acc, b.acc)
+    np.testing.assert_array_equal(r0.t, r1.t)
+    shift = r0.d.astype(np.float64) - r1.d
+    unclamped = (r0.d > 0.02) & (r1.d > 0.02)
+    pair_id = r0.a * 1000 + r0.b
+    for p in np.unique(pair_id)[:20]:
+        rows = (pair_id == p) & unclamped
+        assert np.ptp(shift[rows]) < 1e-5  # float32 distances
+    assert np.std(shift) > 0.005
