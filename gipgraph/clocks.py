@@ -51,6 +51,13 @@ class ClockFit:
         return ClockFit(self.offset_s + other.offset_s, self.drift + other.drift, max(self.windows, other.windows))
 
 
+def smoothing_frames(t: np.ndarray, seconds: float) -> int:
+    """How many frames of the stamps t span `seconds` (at their median step; 1 for none)."""
+    if seconds <= 0 or len(t) < 2:
+        return 1
+    return max(1, int(round(seconds / float(np.median(np.diff(t))))))
+
+
 def _pair_distances(sensors: np.ndarray, ja: np.ndarray, jb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The predicted distance series (pairs, N) of each same-person pair (ja, jb) that rows range,
     |sensor a - sensor b| of sensors (N, 6, 3), and each row's pair (index into them)."""
@@ -136,12 +143,16 @@ class LiveClock:
     slewed, at most `slew` of a frame step per frame, so that the stamps stay in order. Refits go
     on, as the network then reads ranges better lined up (the offline estimate's rounds) and a
     drifting clock moves on. A refit takes about 20 ms on a 2-core machine (15 s of frames, 8,500
-    rows, every 4th on the coarse grid)."""
+    rows, every 4th on the coarse grid). `sensors_of`: the sensors (n, 6, 3) of the frames kept,
+    from what `add` was given besides their stamps (keywords), worked out at each refit so that
+    it can average over them (`ClockConfig.pose_smooth_s`); None: `add` is given the sensors
+    (`sensors=`)."""
 
     def __init__(self, cfg: ClockConfig, span_s: float = 10.0, every_s: float = 5.0, window_s: float = 15.0,
-                 turn: float = 0.0, slew: float = 0.25) -> None:
+                 turn: float = 0.0, slew: float = 0.25, sensors_of=None) -> None:
         self.cfg, self.span_s, self.every_s, self.window_s, self.turn = cfg, span_s, every_s, window_s, turn
         self.slew = slew
+        self.sensors_of = sensors_of or (lambda sensors: sensors)
         self.lag = self.target = 0.0
         self.refits = 0  # refits that moved the target
         self._due = -np.inf
@@ -149,7 +160,7 @@ class LiveClock:
         self._frames = self._empty()
 
     def _empty(self) -> Growing:
-        return Growing({"t": np.float64, "sensors": np.float64}, keep_last=int(np.ceil(self.window_s * WORKING_FPS)))
+        return Growing({"t": np.float64}, keep_last=int(np.ceil(self.window_s * WORKING_FPS)))
 
     def stamp(self, t: float, step: float) -> float:
         """The UWB time of a frame stamped t on the IMU clock, step (s) its nominal frame step."""
@@ -159,16 +170,16 @@ class LiveClock:
             self._since = np.inf if self.lag != self.target else t - self.lag
         return t - self.lag
 
-    def add(self, t: np.ndarray, sensors: np.ndarray) -> None:
-        """Frames emitted (their UWB stamps) and where their IMUs put the sensors (n, 6, 3), any
-        common origin (`pose_fit.imu_bone_sensors`); those stamped while the lag was still moving
-        are not kept."""
+    def add(self, t: np.ndarray, **frames: np.ndarray) -> None:
+        """Frames emitted (their UWB stamps) and what `sensors_of` makes where their IMUs put the
+        sensors of (`sensors=` (n, 6, 3) by default, any common origin: `pose_fit.imu_bone_sensors`);
+        those stamped while the lag was still moving are not kept."""
         keep = t >= self._since
         if not keep.any():
             return
         if not len(self._frames):
             self._due = float(t[keep][0]) + self.span_s + self.turn * self.every_s
-        self._frames.extend(t=t[keep], sensors=sensors[keep])
+        self._frames.extend(t=t[keep], **{name: v[keep] for name, v in frames.items()})
 
     def refit(self, rows: np.ndarray) -> bool:
         """Aim the lag at what the kept frames and rows (R, 4): (t, sensor a, sensor b, d), UWB
@@ -179,11 +190,12 @@ class LiveClock:
         t = self._frames.view("t")
         self._due = float(t[-1]) + self.every_s
         keep = t >= t[-1] - self.window_s
-        t, sensors = t[keep], self._frames.view("sensors")[keep]
+        t = t[keep]
         # rows whose every candidate lag falls inside the frames
         rows = rows[(rows[:, 0] >= t[0] + cfg.max_offset_s) & (rows[:, 0] <= t[-1] - cfg.max_offset_s)]
         if len(rows) < cfg.min_rows:
             return False
+        sensors = self.sensors_of(**{name: self._frames.view(name)[keep] for name in self._frames.data if name != "t"})
         predicted, pair = _pair_distances(sensors, rows[:, 1].astype(np.int64), rows[:, 2].astype(np.int64))
         left, clear = _best_lag(t, predicted, pair, rows[:, 0], rows[:, 3], cfg, coarse_stride=4)
         if not clear:

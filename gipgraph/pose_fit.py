@@ -78,7 +78,7 @@ from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINT
 from gipgraph.geometry import floor_height, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
-from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
+from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa, moving_average
 from gipgraph.runtime import one_blas_thread, thread_map, torch_threads
 
 FIT_JOINTS: tuple[int, ...] = SIP_JOINTS  # hips and shoulders
@@ -968,11 +968,16 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
         return thread_map(fitted, list(zip(priors, session.people, session.own_ranges())))
 
 
-def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis) -> np.ndarray:
+def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis, smooth: int = 1) -> np.ndarray:
     """(N, 6, 3) sensor points minus the translation (mean shape) of the pose (N, 24, 3) with its
     sensor bones turned to their IMU orientations ori (N, 6, 3, 3): where the IMUs alone put the
-    sensors against each other, on the IMU clock (gipgraph/clocks.py lines the ranges up with it)."""
-    glob = global_rotations(with_imu_bones(aa_to_matrix(pose), ori), SMPL_PARENTS)
+    sensors against each other, on the IMU clock (gipgraph/clocks.py lines the ranges up with it).
+    smooth > 1: the pose's own rotations (the joints that carry no IMU) averaged over that many
+    frames first (`rotations.moving_average`), so that the sensors' fast motion is the IMUs'
+    alone: a network that reads the ranges with the IMUs leans the joints it guesses toward the
+    ranges' timing, which hides a lag between the two clocks (`ClockConfig.pose_smooth_s`)."""
+    local = aa_to_matrix(pose)
+    glob = global_rotations(with_imu_bones(moving_average(local, smooth) if smooth > 1 else local, ori), SMPL_PARENTS)
     return shape.sensors(glob)
 
 

@@ -55,6 +55,20 @@ def geodesic_deg(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+def moving_average(rot: np.ndarray, frames: int) -> np.ndarray:
+    """Rotations (N, ..., 3, 3) averaged over a centred window of `frames` frames (cut at the
+    ends): the chordal mean, the window's mean matrix projected back onto the rotations."""
+    n, half = len(rot), frames // 2
+    if n == 0 or frames <= 1:
+        return rot
+    total = np.concatenate([np.zeros((1,) + rot.shape[1:]), np.cumsum(rot, axis=0)])
+    lo, hi = np.clip(np.arange(n) - half, 0, n), np.clip(np.arange(n) + half + 1, 0, n)
+    mean = (total[hi] - total[lo]) / (hi - lo).reshape((n,) + (1,) * (rot.ndim - 1))
+    u, _, vt = np.linalg.svd(mean)
+    u[..., -1] *= np.sign(np.linalg.det(u @ vt))[..., None]  # a rotation, not a reflection
+    return u @ vt
+
+
 def global_rotations(local: np.ndarray, parents: tuple[int, ...]) -> np.ndarray:
     """(N, J, 3, 3) local joint rotations -> global, walking the kinematic tree."""
     out = np.empty_like(local)

@@ -71,7 +71,7 @@ def _live_lags(offset: float, sensors_at, rng, seconds: float = 40.0) -> tuple[L
     clock = LiveClock(ClockConfig())
     stamps = np.array([clock.stamp(w + offset, 1 / 60) for w in world[:10]])
     for lo in range(10, len(world), 10):
-        clock.add(stamps[-10:], sensors_at(world[lo - 10:lo]))
+        clock.add(stamps[-10:], sensors=sensors_at(world[lo - 10:lo]))
         clock.refit(rows[rows[:, 0] <= stamps[-1]])
         stamps = np.append(stamps, [clock.stamp(w + offset, 1 / 60) for w in world[lo:lo + 10]])
     return clock, stamps
@@ -131,6 +131,21 @@ def test_solve_corrects_an_offset_clock(body, scene):
     assert np.array_equal(fixed.people[1].t, late.t)
     rel = [evaluate_result(r, session, body)["mean"]["rel_rmse_cm"] for r in (fixed, plain)]
     assert rel[0] < 0.8 * rel[1], rel
+
+
+def test_the_network_prior_finds_a_late_clock_through_its_averaged_pose(body):
+    """Person 2's IMU clock 80 ms late, 12 s of gipdb motion, the network prior: its guessed
+    joints lean toward the ranges' timing, so the clock's pose averages them (`clock.pose_smooth_s`,
+    1 s) and most of the lag is found (70 ms; with the pose as it is, `pose_smooth_s=0`, none)."""
+    from gipgraph.graph.config import load_solver_config
+    from gipgraph.motion import generate_scene
+    from gipgraph.pipeline import synchronised_priors
+    from gipgraph.synth import load_noise, simulate_session
+
+    session, _ = simulate_session(generate_scene(2, 12.0, seed=8, body=body), load_noise("gipdb"), 8, body=body)
+    session.people[1].t = session.people[1].t + 0.08
+    _, _, fits = synchronised_priors(session, "network", 0, body, None, load_solver_config())
+    assert fits["p1"] == ClockFit() and 0.06 < fits["p2"].offset_s < 0.09, fits
 
 
 def test_regular_stamps_take_the_jitter_out(rng):

@@ -267,6 +267,16 @@ class ClockConfig:
     # timing, so its first lag falls short (development scenes, 2 x 12 s, seeds 30001-30006:
     # 58 ms found of 71, 50 of 56)
     passes: int = 3
+    # s: the network's pose averaged over this long (the joints that carry no IMU) before it
+    # predicts the same-person distances that the lags are tried on, so that their fast motion
+    # is the IMUs' alone (pose_fit.imu_bone_sensors); 0: the pose as it is. A network fed the
+    # ranges with the IMUs leans the joints it guesses toward the ranges' timing, and the lag
+    # found then falls short. The oracle prior's pose reads no ranges and is taken as it is
+    # (averaged, its clocks' rel_rmse on development seeds 30001-30012, realistic: 4.64 -> 5.65).
+    # Network prior, 2 x 20 s, realistic, development seeds: the lags' rms error 24.4 -> 8.5 ms
+    # (30001-30006, per-component draws); graph rel_rmse 10.95 -> 10.60 cm over 30001-30024
+    # (docs/realistic_noise.md, its last section), exact clocks' ceiling reached on 30001-30012.
+    pose_smooth_s: float = 1.0
     max_offset_s: float = 0.3  # the lags searched: +- this
     coarse_step_s: float = 0.01
     fine_step_s: float = 0.001
@@ -284,8 +294,8 @@ class ClockConfig:
     def __post_init__(self) -> None:
         if not 0 < self.fine_step_s <= self.coarse_step_s <= self.max_offset_s:
             raise ValueError("clock needs 0 < fine_step_s <= coarse_step_s <= max_offset_s")
-        if self.passes < 1:
-            raise ValueError("clock.passes must be >= 1")
+        if self.passes < 1 or self.pose_smooth_s < 0:
+            raise ValueError("clock.passes must be >= 1 and clock.pose_smooth_s >= 0")
         if self.window_s < 0 or self.min_rows < 1 or not 0 <= self.min_gain < 1 or self.min_offset_s < 0:
             raise ValueError("clock needs window_s >= 0, min_rows >= 1, min_gain in [0, 1), min_offset_s >= 0")
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import time
+from functools import partial
 
 import numpy as np
 
@@ -169,8 +170,11 @@ class LivePriors:
         self.estimate = estimate = clock is not None and clock.estimate
         fit = pose_fit is not None and pose_fit.enabled and pose_fit.fit and pose_fit.live_fit
         self.shape = shape_basis(body) if estimate or fit else None
-        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids)) if estimate else None, dead_s,
-                               Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
+        # where the IMUs put the sensors of the poses emitted, their own joints averaged (as offline)
+        smooth = 0 if not estimate else max(1, round(clock.pose_smooth_s * WORKING_FPS))
+        sensors_of = partial(imu_bone_sensors, shape=self.shape, smooth=smooth) if estimate else None
+        self.people = [_Person(i, LiveClock(clock, turn=k / len(ids), sensors_of=sensors_of) if estimate else None,
+                               dead_s, Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
         self.fitter = LivePoseFit(len(ids), self.shape, pose_fit) if fit else None  # step 2, a hop at a time
         self.dead_found: list[tuple[str, str, float, float]] = []
         self.stream = StreamingEstimator(self.model, len(ids), self.window, self.mirror)
@@ -345,8 +349,6 @@ class LivePriors:
             misread = None if self.fitter is None else misreading_deg(local, ori_all)  # (the live fit's torso gate)
             together = to_prior("", np.concatenate(times), ori_all, raw_all, self.body, self.ck.get("sigma_scale"),
                                 starts=bounds[:-1], imu_bones=self.imu_bones, local=local)
-            # where the IMUs put the sensors in the poses emitted, for the clocks (as offline)
-            where = None if not self.estimate else imu_bone_sensors(together.pose, ori_all, self.shape)
         priors = [together.cut(int(bounds[n]), int(bounds[n + 1])) for n in range(len(stepped))]
         released = None if misread is None else \
             self._fitted(stepped, priors, hop, [misread[bounds[n + 1] - hop:bounds[n + 1]] for n in range(len(stepped))])
@@ -364,7 +366,7 @@ class LivePriors:
                 frames.append(f)
             p.trans = frames[-1].trans
             if p.clock is not None and len(p.rows):
-                p.clock.add(t[first:], where[bounds[n] + first:bounds[n + 1]])
+                p.clock.add(t[first:], pose=prior.pose[first:], ori=ori[first:])
                 p.clock.refit(p.rows.view("row"))
             p.pending += [[f, not p.hidden[i], p.pushed_t[i]] for f, i in zip(frames, range(hi - len(frames), hi))]
             p.stepped = hi

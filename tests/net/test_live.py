@@ -263,9 +263,11 @@ def test_priors_of_people_stacked_in_one_call_are_each_ones_own(body):
 def test_live_priors_line_up_a_late_imu_clock(body):
     """Person 2's IMU stamps 80 ms late against the UWB clock, 30 s of gipdb motion: the live
     clock moves toward the lag from the first 10 s on, and the frames emitted carry UWB stamps,
-    in order; person 1's clock is left alone. How much of the lag it finds here is the network's
-    doing: it reads the ranges too and leans toward their timing (this scene: 13 of 80 ms after
-    30 s; seed 9's, 72; tests/test_clocks.py has the estimate itself on known sensors)."""
+    in order; person 1's clock is left alone. The network reads the ranges too and leans the
+    joints it guesses toward their timing, which the clock's pose, those joints averaged over
+    `clock.pose_smooth_s`, leaves out (this scene: 74 of 80 ms after 30 s, against 6 with the
+    pose as it is; seed 9's, 80 against 73; tests/test_clocks.py has the estimate itself on
+    known sensors)."""
     from gipgraph.motion import generate_scene
     from gipgraph.net.live import RecordingFeed
     from gipgraph.synth import load_noise, simulate_session
@@ -280,7 +282,7 @@ def test_live_priors_line_up_a_late_imu_clock(body):
     feed.until(np.inf, True)
     first, late = live.people[0].clock, live.people[1].clock
     assert first.target == 0.0 and [f.t for f in feed.emitted[0]] == list(session.people[0].t)
-    assert late.refits >= 1 and 0.005 < late.lag < 0.085, (late.lag, late.refits)
+    assert late.refits >= 1 and 0.065 < late.lag < 0.09, (late.lag, late.refits)
     t = np.array([f.t for f in feed.emitted[1]])
     assert np.all(np.diff(t) > 0) and np.all(t <= on_imu) and abs((on_imu - t)[-1] - late.lag) < 1e-9
 
