@@ -51,13 +51,6 @@ class ClockFit:
         return ClockFit(self.offset_s + other.offset_s, self.drift + other.drift, max(self.windows, other.windows))
 
 
-def smoothing_frames(t: np.ndarray, seconds: float) -> int:
-    """How many frames of the stamps t span `seconds` (at their median step; 1 for none)."""
-    if seconds <= 0 or len(t) < 2:
-        return 1
-    return max(1, int(round(seconds / float(np.median(np.diff(t))))))
-
-
 def _pair_distances(sensors: np.ndarray, ja: np.ndarray, jb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The predicted distance series (pairs, N) of each same-person pair (ja, jb) that rows range,
     |sensor a - sensor b| of sensors (N, 6, 3), and each row's pair (index into them)."""

@@ -39,6 +39,14 @@ def clock_rate(t: np.ndarray, default: float) -> float:
     return len(kept) / float(kept.sum()) if len(kept) else 1.0 / float(np.median(steps))
 
 
+def frames_spanning(t: np.ndarray, seconds: float) -> int:
+    """How many frames of the stamps t span `seconds` at their median step (steps under 1 ms
+    taken as 1 ms); at least 1, and 1 for fewer than two stamps."""
+    if len(t) < 2:
+        return 1
+    return max(1, int(round(seconds / max(float(np.median(np.diff(t))), 1e-3))))
+
+
 def runs_at(t: np.ndarray, fps: float) -> bool:
     """Whether clock `t` runs at `fps` Hz (`clock_rate`, within RATE_TOLERANCE)."""
     return abs(clock_rate(t, fps) - fps) < RATE_TOLERANCE * fps

@@ -101,7 +101,8 @@ def synchronised_priors(session, kind: str, seed: int, body, weights: str | None
     a network whose inputs were misaligned leans toward the ranges' timing). Returns (that
     session, its priors, the ClockFit of each person by id); the session as it came (its stamps
     steadied) where the estimate is off or finds nothing to correct."""
-    from gipgraph.clocks import ClockFit, estimate_offsets, regularised, smoothing_frames, synchronised
+    from gipgraph.clocks import ClockFit, estimate_offsets, regularised, synchronised
+    from gipgraph.geometry import frames_spanning
     from gipgraph.pose_fit import imu_bone_sensors, shape_basis
     from gipgraph.rotations import quat_to_matrix
 
@@ -114,7 +115,7 @@ def synchronised_priors(session, kind: str, seed: int, body, weights: str | None
     shape = shape_basis(body)
     oris = [quat_to_matrix(np.asarray(p.ori, dtype=np.float64)) for p in session.people]  # no round moves them
     # the network's guessed joints lean toward the ranges' timing: averaged (the oracle's read no ranges)
-    smooth = [smoothing_frames(p.t, cfg.clock.pose_smooth_s if kind == "network" else 0.0) for p in session.people]
+    smooth = [frames_spanning(p.t, cfg.clock.pose_smooth_s if kind == "network" else 0.0) for p in session.people]
     for _ in range(cfg.clock.passes):
         sensors = [imu_bone_sensors(pr.pose, ori, shape, k) for pr, ori, k in zip(raw, oris, smooth)]
         found = estimate_offsets(session, sensors, cfg.clock)

@@ -75,7 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS, WORKING_FPS
-from gipgraph.geometry import floor_height, nearest_index
+from gipgraph.geometry import floor_height, frames_spanning, nearest_index
 from gipgraph.graph.config import PoseFitConfig
 from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa, moving_average
@@ -731,8 +731,8 @@ def torso_gate(misread: np.ndarray, t: np.ndarray, cfg: PoseFitConfig) -> np.nda
 
     if cfg.torso_gate_deg <= 0 or cfg.torso_sigma_deg <= 0:
         return None
-    width = max(1, int(round(1.0 / max(float(np.median(np.diff(t))), 1e-3)))) if len(t) > 1 else 1
-    return np.clip(uniform_filter1d(misread, width, mode="nearest") / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
+    mean = uniform_filter1d(misread, frames_spanning(t, 1.0), mode="nearest")  # over 1 s
+    return np.clip(mean / cfg.torso_gate_deg, TORSO_GATE_FLOOR, 1.0)
 
 
 def fit_pose(pose: np.ndarray, ori: np.ndarray, t: np.ndarray, ranges, shape: ShapeBasis,

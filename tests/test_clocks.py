@@ -182,3 +182,23 @@ def test_solve_takes_stamp_jitter_out(body, scene):
     assert all(np.array_equal(r.t, p.t) for r, p in zip(steady.people, session.people))
     rel = [evaluate_result(r, session, body)["mean"]["rel_rmse_cm"] for r in (steady, plain)]
     assert rel[0] < 0.8 * rel[1], rel
+
+
+def test_the_clock_pose_average_keeps_a_steady_turn_and_takes_out_a_fast_one(rng):
+    """`rotations.moving_average` (the clock pose's, `clock.pose_smooth_s`): a joint turning at a
+    steady rate comes back as it is away from the ends (a centred chordal mean of a symmetric
+    window); a 5 Hz wobble of 10 deg on it mostly goes; frames_spanning counts 1 s of 60 Hz
+    stamps as 60 frames, and no time as 1."""
+    from gipgraph.geometry import frames_spanning
+    from gipgraph.rotations import aa_to_matrix, geodesic_deg, moving_average
+
+    t = np.arange(240) / 60.0
+    axis = np.array([0.0, 0.6, 0.8])
+    steady = aa_to_matrix((0.8 * t)[:, None] * axis)[:, None]  # (N, 1, 3, 3)
+    wobble = aa_to_matrix((0.8 * t + np.radians(10) * np.sin(2 * np.pi * 5 * t))[:, None] * axis)[:, None]
+    k = frames_spanning(t, 1.0)
+    assert k == 60 and frames_spanning(t, 0.0) == 1 and frames_spanning(t[:1], 1.0) == 1
+    inner = slice(k, -k)
+    assert geodesic_deg(moving_average(steady, k), steady)[inner].max() < 1e-4  # arccos near 1
+    assert geodesic_deg(moving_average(wobble, k), steady)[inner].max() < 1.0
+    assert np.allclose(moving_average(steady, 1), steady)

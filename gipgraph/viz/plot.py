@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gipgraph.constants import SENSOR_NAMES
+from gipgraph.geometry import frames_spanning
 
 PELVIS = SENSOR_NAMES.index("pelvis")
 
@@ -53,8 +54,7 @@ def plot_result(result, png: str | Path, session=None, every_s: float = 2.0) -> 
         if truth:
             top.plot(truth[k][:, 0], truth[k][:, 1], color=c, lw=1, ls="--", label=f"{p.id} truth")
         if p.trans_cov is not None and len(p.t) > 1:
-            step = max(1, int(round(every_s / float(np.median(np.diff(p.t))))))
-            for i in range(0, len(p.t), step):
+            for i in range(0, len(p.t), frames_spanning(p.t, every_s)):
                 e = _ellipse(est[i, :2], p.trans_cov[i, :2, :2])
                 top.plot(e[:, 0], e[:, 1], color=c, lw=0.6, alpha=0.6)
     top.set_title(f"top down (--prior {result.prior}; ellipses: 2 sigma)")
