@@ -56,8 +56,8 @@ def geodesic_deg(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
 
 
 def moving_average(rot: np.ndarray, frames: int) -> np.ndarray:
-    """Rotations (N, ..., 3, 3) averaged over a centred window of `frames` frames (cut at the
-    ends): the chordal mean, the window's mean matrix projected back onto the rotations."""
+    """Rotations (N, ..., 3, 3) averaged over a centred window, frames // 2 either side (cut at
+    the ends): the chordal mean, the window's mean matrix projected back onto the rotations."""
     n, half = len(rot), frames // 2
     if n == 0 or frames <= 1:
         return rot

@@ -184,7 +184,7 @@ def test_solve_takes_stamp_jitter_out(body, scene):
     assert rel[0] < 0.8 * rel[1], rel
 
 
-def test_the_clock_pose_average_keeps_a_steady_turn_and_takes_out_a_fast_one(rng):
+def test_the_clock_pose_average_keeps_a_steady_turn_and_takes_out_a_fast_one():
     """`rotations.moving_average` (the clock pose's, `clock.pose_smooth_s`): a joint turning at a
     steady rate comes back as it is away from the ends (a centred chordal mean of a symmetric
     window); a 5 Hz wobble of 10 deg on it mostly goes; frames_spanning counts 1 s of 60 Hz

@@ -171,7 +171,7 @@ class LivePriors:
         fit = pose_fit is not None and pose_fit.enabled and pose_fit.fit and pose_fit.live_fit
         self.shape = shape_basis(body) if estimate or fit else None
         # where the IMUs put the sensors of the poses emitted, their own joints averaged (as offline)
-        smooth = 0 if not estimate else max(1, round(clock.pose_smooth_s * WORKING_FPS))
+        smooth = max(1, round(clock.pose_smooth_s * WORKING_FPS)) if estimate else 1
         sensors_of = partial(imu_bone_sensors, shape=self.shape, smooth=smooth) if estimate else None
         self.people = [_Person(i, LiveClock(clock, turn=k / len(ids), sensors_of=sensors_of) if estimate else None,
                                dead_s, Regrid(gap_s) if resample else None) for k, i in enumerate(ids)]
