@@ -977,8 +977,23 @@ def imu_bone_sensors(pose: np.ndarray, ori: np.ndarray, shape: ShapeBasis, smoot
     alone: a network that reads the ranges with the IMUs leans the joints it guesses toward the
     ranges' timing, which hides a lag between the two clocks (`ClockConfig.pose_smooth_s`)."""
     local = aa_to_matrix(pose)
-    glob = global_rotations(with_imu_bones(moving_average(local, smooth) if smooth > 1 else local, ori), SMPL_PARENTS)
-    return shape.sensors(glob)
+    if smooth > 1:
+        moved = sensor_moving_joints(shape)
+        local[:, moved] = moving_average(local[:, moved], smooth)
+    return shape.sensors(global_rotations(with_imu_bones(local, ori), SMPL_PARENTS))
+
+
+def sensor_moving_joints(shape: ShapeBasis) -> list[int]:
+    """The joints whose own local rotations move the sensors once the IMU bones carry their
+    IMUs' rotations (`with_imu_bones`): every joint the sensors' coefficients hold, and those
+    above it up to the nearest IMU bone; the rest (an IMU bone's own, a foot's) do not count."""
+    moved: set[int] = set()
+    for k in np.flatnonzero(np.any(shape.c != 0, axis=(0, 2))):
+        j = int(k)
+        while j >= 0 and j not in IMU_BONES:
+            moved.add(j)
+            j = SMPL_PARENTS[j]
+    return sorted(moved)
 
 
 def with_pose(prior, pose: np.ndarray, body, joints: np.ndarray | None = None, **fields):

@@ -68,6 +68,23 @@ def test_imu_bones_take_the_measured_rotation_and_nothing_else_moves(body, rng):
     assert np.allclose(out[:, kept], local[:, kept])  # hands and feet keep their local rotation
 
 
+def test_the_clock_pose_averages_only_the_joints_that_move_the_sensors(body, rng):
+    """imu_bone_sensors with smooth > 1 averages the joints of `sensor_moving_joints` alone (11
+    of 24 here: the torso, collars, shoulders, hips and the root): the same sensors to the bit as
+    every joint averaged, and different from none averaged."""
+    from gipgraph.pose_fit import imu_bone_sensors, sensor_moving_joints
+    from gipgraph.rotations import moving_average
+
+    shape = shape_basis(body)
+    pose = rng.normal(0, 0.3, (200, 24, 3))
+    ori = aa_to_matrix(rng.normal(0, 0.5, (200, 6, 3)))
+    every = shape.sensors(global_rotations(with_imu_bones(moving_average(aa_to_matrix(pose), 30), ori), SMPL_PARENTS))
+    moved = sensor_moving_joints(shape)
+    assert 0 in moved and not set(moved) & {4, 5, 15, 18, 19, 7, 8, 10, 11, 22, 23}
+    assert np.array_equal(imu_bone_sensors(pose, ori, shape, 30), every)
+    assert not np.allclose(imu_bone_sensors(pose, ori, shape), every)
+
+
 def test_a_true_pose_stays_where_it_is(scene, body):
     pose, betas, ori, sensors = _truth(scene, body)
     t = np.arange(len(pose)) / 60.0
