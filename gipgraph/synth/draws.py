@@ -18,12 +18,17 @@ import numpy as np
 MODES = ("shared", "per_component")
 
 
+def check_mode(mode: str) -> None:
+    """ValueError unless `mode` is one of MODES."""
+    if mode not in MODES:
+        raise ValueError(f"draws must be one of {', '.join(MODES)}, not {mode!r}")
+
+
 class Draws:
     """`draws(name)`: the generator of the noise component `name`."""
 
     def __init__(self, seed: int | np.random.Generator, mode: str = "shared"):
-        if mode not in MODES:
-            raise ValueError(f"draws must be one of {', '.join(MODES)}, not {mode!r}")
+        check_mode(mode)
         if mode == "per_component" and isinstance(seed, np.random.Generator):
             raise ValueError("per_component draws need the scene's seed, not a generator")
         self._seed = seed

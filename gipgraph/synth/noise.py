@@ -120,10 +120,9 @@ class NoiseModel:
     uwb: UwbNoise = field(default_factory=UwbNoise)
 
     def __post_init__(self) -> None:
-        from gipgraph.synth.draws import MODES
+        from gipgraph.synth.draws import check_mode
 
-        if self.draws not in MODES:
-            raise ValueError(f"draws must be one of {', '.join(MODES)}")
+        check_mode(self.draws)
 
 
 def load_noise(spec: str, overrides=(), flag: str = "--noise") -> NoiseModel:
