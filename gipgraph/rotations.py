@@ -48,6 +48,14 @@ def rot_z(yaw: np.ndarray) -> np.ndarray:
     return out
 
 
+def best_yaw(p: np.ndarray, q: np.ndarray) -> float:
+    """The angle (rad) about world z that best turns the points p (N, >= 2) onto q (N, >= 2),
+    by their horizontal parts, least squares (2-D Procrustes: rot_z of it maps p's x, y nearest
+    q's)."""
+    p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    return float(np.arctan2(np.sum(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]), np.sum(p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1])))
+
+
 def geodesic_deg(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
     """Angle of r1^T r2 in degrees for (..., 3, 3) stacks."""
     rel = np.einsum("...ji,...jk->...ik", r1, r2)

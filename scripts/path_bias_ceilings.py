@@ -25,13 +25,12 @@ KINDS = ("net", "heading", "heading_4s", "unbiased", "unbiased_within", "unbiase
 def turned_path(trans: np.ndarray, true: np.ndarray, frames: int | None) -> np.ndarray:
     """trans (N, 3) with its displacements turned about z, per run of `frames` (None: all), by
     the angle that best takes their horizontal sum path onto the true one's."""
-    from gipgraph.rotations import rot_z
+    from gipgraph.rotations import best_yaw, rot_z
 
     d, d_true = np.diff(trans, axis=0), np.diff(true, axis=0)
     step = len(d) if frames is None else frames
     for i in range(0, len(d), step):
-        p, q = np.cumsum(d[i:i + step, :2], axis=0), np.cumsum(d_true[i:i + step, :2], axis=0)
-        angle = np.arctan2(np.sum(p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]), np.sum(p * q))
+        angle = best_yaw(np.cumsum(d[i:i + step, :2], axis=0), np.cumsum(d_true[i:i + step, :2], axis=0))
         d[i:i + step] = d[i:i + step] @ rot_z(np.array(angle)).T
     return np.concatenate([trans[:1], trans[:1] + np.cumsum(d, axis=0)])
 
