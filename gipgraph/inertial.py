@@ -9,6 +9,13 @@ of time and drifts with the accelerometer's bias, so the graph uses nothing but 
 differences between keyframes (`second_difference_weights`): over a keyframe step they are
 several times sharper than any learned velocity on motion the network never saw (a bias of
 0.05 m/s^2 moves one by 2 mm at 5 Hz keyframes).
+
+Every other IMU places the root too, once a fitted pose says where its sensor sits from the root:
+root(t) = s_k(t) - o_k(t), s_k its free acceleration integrated twice and o_k the offset
+(`body_inertial_trans`). Each IMU's heading error turns its own accelerations, and those errors
+are each sensor's own (magnetic disturbances, heading walk), so the mean over sensors turns the
+root's motion less than the pelvis's alone does; the offsets' errors enter only through their
+second differences.
 """
 
 from __future__ import annotations
@@ -17,9 +24,13 @@ import dataclasses
 
 import numpy as np
 
-from gipgraph.constants import SENSOR_NAMES
+from gipgraph.constants import N_SENSORS, SENSOR_NAMES
 
 PELVIS = SENSOR_NAMES.index("pelvis")
+HEAD = SENSOR_NAMES.index("head")
+# The IMUs whose accelerations place the root (`body_inertial_trans`), by the name of the
+# solver's `pose.inertial_sensors`.
+INERTIAL_SENSORS = {"pelvis": (PELVIS,), "torso": (PELVIS, HEAD), "all": tuple(range(N_SENSORS))}
 
 
 def double_integral(t: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -59,6 +70,26 @@ def inertial_trans(t: np.ndarray, rot: np.ndarray, acc: np.ndarray, pelvis_offse
         return np.full((len(t), 3), np.nan)
     c, _ = fit_lever(rot, np.asarray(pelvis_offsets, dtype=np.float64))
     return double_integral(t, acc) - rot @ c
+
+
+def body_inertial_trans(t: np.ndarray, acc: np.ndarray, offsets: np.ndarray, pelvis_trans: np.ndarray,
+                        sensors: tuple[int, ...]) -> np.ndarray:
+    """The root translation (N, 3) as the mean of where each of the sensors' IMUs puts it: that
+    sensor's free world acceleration acc[:, k] (N, 6, 3) integrated twice, less its offset from
+    the root offsets[:, k] (N, 6, 3, world); the pelvis's own is pelvis_trans (`inertial_trans`,
+    with its rigid lever). Valid up to a start position and velocity, as each of them is. A
+    sensor whose data are not finite throughout is left out; NaN where none is left."""
+    t = np.asarray(t, dtype=np.float64)
+    roots = []
+    for k in sensors:
+        if k == PELVIS:
+            root = np.asarray(pelvis_trans, dtype=np.float64)
+        else:
+            a, o = np.asarray(acc[:, k], dtype=np.float64), np.asarray(offsets[:, k], dtype=np.float64)
+            root = double_integral(t, a) - o if len(t) >= 2 and np.isfinite(a).all() and np.isfinite(o).all() else None
+        if root is not None and np.isfinite(root).all():
+            roots.append(root)
+    return np.mean(roots, axis=0) if roots else np.full((len(t), 3), np.nan)
 
 
 def second_difference_weights(t0: float, t1: float, t2: float) -> np.ndarray:

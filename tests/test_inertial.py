@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gipgraph.inertial import double_integral, fit_lever, inertial_trans, second_difference_weights
+from gipgraph.inertial import (HEAD, INERTIAL_SENSORS, PELVIS, body_inertial_trans, double_integral, fit_lever,
+                               inertial_trans, second_difference_weights)
+from gipgraph.rotations import best_yaw, rot_z
 
 
 def test_double_integral_of_a_constant_is_a_parabola():
@@ -54,6 +56,59 @@ def test_inertial_trans_has_the_roots_second_differences():
         true = w @ root[f]
         assert np.linalg.norm(w @ imu[f] - true) < 0.004  # metres, against |true| up to ~5 cm
     assert np.isnan(inertial_trans(t, rot, np.where(t[:, None] > 3, np.nan, acc), offsets)).all()
+
+
+def _second_differences(t, x, step=48):
+    """(K, 3) the second differences (`second_difference_weights`) of x (N, 3) at 5 Hz keyframes
+    (step frames at 240 Hz)."""
+    f = np.arange(step // 2, len(t) - step // 2, step)
+    return np.stack([second_difference_weights(*t[f[k - 2:k + 1]]) @ x[f[k - 2:k + 1]] for k in range(2, len(f))])
+
+
+def _body_imus():
+    """The rigid body's root with six sensors on it, each swinging on its own lever (limbs), and
+    their free accelerations (N, 6, 3) and offsets from the root (N, 6, 3), at 240 Hz (the
+    accelerations are numerical derivatives: exact enough only on a fine clock)."""
+    t, root, rot, _, pelvis_offsets = _rigid_body(2400, 240.0)
+    offsets = np.zeros((len(t), 6, 3))
+    for k in range(6):
+        swing = Rotation.from_euler("y", 0.6 * np.sin(2 * np.pi * (0.9 + 0.1 * k) * t)[:, None]).as_matrix()
+        offsets[:, k] = np.einsum("nij,nj->ni", rot, swing @ np.array([0.1 * k - 0.2, 0.15, -0.3]))
+    offsets[:, PELVIS] = pelvis_offsets
+    acc = np.gradient(np.gradient(root[:, None] + offsets, t, axis=0), t, axis=0)
+    return t, root, rot, acc, offsets
+
+
+def test_every_imu_places_the_roots_second_differences():
+    t, root, rot, acc, offsets = _body_imus()
+    pelvis = inertial_trans(t, rot, acc[:, PELVIS], offsets[:, PELVIS])
+    true = _second_differences(t, root)
+    for name, sensors in INERTIAL_SENSORS.items():
+        both = body_inertial_trans(t, acc, offsets, pelvis, sensors)
+        assert np.abs(_second_differences(t, both) - true).max() < 0.001, name  # metres, against |true| up to 16 cm
+    assert np.array_equal(body_inertial_trans(t, acc, offsets, pelvis, INERTIAL_SENSORS["pelvis"]), pelvis)
+    # a sensor whose data are not finite is left out; none left: NaN
+    gone = acc.copy()
+    gone[100, HEAD] = np.nan
+    np.testing.assert_array_equal(body_inertial_trans(t, gone, offsets, pelvis, INERTIAL_SENSORS["torso"]), pelvis)
+    assert np.isnan(body_inertial_trans(t, gone, offsets, np.full_like(pelvis, np.nan), (PELVIS, HEAD))).all()
+
+
+def test_the_mean_over_imus_turns_less_than_one_imus_heading_error():
+    """Each IMU's heading error turns its own accelerations: 6 deg on the pelvis's, -2 on the
+    head's and the others' within 3 deg each side; the mean's accelerations turn less."""
+    t, root, rot, acc, offsets = _body_imus()
+    turns = np.radians([1.0, -3.0, 2.5, 0.5, -2.0, 6.0])
+    acc = np.einsum("kij,nkj->nki", rot_z(turns), acc)
+    pelvis = inertial_trans(t, rot, acc[:, PELVIS], offsets[:, PELVIS])
+    true = _second_differences(t, root)
+
+    def turn(x):
+        return np.degrees(best_yaw(_second_differences(t, x), true))
+
+    assert turn(pelvis) == pytest.approx(-6.0, abs=1.0)  # the turn back onto the truth (its lever is not turned)
+    assert abs(turn(body_inertial_trans(t, acc, offsets, pelvis, INERTIAL_SENSORS["torso"]))) < 3.0
+    assert abs(turn(body_inertial_trans(t, acc, offsets, pelvis, INERTIAL_SENSORS["all"]))) < 1.5
 
 
 def test_the_graph_takes_its_second_differences_from_the_imu(gipdb_session, body):
