@@ -68,7 +68,8 @@ def make_priors(session, kind: str, seed: int, body, weights: str | None = None,
     estimator of `weights`, default the shipped one) or `mean` (the mean-pose baseline, for pose
     comparisons), each with the root motion of its pelvis IMU (`imu_trans`, gipgraph/inertial.py).
     The network's and the mean pose are fitted to each person's IMU orientations and same-person
-    ranges (gipgraph/pose_fit.py, settings `pose`, default PoseFitConfig()); the oracle's is truth.
+    ranges (gipgraph/pose_fit.py, settings `pose`, default PoseFitConfig()), and their root motion
+    then taken from every IMU (`pose.inertial_sensors`); the oracle's is truth.
     raw: the `source_priors` of this session already made (not made again)."""
     from gipgraph.pose_fit import fitted_priors
 

@@ -77,7 +77,7 @@ import numpy as np
 from gipgraph.constants import FOOT_JOINTS, SENSOR_ORIENTATION_JOINTS, SIP_JOINTS, SMPL_PARENTS, WORKING_FPS
 from gipgraph.geometry import floor_height, frames_spanning, nearest_index
 from gipgraph.graph.config import PoseFitConfig
-from gipgraph.inertial import PELVIS  # the last sensor: the bone sensors are those before it
+from gipgraph.inertial import INERTIAL_SENSORS, PELVIS, body_inertial_trans  # PELVIS: the last sensor, after the bone sensors
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa, moving_average
 from gipgraph.runtime import one_blas_thread, thread_map, torch_threads
 
@@ -940,8 +940,9 @@ class LivePoseFit:
 def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     """The priors with each person's pose fitted (`fit_pose`), the feet and floor height that
     follow from it, and (cfg.sensor_offsets "fitted", when step 2 runs) the sensor offsets of the
-    fitted pose and shape, their sigmas cfg.fitted_offset_sigma of the prior's; the motion and its
-    sigmas stay the prior's."""
+    fitted pose and shape, their sigmas cfg.fitted_offset_sigma of the prior's, and with them the
+    root's inertial path from the IMUs of cfg.inertial_sensors (`body_inertial_trans`); the motion
+    and its sigmas stay the prior's."""
     from gipgraph.rotations import quat_to_matrix
 
     if not cfg.enabled:
@@ -957,6 +958,9 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
             glob = global_rotations(aa_to_matrix(pose), SMPL_PARENTS)
             extra["sensor_offsets"] = shape.sensors(glob, betas) + shifts
             extra["offset_sigma"] = prior.offset_sigma * cfg.fitted_offset_sigma
+            if cfg.inertial_sensors != "pelvis":  # every IMU named places the root, from where the fit puts its sensor
+                extra["imu_trans"] = body_inertial_trans(prior.t, person.acc, extra["sensor_offsets"], prior.imu_trans,
+                                                         INERTIAL_SENSORS[cfg.inertial_sensors])
         return with_pose(prior, pose, body, **extra)
 
     # People side by side, one a thread: a fit is thousands of small torch ops, which let go of

@@ -33,8 +33,9 @@ class PersonPrior:
     contacts: np.ndarray  # (N, 2) bool, left/right foot on the ground
     foot_offsets: np.ndarray  # (N, 2, 3) foot minus root, world frame
     floor_height: np.ndarray  # (N,) root height above the floor the body rests on (geometry.floor_height)
-    # (N, 3) the root from the pelvis IMU alone (inertial.py), valid up to a start position and
-    # velocity; the graph uses its second differences. None (given) -> NaN: not available.
+    # (N, 3) the root from the IMUs (inertial.py): the pelvis's alone as made, the mean of every
+    # IMU's once the pose fit has placed the sensors (`pose.inertial_sensors`). Valid up to a start
+    # position and velocity; the graph uses its second differences. None (given) -> NaN: not available.
     imu_trans: np.ndarray | None = None
     # (N,) the source's own velocity scale error: the displacement sigma into frame n grows by
     # this fraction of the distance at least (the solver's drift_fraction is the floor). A learned
@@ -85,7 +86,7 @@ class PriorFrame:
     contacts: np.ndarray  # (2,) bool
     foot_offsets: np.ndarray  # (2, 3)
     floor_height: float  # root height above the floor
-    imu_trans: np.ndarray  # (3,) the pelvis IMU's root (NaN: not available)
+    imu_trans: np.ndarray  # (3,) the IMUs' root (NaN: not available)
     drift_fraction: float  # the source's velocity scale error
     vel_bias_sigma: float  # m/s, the source's persistent velocity error
 

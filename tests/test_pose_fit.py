@@ -6,6 +6,7 @@ import pytest
 
 from gipgraph.constants import SIP_JOINTS, SMPL_PARENTS
 from gipgraph.graph.config import PoseFitConfig
+from gipgraph.inertial import INERTIAL_SENSORS, body_inertial_trans
 from gipgraph.pose_fit import (FIT_JOINTS, HINGE_AXES, HINGES, TORSO, fit_blocks, fit_joints, fit_pose, fitted_priors,
                                sensor_motion, shape_basis, smoothing_weights, to_local, with_imu_bones)
 from gipgraph.rotations import aa_to_matrix, geodesic_deg, global_rotations, matrix_to_aa
@@ -321,6 +322,14 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
     kept = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, sensor_offsets="network"))
     assert all(np.array_equal(a.sensor_offsets, b.sensor_offsets) and np.array_equal(a.offset_sigma, b.offset_sigma)
                for a, b in zip(raw, kept))
+    # every IMU places the root from where the fit puts its sensor; the network's offsets or
+    # "pelvis": the pelvis IMU's root as it came
+    for a, b, person in zip(raw, fit, session.people):
+        want = body_inertial_trans(a.t, person.acc, b.sensor_offsets, a.imu_trans, INERTIAL_SENSORS["all"])
+        assert np.isfinite(b.imu_trans).all() and np.array_equal(b.imu_trans, want)
+    pelvis = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, inertial_sensors="pelvis"))
+    assert all(np.array_equal(a.imu_trans, b.imu_trans) and np.array_equal(a.imu_trans, c.imu_trans)
+               for a, b, c in zip(raw, pelvis, kept))
 
 
 def test_people_fitted_side_by_side_give_what_one_thread_gives(gipdb_session, body, monkeypatch):

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from gipgraph.config import load_toml
 from gipgraph.factors.noise import HUBER_K
+from gipgraph.inertial import INERTIAL_SENSORS
 
 KERNELS = ("none", "huber", "cauchy", "geman_mcclure", "tukey")
 
@@ -229,8 +230,18 @@ class PoseFitConfig:
     # (fitted_offset_sigma's measurements before the torso), and not again since (on a draft of the
     # lag, the development network's unseen clips: 0.35 / 0.5 / 0.8 gave 15.25 / 15.36 / 15.39 cm)
     live_offset_sigma: float = 0.8
+    # Which IMUs' accelerations place the root's inertial motion (the graph's second differences,
+    # `imu_sigma`), with the fitted sensor offsets (`sensor_offsets` "fitted"): "pelvis" (its IMU
+    # alone, as before), "torso" (pelvis and head) or "all" (gipgraph/inertial.py,
+    # `body_inertial_trans`). The batch only; the live tracker keeps the pelvis's. "all" against
+    # "pelvis" (2026-12-25, docs/realistic_noise.md, its last section): development seeds
+    # 30001-30024 gipdb 6.81 -> 6.55, realistic 10.60 -> 10.16 ("torso" 6.65, 10.31); the
+    # validation clips' pairs 9.86 -> 9.48, four people 7.21 -> 7.08.
+    inertial_sensors: str = "all"
 
     def __post_init__(self) -> None:
+        if self.inertial_sensors not in INERTIAL_SENSORS:
+            raise ValueError(f"inertial_sensors must be one of {', '.join(INERTIAL_SENSORS)}")
         if self.live_iterations < 1 or self.live_shape_s <= 0:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
         if self.live_lag_frames < 0 or self.live_refit_frames < 0 or self.live_knot_every < 1:

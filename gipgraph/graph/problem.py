@@ -486,7 +486,7 @@ def _add_bias_walk(graph, p: int, k: int, dt: float, sigma: float, cfg: SolverCo
 def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig,
                        blind: bool = False):
     """The second-difference factor on three keyframe roots (prior frames `frames`): from the
-    pelvis IMU's root (imu_trans) at imu_sigma where it is known and the frames are distinct,
+    IMUs' root (imu_trans) at imu_sigma where it is known and the frames are distinct,
     else from the prior's trans at accel_sigma; across a gap (blind) zero at gap_accel_sigma (the
     motion through the gap as smooth as the ranges there let it be)."""
     if blind:
