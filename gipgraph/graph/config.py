@@ -360,8 +360,9 @@ class SolverConfig:
     between: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "geman_mcclure", 1.0))
     anchor: RangeNoiseConfig = field(default_factory=lambda: RangeNoiseConfig(0.12, "cauchy", 1.0))
     accel_sigma: float = 0.05  # m, second difference of roots between keyframes, from the prior's trans
-    # m, the same second difference from the pelvis IMU (gipgraph/inertial.py) where the prior
-    # carries it; 0: always the prior's
+    # m, the same second difference from the IMUs' accelerations (gipgraph/inertial.py: the
+    # pelvis's, or with fitted offsets the mean of those `pose.inertial_sensors` names) where the
+    # prior carries it; 0: always the prior's
     imu_sigma: float = 0.008
     contact_sigma: float = 0.03  # m per keyframe step of a foot in contact
     # Each root's height above one shared floor, from its prior's pose (factors/floor.py), Huber
