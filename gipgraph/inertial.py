@@ -113,7 +113,6 @@ def with_imu(priors, session) -> list:
     return out
 
 
-
 class LiveInertial:
     """`inertial_trans` as the frames arrive, for one person: the double integral is carried from
     frame to frame, and the lever is refitted to every pelvis offset seen so far (the batch fit

@@ -941,8 +941,8 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
     """The priors with each person's pose fitted (`fit_pose`), the feet and floor height that
     follow from it, and (cfg.sensor_offsets "fitted", when step 2 runs) the sensor offsets of the
     fitted pose and shape, their sigmas cfg.fitted_offset_sigma of the prior's, and with them the
-    root's inertial path from the IMUs of cfg.inertial_sensors (`body_inertial_trans`); the motion
-    and its sigmas stay the prior's."""
+    root's inertial path from the IMUs of cfg.inertial_sensors (`body_inertial_trans`, its second
+    differences' sigma cfg.inertial_sigma); the motion and its sigmas stay the prior's."""
     from gipgraph.rotations import quat_to_matrix
 
     if not cfg.enabled:
@@ -961,6 +961,7 @@ def fitted_priors(priors, session, body, cfg: PoseFitConfig) -> list:
             if cfg.inertial_sensors != "pelvis":  # every IMU named places the root, from where the fit puts its sensor
                 extra["imu_trans"] = body_inertial_trans(prior.t, person.acc, extra["sensor_offsets"], prior.imu_trans,
                                                          INERTIAL_SENSORS[cfg.inertial_sensors])
+                extra["imu_sigma"] = np.full(len(prior.t), cfg.inertial_sigma)
         return with_pose(prior, pose, body, **extra)
 
     # People side by side, one a thread: a fit is thousands of small torch ops, which let go of

@@ -37,6 +37,10 @@ class PersonPrior:
     # IMU's once the pose fit has placed the sensors (`pose.inertial_sensors`). Valid up to a start
     # position and velocity; the graph uses its second differences. None (given) -> NaN: not available.
     imu_trans: np.ndarray | None = None
+    # (N,) m, the sigma of imu_trans's second differences between keyframes as its source states
+    # it (the mean of six IMUs is steadier than the pelvis's alone: `pose.inertial_sigma`); NaN:
+    # the solver's imu_sigma. None (given) -> NaN.
+    imu_sigma: np.ndarray | None = None
     # (N,) the source's own velocity scale error: the displacement sigma into frame n grows by
     # this fraction of the distance at least (the solver's drift_fraction is the floor). A learned
     # velocity errs in proportion to the motion on data unlike its training; None (given) -> 0.
@@ -50,6 +54,8 @@ class PersonPrior:
     def __post_init__(self) -> None:
         if self.imu_trans is None:
             self.imu_trans = np.full((len(self.t), 3), np.nan)
+        if self.imu_sigma is None:
+            self.imu_sigma = np.full(len(self.t), np.nan)
         if self.drift_fraction is None:
             self.drift_fraction = np.zeros(len(self.t))
         if self.vel_bias_sigma is None:
@@ -87,6 +93,7 @@ class PriorFrame:
     foot_offsets: np.ndarray  # (2, 3)
     floor_height: float  # root height above the floor
     imu_trans: np.ndarray  # (3,) the IMUs' root (NaN: not available)
+    imu_sigma: float  # m, its second differences' sigma (NaN: the solver's imu_sigma)
     drift_fraction: float  # the source's velocity scale error
     vel_bias_sigma: float  # m/s, the source's persistent velocity error
 
@@ -97,7 +104,7 @@ class PriorFrame:
 
 
 PRIOR_FIELDS = ("t", "pose", "trans", "sensor_offsets", "offset_sigma", "disp_sigma", "contacts", "foot_offsets",
-                "floor_height", "imu_trans", "drift_fraction", "vel_bias_sigma")
+                "floor_height", "imu_trans", "imu_sigma", "drift_fraction", "vel_bias_sigma")
 
 
 def stack_frames(pid: str, frames: Sequence[PriorFrame]) -> PersonPrior:

@@ -134,3 +134,8 @@ def test_the_graph_takes_its_second_differences_from_the_imu(gipdb_session, body
 
     assert second_difference_error_mm(cfg) < 10.0  # measured 5.7
     assert second_difference_error_mm(dataclasses.replace(cfg, imu_sigma=0.0)) > 50.0  # measured 127
+    # a sigma the priors state is the one taken (a looser one lets some of the wobble back in)
+    loose = second_difference_error_mm(dataclasses.replace(cfg, imu_sigma=0.03))
+    assert loose > 2 * second_difference_error_mm(cfg)
+    priors[:] = [dataclasses.replace(p, imu_sigma=np.full(len(p.t), 0.03)) for p in priors]
+    assert second_difference_error_mm(cfg) == pytest.approx(loose, rel=1e-9)

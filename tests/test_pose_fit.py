@@ -327,9 +327,10 @@ def test_fitted_priors_keep_the_motion_and_take_the_fitted_sensors(gipdb_session
     for a, b, person in zip(raw, fit, session.people):
         want = body_inertial_trans(a.t, person.acc, b.sensor_offsets, a.imu_trans, INERTIAL_SENSORS["all"])
         assert np.isfinite(b.imu_trans).all() and np.array_equal(b.imu_trans, want)
+        assert np.isnan(a.imu_sigma).all() and np.array_equal(b.imu_sigma, np.full(len(a.t), PoseFitConfig().inertial_sigma))
     pelvis = fitted_priors(raw, session, body, PoseFitConfig(iterations=10, inertial_sensors="pelvis"))
     assert all(np.array_equal(a.imu_trans, b.imu_trans) and np.array_equal(a.imu_trans, c.imu_trans)
-               for a, b, c in zip(raw, pelvis, kept))
+               and np.isnan(b.imu_sigma).all() and np.isnan(c.imu_sigma).all() for a, b, c in zip(raw, pelvis, kept))
 
 
 def test_people_fitted_side_by_side_give_what_one_thread_gives(gipdb_session, body, monkeypatch):

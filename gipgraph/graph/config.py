@@ -238,10 +238,20 @@ class PoseFitConfig:
     # 30001-30024 gipdb 6.81 -> 6.55, realistic 10.60 -> 10.16 ("torso" 6.65, 10.31); the
     # validation clips' pairs 9.86 -> 9.48, four people 7.21 -> 7.08.
     inertial_sensors: str = "all"
+    # m, the sigma of that mean's second differences between keyframes ("torso", "all"; the
+    # pelvis's alone keeps the graph's imu_sigma, 8 mm): six IMUs' heading and acceleration errors
+    # average out, so it is held tighter. Against 0.008 (2026-12-25, docs/realistic_noise.md, its
+    # last section): development seeds 30001-30024 gipdb 6.55 -> 6.21, realistic 10.16 -> 9.55
+    # (0.006: 6.37, 9.86; on 30001-30012, 5.90 / 9.47 at 0.004, 0.003 gave 5.85 / 9.39 and 0.002
+    # 5.92 / 9.56, with one scene losing 2.3 and 4.8 cm); the validation clips' pairs 9.48 ->
+    # 8.26, four people 7.08 -> 6.39.
+    inertial_sigma: float = 0.004
 
     def __post_init__(self) -> None:
         if self.inertial_sensors not in INERTIAL_SENSORS:
             raise ValueError(f"inertial_sensors must be one of {', '.join(INERTIAL_SENSORS)}")
+        if self.inertial_sigma <= 0:
+            raise ValueError("inertial_sigma must be > 0 (m)")
         if self.live_iterations < 1 or self.live_shape_s <= 0:
             raise ValueError("live_iterations must be >= 1 and live_shape_s > 0")
         if self.live_lag_frames < 0 or self.live_refit_frames < 0 or self.live_knot_every < 1:

@@ -486,7 +486,8 @@ def _add_bias_walk(graph, p: int, k: int, dt: float, sigma: float, cfg: SolverCo
 def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, cfg: SolverConfig,
                        blind: bool = False):
     """The second-difference factor on three keyframe roots (prior frames `frames`): from the
-    IMUs' root (imu_trans) at imu_sigma where it is known and the frames are distinct,
+    IMUs' root (imu_trans) where it is known and the frames are distinct, at the sigma the prior
+    states for it (imu_sigma) or else the solver's (cfg.imu_sigma; 0 switches the IMUs' off),
     else from the prior's trans at accel_sigma; across a gap (blind) zero at gap_accel_sigma (the
     motion through the gap as smooth as the ranges there let it be)."""
     if blind:
@@ -494,7 +495,8 @@ def _second_difference(prior, frames: np.ndarray, root_keys: tuple, x0: tuple, c
     tt = prior.t[frames]
     if cfg.imu_sigma > 0 and tt[0] < tt[1] < tt[2] and np.isfinite(prior.imu_trans[frames]).all():
         w = second_difference_weights(*tt)
-        return second_difference(root_keys, w @ prior.imu_trans[frames], cfg.imu_sigma, x0, w)
+        own = prior.imu_sigma[frames[1]]
+        return second_difference(root_keys, w @ prior.imu_trans[frames], own if own > 0 else cfg.imu_sigma, x0, w)
     x = prior.trans[frames]
     return second_difference(root_keys, x[0] - 2 * x[1] + x[2], cfg.accel_sigma, x0)
 

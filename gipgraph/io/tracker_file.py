@@ -14,9 +14,9 @@ from gipgraph.graph.ranges import RANGE_FIELDS
 from gipgraph.io.errors import FileFormatError, open_h5
 
 FORMAT, VERSION = "gipgraph.tracker", 1
-# Prior fields added after version 1 was written: a file without one loads with zeros there, which
-# is what a prior of that time stated.
-LATER_FIELDS = ("/vel_bias_sigma",)
+# Prior fields added after version 1 was written, and what a file without one loads there: what a
+# prior of that time stated (no persistent velocity error; the solver's imu_sigma).
+LATER_FIELDS = {"/vel_bias_sigma": 0.0, "/imu_sigma": np.nan}
 
 
 def save_tracker(tracker, path) -> None:
@@ -58,8 +58,9 @@ def load_tracker(path):
                          *(f"ranges/{r}" for r in RANGE_FIELDS),
                          *(f"people/{p}/{k}" for p in range(len(ids)) for k in PRIOR_FIELDS)):
                 field = f"/{name}"
-                if name.endswith(LATER_FIELDS) and name not in f:  # written before the field existed
-                    arrays[name] = np.zeros(len(f[name.rsplit("/", 1)[0] + "/t"]))
+                later = "/" + name.rsplit("/", 1)[-1]
+                if later in LATER_FIELDS and name not in f:  # written before the field existed
+                    arrays[name] = np.full(len(f[name.rsplit("/", 1)[0] + "/t"]), LATER_FIELDS[later])
                 else:
                     arrays[name] = np.asarray(f[name][()])
         except KeyError:

@@ -111,9 +111,10 @@ def test_a_saved_tracker_continues_as_if_never_stopped(tmp_path, gipdb_session, 
         np.testing.assert_allclose(a, b, atol=1e-9, rtol=0)
 
 
-def test_a_tracker_file_from_before_a_prior_field_existed_loads_with_its_zeros(tmp_path, gipdb_session, body):
-    """A file without people/<p>/vel_bias_sigma (written before the field) loads, the field zero:
-    what the priors of that time stated."""
+def test_a_tracker_file_from_before_a_prior_field_existed_loads_as_its_priors_stated(tmp_path, gipdb_session, body):
+    """A file without people/<p>/vel_bias_sigma and imu_sigma (written before the fields) loads
+    with what the priors of that time stated: no persistent velocity error (zero), the solver's
+    imu_sigma (NaN)."""
     import h5py
 
     session, _ = gipdb_session
@@ -124,9 +125,9 @@ def test_a_tracker_file_from_before_a_prior_field_existed_loads_with_its_zeros(t
     tracker.save(tmp_path / "old.h5")
     with h5py.File(tmp_path / "old.h5", "a") as f:
         for p in range(len(priors)):
-            del f[f"people/{p}/vel_bias_sigma"]
+            del f[f"people/{p}/vel_bias_sigma"], f[f"people/{p}/imu_sigma"]
     frames = GroupTracker.load(tmp_path / "old.h5").journal().frames
-    assert all(np.array_equal(f["vel_bias_sigma"], np.zeros(30)) for f in frames)
+    assert all(np.array_equal(f["vel_bias_sigma"], np.zeros(30)) and np.isnan(f["imu_sigma"]).all() for f in frames)
     np.testing.assert_array_equal(frames[0]["trans"], tracker.journal().frames[0]["trans"])
 
 
