@@ -79,15 +79,16 @@ def body_inertial_trans(t: np.ndarray, acc: np.ndarray, offsets: np.ndarray, pel
     the root offsets[:, k] (N, 6, 3, world); the pelvis's own is pelvis_trans (`inertial_trans`,
     with its rigid lever). Valid up to a start position and velocity, as each of them is. A
     sensor whose data are not finite throughout is left out; NaN where none is left."""
-    t = np.asarray(t, dtype=np.float64)
+    t, acc, offsets = (np.asarray(x, dtype=np.float64) for x in (t, acc, offsets))
     roots = []
-    for k in sensors:
+    for k in sensors:  # a NaN in a sensor's data runs on through its double integral
         if k == PELVIS:
             root = np.asarray(pelvis_trans, dtype=np.float64)
-        else:
-            a, o = np.asarray(acc[:, k], dtype=np.float64), np.asarray(offsets[:, k], dtype=np.float64)
-            root = double_integral(t, a) - o if len(t) >= 2 and np.isfinite(a).all() and np.isfinite(o).all() else None
-        if root is not None and np.isfinite(root).all():
+        elif len(t) >= 2:
+            root = double_integral(t, acc[:, k]) - offsets[:, k]
+        else:  # one frame: no acceleration has moved anything yet
+            continue
+        if np.isfinite(root).all():
             roots.append(root)
     return np.mean(roots, axis=0) if roots else np.full((len(t), 3), np.nan)
 

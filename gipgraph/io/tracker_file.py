@@ -16,7 +16,7 @@ from gipgraph.io.errors import FileFormatError, open_h5
 FORMAT, VERSION = "gipgraph.tracker", 1
 # Prior fields added after version 1 was written, and what a file without one loads there: what a
 # prior of that time stated (no persistent velocity error; the solver's imu_sigma).
-LATER_FIELDS = {"/vel_bias_sigma": 0.0, "/imu_sigma": np.nan}
+LATER_FIELDS = {"vel_bias_sigma": 0.0, "imu_sigma": np.nan}
 
 
 def save_tracker(tracker, path) -> None:
@@ -58,9 +58,9 @@ def load_tracker(path):
                          *(f"ranges/{r}" for r in RANGE_FIELDS),
                          *(f"people/{p}/{k}" for p in range(len(ids)) for k in PRIOR_FIELDS)):
                 field = f"/{name}"
-                later = "/" + name.rsplit("/", 1)[-1]
-                if later in LATER_FIELDS and name not in f:  # written before the field existed
-                    arrays[name] = np.full(len(f[name.rsplit("/", 1)[0] + "/t"]), LATER_FIELDS[later])
+                group, _, key = name.rpartition("/")
+                if key in LATER_FIELDS and name not in f:  # written before the field existed
+                    arrays[name] = np.full(len(f[group + "/t"]), LATER_FIELDS[key])
                 else:
                     arrays[name] = np.asarray(f[name][()])
         except KeyError:
